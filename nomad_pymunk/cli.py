@@ -1,0 +1,221 @@
+"""The ``nomad-sim`` command.
+
+Parsing is cheap (nothing heavy is imported until a command runs) so ``--help`` answers
+at once. A user's mistake (a bad world file, a bad ``--set``, a missing run directory)
+gets ``file: key.path: message`` lines on stderr and exit code 2, never a traceback.
+"""
+
+from __future__ import annotations
+
+import argparse
+import difflib
+import json
+import sys
+from collections.abc import Callable, Sequence
+from importlib import resources
+from pathlib import Path
+from typing import Any
+
+EXIT_USAGE = 2
+
+
+class UsageError(Exception):
+    """A user's mistake: printed as one or more lines, exit code 2."""
+
+
+# --------------------------------------------------------------------------- worlds
+
+
+def shipped_worlds() -> dict[str, Path]:
+    """Name -> path of every world file that ships inside the package."""
+    root = resources.files("nomad_pymunk") / "worlds"
+    return {p.name[:-5]: Path(str(p)) for p in root.iterdir() if p.name.endswith(".toml")}
+
+
+def resolve_world(arg: str) -> Path:
+    """A world argument is a path, or the name of a shipped world (with or without .toml)."""
+    p = Path(arg)
+    if p.is_file():
+        return p
+    worlds = shipped_worlds()
+    name = p.name[:-5] if p.name.endswith(".toml") else p.name
+    if name in worlds and (p.parent == Path(".") or not p.exists()):
+        return worlds[name]
+    close = difflib.get_close_matches(name, list(worlds), n=1)
+    hint = f"; did you mean '{close[0]}'?" if close else ""
+    raise UsageError(f"{arg}: no such file and no shipped world of that name{hint} "
+                     "(`nomad-sim worlds` lists them)")
+
+
+def load_world(arg: str, sets: Sequence[str] = ()) -> Any:
+    """Resolve, read, override and validate a world (WorldFileError on bad input)."""
+    from . import worldfile
+
+    path = resolve_world(arg)
+    overrides = {}
+    for s in sets:
+        try:
+            key, value = worldfile.parse_override(s)
+        except ValueError as e:
+            raise UsageError(f"--set: {e}") from None
+        overrides[key] = value
+    return worldfile.load(path, overrides)
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def cmd_run(args: argparse.Namespace) -> int:
+    from . import sim
+
+    spec = load_world(args.world, args.set)
+    if args.time_limit is not None:
+        spec = spec.model_copy(update={"sim": spec.sim.model_copy(
+            update={"time_limit": args.time_limit})})
+    simulation = sim.Simulation(spec, seed=args.seed, controller=args.controller)
+    on_record, close = None, None
+    if args.frames or args.video:
+        from . import media
+
+        on_record, close = media.live_output(spec, args.frames, args.video, args.every,
+                                             args.size, args.progress)
+    try:
+        summary = simulation.run(args.out, on_record=on_record)
+    finally:
+        if close is not None:
+            close()
+    if args.json:
+        print(json.dumps(summary, indent=2, sort_keys=True, default=str))
+    else:
+        print(format_summary(summary, args.out))
+    return 0 if summary["complete"] else 130
+
+
+def format_summary(s: dict[str, Any], out: str | None) -> str:
+    """The few lines ``nomad-sim run`` prints."""
+    lines = [
+        f"world        {s['world']}  (controller {s['controller']}, seed {s['seed']})",
+        f"reached goal {'yes' if s['reached_goal'] else 'no'}  (end: {s['end_reason']})",
+        f"sim time     {s['time_s']:.1f} s   wall time {s['wall_time_s']:.2f} s "
+        f"({s['time_s'] / max(s['wall_time_s'], 1e-9):.0f}x real time)",
+        f"clearance    min {s['min_clearance_m']:.3f} m  (C_s {s['safety_distance_m']} m)",
+        f"collisions   {s['collisions']}   replans {s['replans']}",
+        f"path         {s['path_length_m']:.2f} m   curvature cost {s['curvature_cost']:.3f} 1/m",
+        f"goal error   true {s['final_goal_error_true_m']:.3f} m   "
+        f"odometry {s['final_goal_error_odom_m']:.3f} m",
+    ]
+    if out:
+        lines.append(f"written to   {out}/ (summary.json, trajectory.csv, events.jsonl)")
+    return "\n".join(lines)
+
+
+def cmd_validate(args: argparse.Namespace) -> int:
+    from . import worldfile
+
+    bad = 0
+    for arg in args.files:
+        try:
+            load_world(arg)
+        except worldfile.WorldFileError as e:
+            bad += 1
+            for p in e.problems:
+                print(p.format(arg), file=sys.stderr)
+            continue
+        except UsageError as e:
+            bad += 1
+            print(e, file=sys.stderr)
+            continue
+        print(f"{arg}: OK")
+    return EXIT_USAGE if bad else 0
+
+
+def cmd_schema(args: argparse.Namespace) -> int:
+    from . import worldfile
+
+    print(json.dumps(worldfile.json_schema(), indent=2))
+    return 0
+
+
+def cmd_worlds(args: argparse.Namespace) -> int:
+    import tomllib
+
+    for name, path in sorted(shipped_worlds().items()):
+        desc = tomllib.loads(path.read_text(encoding="utf-8")).get("description", "")
+        print(f"{name:24s} {desc.splitlines()[0] if desc else ''}")
+    return 0
+
+
+def _lazy(module: str, func: str) -> Callable[[argparse.Namespace], int]:
+    def call(args: argparse.Namespace) -> int:
+        import importlib
+
+        return getattr(importlib.import_module(f"nomad_pymunk.{module}"), func)(args)
+
+    return call
+
+
+# --------------------------------------------------------------------------- parser
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(
+        prog="nomad-sim",
+        description="Nomad 200 sonar-robot simulator and Egerstedt & Hu's hybrid controller.",
+    )
+    sub = p.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    r = sub.add_parser("run", help="run one world headless and print the summary")
+    r.add_argument("world", help="world file, or the name of a shipped world")
+    r.add_argument("--out", metavar="DIR", help="write summary.json, trajectory.csv, events.jsonl")
+    r.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    r.add_argument("--controller", choices=CONTROLLERS, help="override [controller] kind")
+    r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="override a world-file key, e.g. --set controller.C_OA=0.5")
+    r.add_argument("--time-limit", type=float, metavar="S", help="override sim.time_limit, s")
+    r.add_argument("--frames", metavar="DIR", help="write a numbered PNG frame sequence")
+    r.add_argument("--video", metavar="FILE", help="write FILE.mp4 or FILE.gif")
+    r.add_argument("--every", type=int, default=1, metavar="N", help="one frame per N ticks")
+    r.add_argument("--size", default="800x800", metavar="WxH", help="frame size in pixels")
+    r.add_argument("--progress", action="store_true", help="progress bar while writing frames")
+    r.add_argument("--json", action="store_true", help="print the whole summary as JSON")
+    r.set_defaults(func=cmd_run)
+
+    v = sub.add_parser("validate", help="check world files (OK, or every problem, exit 2)")
+    v.add_argument("files", nargs="+", metavar="FILE")
+    v.set_defaults(func=cmd_validate)
+
+    s = sub.add_parser("schema", help="print the JSON Schema of world files")
+    s.set_defaults(func=cmd_schema)
+
+    w = sub.add_parser("worlds", help="list the shipped worlds")
+    w.set_defaults(func=cmd_worlds)
+
+    for add in EXTRA_COMMANDS:
+        add(sub)
+    return p
+
+
+CONTROLLERS = ("fused", "switching", "oa-only", "pf-only", "go-to-goal")
+#: Functions adding the subcommands of later features (render, sweep, ...): each takes the
+#: subparsers object and registers its command with ``func=_lazy(module, function)``.
+EXTRA_COMMANDS: list[Callable[[Any], None]] = []
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    from .worldfile import WorldFileError
+
+    try:
+        return int(args.func(args) or 0)
+    except WorldFileError as e:
+        print(str(e), file=sys.stderr)
+        return EXIT_USAGE
+    except UsageError as e:
+        print(f"nomad-sim {args.command}: {e}", file=sys.stderr)
+        return EXIT_USAGE
+    except KeyboardInterrupt:
+        return 130
+
+
+if __name__ == "__main__":
+    sys.exit(main())

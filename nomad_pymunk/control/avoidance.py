@@ -1,0 +1,94 @@
+"""Reactive obstacle avoidance, eq. (2)-(3), with the 16-sonar weighted vector sum.
+
+For one point obstacle the paper's law is ``omega = C_OA * W_OA(d) * (phi_tilde - phi)``
+with ``phi_tilde`` pointing from the obstacle through the robot. On the Nomad the paper sums
+the weighted vectors that every sonar reading contributes, each pointing away from its echo,
+and takes ``phi_tilde`` as the direction of that sum. The magnitude uses the nearest echo:
+``W_OA(d_min)``, so that one echo gives exactly eq. (2), and ``d_min`` is also the ``d`` of the
+smooth step s(d) of eq. (4).
+
+Distances are from the robot centre (a sonar range plus the turret radius), m; angles rad,
+in the odometry frame.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+from ..geometry import wrap_angle
+
+
+def w_oa(d: float, d_oa: float, eps: float) -> float:
+    """The avoidance weight of eq. (2): ``(d_OA - d)/(d + eps)^3`` inside d_OA, else 0.
+
+    d, d_oa, eps in m; the result in 1/m^2.
+    """
+    if d >= d_oa:
+        return 0.0
+    return (d_oa - d) / (d + eps) ** 3  # eq. (2)
+
+
+def omega_oa(c_oa: float, w: float, phi_tilde: float, phi: float) -> float:
+    """Eq. (2): ``C_OA * W_OA(d) * wrap(phi_tilde - phi)``, rad/s (angles in rad)."""
+    return c_oa * w * wrap_angle(phi_tilde - phi)  # eq. (2)
+
+
+def point_heading(x: float, y: float, x_ob: float, y_ob: float) -> float:
+    """Eq. (3): ``phi_tilde = pi + atan2(y_ob - y, x_ob - x)``, wrapped, rad."""
+    return wrap_angle(math.pi + math.atan2(y_ob - y, x_ob - x))  # eq. (3)
+
+
+@dataclass(frozen=True, slots=True)
+class Avoidance:
+    """What the ring says this tick.
+
+    omega: eq. (2) steering rate, rad/s (0 when nothing is inside d_OA).
+    phi_tilde: the away direction, rad, odometry frame (nan when nothing is inside d_OA).
+    w: W_OA(d) of the nearest echo, 1/m^2.
+    d: distance from the robot centre to the nearest echo, m (inf if no beam has an echo).
+    """
+
+    omega: float
+    phi_tilde: float
+    w: float
+    d: float
+
+
+def ring_avoidance(
+    ranges: Sequence[float],
+    bearings: Sequence[float],
+    phi: float,
+    turret_radius: float,
+    max_range: float,
+    d_oa: float,
+    eps: float,
+    c_oa: float,
+) -> Avoidance:
+    """Eq. (2)-(3) for the sonar ring.
+
+    ranges: sonar ranges from the turret rim, m; a reading at ``max_range`` is no echo and
+    contributes nothing. bearings: beam axes relative to the heading, rad. phi: heading, rad.
+    Each echo at ``d_i = range_i + turret_radius`` contributes the vector
+    ``W_OA(d_i) * (cos, sin)(phi + bearing_i + pi)`` (away from the echo).
+    """
+    sx = sy = 0.0
+    d_min = math.inf
+    no_echo = max_range - 1e-6
+    for r, b in zip(ranges, bearings, strict=True):
+        if r >= no_echo:
+            continue
+        d = r + turret_radius
+        if d < d_min:
+            d_min = d
+        w = w_oa(d, d_oa, eps)
+        if w > 0.0:
+            a = phi + b + math.pi
+            sx += w * math.cos(a)
+            sy += w * math.sin(a)
+    w_min = w_oa(d_min, d_oa, eps) if d_min < math.inf else 0.0
+    if w_min <= 0.0 or (sx == 0.0 and sy == 0.0):
+        return Avoidance(0.0, math.nan, 0.0, d_min)
+    phi_tilde = math.atan2(sy, sx)
+    return Avoidance(omega_oa(c_oa, w_min, phi_tilde, phi), phi_tilde, w_min, d_min)

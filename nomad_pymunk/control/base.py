@@ -1,0 +1,106 @@
+"""What a controller sees and what it returns: the honest interface.
+
+``Observation`` holds only what the Nomad 200 itself knows: its 16 sonar ranges with
+their bearings, its odometry pose, the goal and the clock. There is no true pose and no
+obstacle list in it, by type.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Protocol
+
+import numpy as np
+
+
+@dataclass(frozen=True, slots=True)
+class Observation:
+    """One sense step, all in the odometry frame.
+
+    t: time since start, s.
+    ranges: (n,) sonar ranges, m, from the turret rim (add ``turret_radius`` for the
+        distance from the robot centre); a beam with no echo reads ``max_range``.
+    bearings: (n,) beam axes relative to the heading, rad (the turret turns with it).
+    fov: full cone angle of one beam, rad.
+    min_range, max_range: the sonar's limits, m.
+    turret_radius: radius of the ring the transducers sit on, m.
+    fresh: (n,) bool, True for beams fired in this scan (all with simultaneous firing).
+    pose: odometry pose (x m, y m, theta rad).
+    goal: goal point in the odometry frame, m (odometry starts at the known start pose).
+    goal_tolerance: m.
+    """
+
+    t: float
+    ranges: np.ndarray
+    bearings: np.ndarray
+    fov: float
+    min_range: float
+    max_range: float
+    turret_radius: float
+    fresh: np.ndarray
+    pose: tuple[float, float, float]
+    goal: tuple[float, float]
+    goal_tolerance: float
+
+
+@dataclass(frozen=True, slots=True)
+class Limits:
+    """The body's command limits the controller must respect."""
+
+    max_speed: float  # m/s
+    max_steer_rate: float  # rad/s
+    max_accel: float  # m/s^2
+    max_steer_accel: float  # rad/s^2
+    radius: float  # m
+
+
+@dataclass(frozen=True, slots=True)
+class Action:
+    """A command and what the controller wants logged with it.
+
+    v: translational speed, m/s; omega: steering rate, rad/s.
+    s_d: the smooth step s(d) of eq. (4) in force (nan if not used).
+    ref: reference point (x, y) in the odometry frame, m (nan if none).
+    d: distance from the robot centre to the nearest echo, m (inf if none).
+    done: the controller believes it is at the goal.
+    events: plan/replan/detection events, plain JSON-able dicts with a "type" key.
+    """
+
+    v: float
+    omega: float
+    s_d: float = math.nan
+    ref: tuple[float, float] = (math.nan, math.nan)
+    d: float = math.inf
+    done: bool = False
+    events: tuple[dict[str, Any], ...] = field(default=())
+
+
+class Controller(Protocol):
+    """The protocol every controller follows."""
+
+    name: str
+
+    def act(self, obs: Observation) -> Action:
+        """Return the command for this sense step."""
+        ...
+
+
+def saturate(v: float, omega: float, limits: Limits) -> tuple[float, float]:
+    """Clip a command to the body's speed and steering-rate limits."""
+    v = max(-limits.max_speed, min(limits.max_speed, v))
+    omega = max(-limits.max_steer_rate, min(limits.max_steer_rate, omega))
+    return v, omega
+
+
+def make_controller(kind: str, params: Any, limits: Limits, start: tuple[float, float],
+                    goal: tuple[float, float]) -> Controller:
+    """Build a controller by name. ``params`` is the world's ControllerSpec (any object
+    with the paper's parameter attributes)."""
+    if kind == "go-to-goal":
+        from .gotogoal import GoToGoal
+
+        return GoToGoal(params, limits)
+    from .hybrid import build
+
+    return build(kind, params, limits, start, goal)

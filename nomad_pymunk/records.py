@@ -1,0 +1,83 @@
+"""The typed record of one control tick, and its CSV form.
+
+A run is a stream of :class:`TickRecord` (one per control tick) plus a stream of events
+(plain dicts). The renderer, the plots and the run writer depend on this module and on the
+world spec, never on the simulation: they draw records live or read back from disk.
+
+Frames: ``x, y, theta`` are the TRUE pose (world frame); ``odom_*`` is the robot's belief
+(odometry frame); ``ref_*`` is the controller's reference point (odometry frame).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, fields
+
+SCALARS = (
+    "t", "x", "y", "theta", "odom_x", "odom_y", "odom_theta",
+    "v_cmd", "omega_cmd", "v", "omega", "s_d", "d", "clearance", "ref_x", "ref_y",
+)
+
+
+@dataclass(frozen=True, slots=True)
+class TickRecord:
+    """One control tick. Units: s, m, rad, m/s, rad/s.
+
+    t: time, s. x, y, theta: true pose. odom_x, odom_y, odom_theta: odometry pose.
+    v_cmd, omega_cmd: the controller's command. v, omega: wheel motion the motors achieved.
+    s_d: smooth step s(d) in force (nan if the controller has none). d: the controller's
+    nearest-echo distance from the robot centre, m (inf if none). clearance: true distance
+    from the robot centre to the nearest obstacle surface, m. ref_x, ref_y: reference point
+    (nan if none). ranges: the sonar ranges, m, one per transducer.
+    """
+
+    t: float
+    x: float
+    y: float
+    theta: float
+    odom_x: float
+    odom_y: float
+    odom_theta: float
+    v_cmd: float
+    omega_cmd: float
+    v: float
+    omega: float
+    s_d: float
+    d: float
+    clearance: float
+    ref_x: float
+    ref_y: float
+    ranges: tuple[float, ...]
+
+
+def csv_header(n_sonar: int) -> str:
+    """The header line of trajectory.csv (no newline)."""
+    return ",".join(SCALARS + tuple(f"sonar_{i}" for i in range(n_sonar)))
+
+
+def _fmt(v: float) -> str:
+    if math.isfinite(v):
+        s = f"{v:.6f}".rstrip("0")
+        return s + "0" if s.endswith(".") else s
+    return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
+
+
+def format_row(rec: TickRecord) -> str:
+    """One CSV line (no newline); 6 decimals, so equal runs give equal bytes."""
+    vals = [getattr(rec, k) for k in SCALARS]
+    return ",".join([_fmt(v) for v in vals] + [_fmt(r) for r in rec.ranges])
+
+
+def parse_row(header: list[str], row: list[str]) -> TickRecord:
+    """Inverse of :func:`format_row` for a row split on commas."""
+    if len(row) != len(header):
+        raise ValueError(f"row has {len(row)} fields, header has {len(header)}")
+    vals = dict(zip(header, row, strict=True))
+    missing = [k for k in SCALARS if k not in vals]
+    if missing:
+        raise ValueError(f"missing columns: {', '.join(missing)}")
+    ranges = tuple(float(vals[h]) for h in header if h.startswith("sonar_"))
+    return TickRecord(*(float(vals[k]) for k in SCALARS), ranges=ranges)
+
+
+FIELD_NAMES = tuple(f.name for f in fields(TickRecord))

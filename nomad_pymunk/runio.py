@@ -1,0 +1,163 @@
+"""A run directory: summary.json, trajectory.csv, events.jsonl, written atomically.
+
+While a run is going, rows stream to ``trajectory.csv.partial`` and ``events.jsonl.partial``
+(in batches, off the tick's hot path); only when the run ends, complete or interrupted,
+are they renamed to their final names and is ``summary.json`` written (temp name, then
+rename). A run killed outright therefore leaves ``*.partial`` files and no half-written
+final file; :func:`read_run` reports such a directory as incomplete instead of crashing.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import math
+import os
+from collections.abc import Iterator
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from .records import TickRecord, csv_header, format_row, parse_row
+
+SUMMARY = "summary.json"
+TRAJECTORY = "trajectory.csv"
+EVENTS = "events.jsonl"
+FLUSH_EVERY = 256  # ticks buffered before a write
+
+
+class RunDirError(Exception):
+    """A run directory that is missing, partial or corrupt; the message says which."""
+
+
+def atomic_write_text(path: Path, text: str) -> None:
+    """Write ``text`` to ``path`` via a temp file in the same folder and a rename."""
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    with open(tmp, "w", encoding="utf-8", newline="\n") as f:
+        f.write(text)
+        f.flush()
+        os.fsync(f.fileno())
+    os.replace(tmp, path)
+
+
+def json_clean(x: Any) -> Any:
+    """Replace non-finite floats (not valid JSON) by None, recursively."""
+    if isinstance(x, float) and not math.isfinite(x):
+        return None
+    if isinstance(x, dict):
+        return {k: json_clean(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [json_clean(v) for v in x]
+    return x
+
+
+def dumps(obj: Any) -> str:
+    """Canonical JSON (sorted keys, no NaN) so equal runs give equal bytes."""
+    return json.dumps(json_clean(obj), sort_keys=True, allow_nan=False)
+
+
+class RunWriter:
+    """Streams one run into ``out_dir``; use ``finish(summary)`` at the end, always."""
+
+    def __init__(self, out_dir: str | Path, n_sonar: int):
+        self.dir = Path(out_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        for stale in (SUMMARY, TRAJECTORY, EVENTS):  # a rerun replaces, never mixes
+            (self.dir / stale).unlink(missing_ok=True)
+        self._traj_path = self.dir / (TRAJECTORY + ".partial")
+        self._events_path = self.dir / (EVENTS + ".partial")
+        self._traj = open(self._traj_path, "w", encoding="utf-8", newline="\n")
+        self._events = open(self._events_path, "w", encoding="utf-8", newline="\n")
+        self._traj.write(csv_header(n_sonar) + "\n")
+        self._rows: list[TickRecord] = []
+        self._event_lines: list[str] = []
+
+    def tick(self, rec: TickRecord) -> None:
+        self._rows.append(rec)
+        if len(self._rows) >= FLUSH_EVERY:
+            self._flush()
+
+    def event(self, ev: dict[str, Any]) -> None:
+        self._event_lines.append(dumps(ev))
+
+    def _flush(self) -> None:
+        if self._rows:
+            self._traj.write("\n".join(format_row(r) for r in self._rows) + "\n")
+            self._rows.clear()
+        if self._event_lines:
+            self._events.write("\n".join(self._event_lines) + "\n")
+            self._event_lines.clear()
+
+    def finish(self, summary: dict[str, Any]) -> None:
+        """Flush, move the streams to their final names, then write summary.json."""
+        self._flush()
+        for f in (self._traj, self._events):
+            f.flush()
+            os.fsync(f.fileno())
+            f.close()
+        os.replace(self._traj_path, self.dir / TRAJECTORY)
+        os.replace(self._events_path, self.dir / EVENTS)
+        atomic_write_text(self.dir / SUMMARY, json.dumps(json_clean(summary), indent=2,
+                                                         sort_keys=True) + "\n")
+
+
+@dataclass(frozen=True)
+class Run:
+    """A finished run read back from disk."""
+
+    dir: Path
+    summary: dict[str, Any]
+    records: list[TickRecord]
+    events: list[dict[str, Any]]
+
+
+def read_run(run_dir: str | Path) -> Run:
+    """Read a run directory, or raise :class:`RunDirError` saying what is wrong."""
+    d = Path(run_dir)
+    if not d.is_dir():
+        raise RunDirError(f"{d}: not a directory")
+    partial = sorted(p.name for p in d.glob("*.partial"))
+    if not (d / SUMMARY).exists():
+        why = f" (it holds {', '.join(partial)}: the run was killed)" if partial else ""
+        raise RunDirError(f"{d}: no {SUMMARY}; not a finished run directory{why}")
+    try:
+        summary = json.loads((d / SUMMARY).read_text(encoding="utf-8"))
+        if not isinstance(summary, dict):
+            raise ValueError("not a JSON object")
+    except (OSError, ValueError) as e:
+        raise RunDirError(f"{d / SUMMARY}: corrupt: {e}") from None
+    return Run(d, summary, list(iter_records(d / TRAJECTORY)), read_events(d / EVENTS))
+
+
+def iter_records(path: Path) -> Iterator[TickRecord]:
+    """Stream the rows of a trajectory.csv."""
+    try:
+        with open(path, encoding="utf-8", newline="") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            if header is None:
+                raise RunDirError(f"{path}: empty file")
+            for lineno, row in enumerate(reader, start=2):
+                try:
+                    yield parse_row(header, row)
+                except ValueError as e:
+                    raise RunDirError(f"{path}:{lineno}: corrupt row: {e}") from None
+    except OSError as e:
+        raise RunDirError(f"{path}: cannot read: {e}") from None
+
+
+def read_events(path: Path) -> list[dict[str, Any]]:
+    """The events of a run, in order."""
+    out = []
+    try:
+        lines = path.read_text(encoding="utf-8").splitlines()
+    except OSError as e:
+        raise RunDirError(f"{path}: cannot read: {e}") from None
+    for lineno, line in enumerate(lines, start=1):
+        if not line.strip():
+            continue
+        try:
+            out.append(json.loads(line))
+        except ValueError as e:
+            raise RunDirError(f"{path}:{lineno}: corrupt event: {e}") from None
+    return out

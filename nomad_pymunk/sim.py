@@ -1,0 +1,228 @@
+"""The simulation loop: physics at 100 Hz, sense and control at 10 Hz, records out.
+
+One control tick: the sonar ring fires from the true pose and the odometry is read into
+an :class:`~nomad_pymunk.control.base.Observation` (no ground truth in it); the controller
+returns an Action; the command is held for ``physics_hz / control_hz`` physics steps, each
+of which ramps the motors, steps pymunk, integrates the encoders into the odometry and
+tracks the true clearance for scoring. A run ends when the controller says it is at the
+goal, at the time limit, or when the stuck detector fires.
+
+Randomness: one ``SeedSequence(seed)`` per run, spawned into child streams for the sonar,
+the odometry and the controller, so the same world and seed give the same bytes.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections import deque
+from collections.abc import Callable
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from . import __version__
+from .control.base import Action, Controller, Observation, make_controller
+from .metrics import CurvatureCost, PathLength
+from .odometry import Odometry
+from .records import TickRecord
+from .robot import Nomad200
+from .runio import RunWriter
+from .sonar import SonarRing
+from .world import OBSTACLE_TYPE, ROBOT_TYPE, World
+from .worldfile import WorldSpec
+
+STUCK_DISTANCE = 0.05  # m moved within stuck_time below which the run is stuck
+END_REASONS = ("goal", "time_limit", "stuck", "interrupted", "error")
+
+
+class Simulation:
+    """One robot in one world, stepped a control tick at a time."""
+
+    def __init__(self, spec: WorldSpec, seed: int = 0,
+                 controller: str | Controller | None = None):
+        self.spec = spec
+        self.seed = int(seed)
+        sonar_ss, odom_ss, self.controller_seed = np.random.SeedSequence(self.seed).spawn(3)
+        self.world = World(spec)
+        self.robot = Nomad200(self.world.space, spec.robot)
+        self.sonar = SonarRing(self.world.space, spec.sonar, spec.robot.radius,
+                               np.random.default_rng(sonar_ss))
+        self.odometry = Odometry(spec.odometry, self.robot.pose, np.random.default_rng(odom_ss))
+        if controller is None or isinstance(controller, str):
+            self.controller_name = controller or spec.controller.kind
+            self.controller = make_controller(self.controller_name, spec.controller,
+                                              self.robot.limits, spec.robot.start,
+                                              spec.robot.goal)
+        else:
+            self.controller, self.controller_name = controller, controller.name
+        self.dt = 1.0 / spec.sim.physics_hz
+        self.substeps = max(1, round(spec.sim.physics_hz / spec.sim.control_hz))
+        self.t = 0.0
+        self.ticks = 0
+        self.collisions = 0
+        self.events: list[dict[str, Any]] = []  # drained by the caller each tick
+        self.world.space.on_collision(ROBOT_TYPE, OBSTACLE_TYPE, begin=self._on_contact)
+        self.min_clearance = self.world.clearance(*self.robot.pose[:2])
+        self.path_length = PathLength()
+        self.curvature = CurvatureCost()
+        self.path_length.add(*spec.robot.start)
+        self.curvature.add(*spec.robot.start)
+        self._recent = deque(maxlen=max(2, round(spec.sim.stuck_time * spec.sim.control_hz)))
+        self.plans: list[dict[str, Any]] = []
+        self.replans = 0
+        self.end_reason: str | None = None
+
+    # ------------------------------------------------------------------ the tick
+
+    def observe(self) -> Observation:
+        """Fire the sonar from the true pose and read the odometry."""
+        x, y, th = self.robot.pose
+        ranges, fresh = self.sonar.scan(x, y, th)
+        s, r = self.spec.sonar, self.spec.robot
+        return Observation(
+            t=self.t, ranges=ranges.copy(), bearings=self.sonar.bearings, fov=self.sonar.fov,
+            min_range=s.min_range, max_range=s.max_range, turret_radius=r.radius,
+            fresh=fresh.copy(), pose=self.odometry.pose, goal=r.goal,
+            goal_tolerance=r.goal_tolerance,
+        )
+
+    def tick(self) -> TickRecord:
+        """Sense, act, and advance physics by one control period; return the record."""
+        obs = self.observe()
+        action = self.controller.act(obs)
+        x, y, th = self.robot.pose
+        clearance = self.world.clearance(x, y)
+        rec = TickRecord(
+            self.t, x, y, th, *obs.pose, action.v, action.omega, self.robot.v_w,
+            self.robot.omega_w, action.s_d, action.d, clearance, *action.ref,
+            ranges=tuple(obs.ranges.tolist()),
+        )
+        self._note_events(action)
+        self.robot.command(action.v, action.omega)
+        self._physics()
+        self.ticks += 1
+        self.t = self.ticks * self.substeps * self.dt
+        if action.done:
+            self.end_reason = "goal"
+            self.events.append({"type": "goal_reached", "t": self.t,
+                                "odom_error_m": self.goal_error(odometry=True)})
+        elif self.t >= self.spec.sim.time_limit - 1e-9:
+            self.end_reason = "time_limit"
+        elif self._stuck():
+            self.end_reason = "stuck"
+        return rec
+
+    def _physics(self) -> None:
+        robot, odo, space, world, dt = self.robot, self.odometry, self.world.space, self.world, \
+            self.dt
+        body = robot.body
+        for _ in range(self.substeps):
+            robot.drive(dt)
+            space.step(dt)
+            odo.update(robot.ds, robot.dth)
+            p = body.position
+            c = world.clearance(p.x, p.y, 1.0 + self.min_clearance)
+            if c < self.min_clearance:
+                self.min_clearance = c
+        p = body.position
+        self.path_length.add(p.x, p.y)
+        self.curvature.add(p.x, p.y)
+        self._recent.append((p.x, p.y))
+
+    def _stuck(self) -> bool:
+        r = self._recent
+        return len(r) == r.maxlen and math.dist(r[0], r[-1]) < STUCK_DISTANCE
+
+    def _on_contact(self, arbiter: Any, space: Any, data: Any) -> None:
+        self.collisions += 1
+        x, y, _ = self.robot.pose
+        self.events.append({"type": "collision", "t": self.t, "x": x, "y": y})
+
+    def _note_events(self, action: Action) -> None:
+        for ev in action.events:
+            ev = {"t": self.t, **ev}
+            if ev.get("type") in ("plan", "replan"):
+                self.replans += ev["type"] == "replan"
+                self.plans.append({
+                    "t": ev["t"], "type": ev["type"], "chosen": ev.get("chosen"),
+                    "costs": {c.get("side"): c.get("cost") for c in ev.get("candidates", [])},
+                })
+            self.events.append(ev)
+
+    # ------------------------------------------------------------------ results
+
+    def goal_error(self, odometry: bool = False) -> float:
+        """Distance in m from the goal: of the odometry pose, or of the true pose."""
+        x, y, _ = self.odometry.pose if odometry else self.robot.pose
+        gx, gy = self.spec.robot.goal
+        return math.hypot(x - gx, y - gy)
+
+    def summary(self, wall_time_s: float, complete: bool = True) -> dict[str, Any]:
+        """summary.json of DESIGN.md: the run's outcome, scores and every parameter."""
+        spec = self.spec
+        reached = self.end_reason == "goal"
+        return {
+            "world": spec.name,
+            "seed": self.seed,
+            "controller": self.controller_name,
+            "complete": complete,
+            "end_reason": self.end_reason,
+            "reached_goal": reached,
+            "time_s": round(self.t, 6),
+            "time_to_goal_s": round(self.t, 6) if reached else None,
+            "wall_time_s": round(wall_time_s, 4),
+            "min_clearance_m": self.min_clearance,
+            "J_s": self.min_clearance**2 if self.min_clearance > 0 else 0.0,  # eq. (5)
+            "safety_distance_m": spec.controller.safety_distance,
+            "collisions": self.collisions,
+            "replans": self.replans,
+            "plans": self.plans,
+            "path_length_m": self.path_length.value,
+            "curvature_cost": self.curvature.value,
+            "final_goal_error_true_m": self.goal_error(),
+            "final_goal_error_odom_m": self.goal_error(odometry=True),
+            "odometry_distance_m": self.odometry.distance,
+            "params": spec.model_dump(mode="json", exclude={"name", "description"}),
+            "version": __version__,
+        }
+
+    def run(self, out_dir: str | Path | None = None,
+            on_record: Callable[[TickRecord], None] | None = None) -> dict[str, Any]:
+        """Run to the end; stream to ``out_dir`` if given; return the summary.
+
+        Ctrl-C ends the run early: what is there is written and the summary says
+        ``"complete": false``.
+        """
+        writer = RunWriter(out_dir, self.spec.sonar.count) if out_dir is not None else None
+        t0 = time.perf_counter()
+        complete = True
+        try:
+            while self.end_reason is None:
+                rec = self.tick()
+                if writer is not None:
+                    writer.tick(rec)
+                    for ev in self.events:
+                        writer.event(ev)
+                self.events.clear()
+                if on_record is not None:
+                    on_record(rec)
+        except KeyboardInterrupt:
+            self.end_reason, complete = "interrupted", False
+        except BaseException:
+            self.end_reason, complete = "error", False
+            if writer is not None:
+                writer.finish(self.summary(time.perf_counter() - t0, complete))
+            raise
+        summary = self.summary(time.perf_counter() - t0, complete)
+        if writer is not None:
+            writer.event({"type": "end", "t": self.t, "reason": self.end_reason})
+            writer.finish(summary)
+        return summary
+
+
+def run_world(spec: WorldSpec, seed: int = 0, controller: str | None = None,
+              out_dir: str | Path | None = None) -> dict[str, Any]:
+    """Run one world to its end and return the summary (see :meth:`Simulation.summary`)."""
+    return Simulation(spec, seed, controller).run(out_dir)

@@ -1,0 +1,149 @@
+"""The Nomad 200's ring of 16 Polaroid 6500 sonars, as ray casts in the pymunk space.
+
+Each transducer sits on the turret rim (radius = robot radius) at 22.5 deg spacing and
+turns with the heading. Its beam is a cone (nominal full angle 30 deg) sampled by
+``rays_per_beam`` sub-rays. Each sub-ray is a *thick* ray, Chipmunk's segment query with a
+sweep radius ``ray_radius``, so that a thin obstacle (a 5 cm pole) lying between two
+sub-rays is still found: at range R the sub-rays are ``R * tan(spacing)`` apart and the
+swept corridors close that gap up to ``R_cover = 2 * (ray_radius + w/2) / tan(spacing)``
+for an obstacle of width w (1.15 m for a 5 cm pole with the defaults, i.e. everywhere
+inside the avoidance zone). The reading is the nearest echo over the cone, measured from
+the transducer to the surface point hit.
+
+With ``noise = true`` a reading also has: specular loss (a sub-ray meeting a surface more
+than ``specular_deg`` from its normal returns no echo, so a beam whose every sub-ray
+grazes reads max range), Gaussian range error (sigma = ``range_noise`` x range), random
+dropouts (read max range) and the Nomad's whole-inch resolution. With ``noise = false``
+the reading is the exact nearest hit in the cone and no random number is drawn.
+
+Ranges below the blanking distance read ``min_range``; no echo reads ``max_range``.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk_cffi import ffi, lib
+
+from .world import SENSE_FILTER
+from .worldfile import SonarSpec
+
+
+@dataclass(frozen=True, slots=True)
+class Range:
+    """One transducer's reading in the shape of ROS ``sensor_msgs/Range``.
+
+    bearing: beam axis relative to the heading, rad; field_of_view: full cone, rad;
+    min_range, max_range, range: m.
+    """
+
+    bearing: float
+    field_of_view: float
+    min_range: float
+    max_range: float
+    range: float
+
+
+class SonarRing:
+    """The ring: fixed geometry plus a random stream for the noise model.
+
+    ``scan(x, y, heading)`` fires (all beams, or the next group in sequential mode) from
+    the true pose and returns the ranges array (m) and the mask of beams fired.
+    """
+
+    def __init__(self, space: pymunk.Space, spec: SonarSpec, turret_radius: float,
+                 rng: np.random.Generator):
+        self.space = space
+        self.spec = spec
+        self.rng = rng
+        self.turret_radius = turret_radius
+        n, m = spec.count, spec.rays_per_beam
+        self.bearings = np.arange(n) * (2.0 * math.pi / n)
+        self.fov = math.radians(spec.fov_deg)
+        half = self.fov / 2.0
+        offsets = np.linspace(-half, half, m) if m > 1 else np.zeros(1)
+        rel = (self.bearings[:, None] + offsets[None, :]).ravel()  # (n*m,) sub-ray angles
+        self._beam_of_ray = np.repeat(np.arange(n), m)
+        self._mount = np.stack([np.cos(self.bearings), np.sin(self.bearings)], 1) * turret_radius
+        self._dir = np.stack([np.cos(rel), np.sin(rel)], 1)
+        self._cos_specular = math.cos(math.radians(spec.specular_deg))
+        self._info = ffi.new("cpSegmentQueryInfo *")
+        self.ranges = np.full(n, spec.max_range)
+        self.fresh = np.ones(n, dtype=bool)
+        self._group = 0
+        self._groups = max(1, n // 4) if spec.firing == "sequential" else 1
+
+    def scan(self, x: float, y: float, heading: float) -> tuple[np.ndarray, np.ndarray]:
+        """Fire from the true pose; return (ranges m, fresh mask). Arrays are reused."""
+        spec = self.spec
+        beams = self._next_beams()
+        c, s = math.cos(heading), math.sin(heading)
+        rot = np.array([[c, s], [-s, c]])  # row vectors times rot = rotate by heading
+        mount = self._mount @ rot + (x, y)
+        dirs = self._dir @ rot
+        ends = mount[self._beam_of_ray] + dirs * spec.max_range
+        hits = self._cast(mount.tolist(), dirs.tolist(), ends.tolist(), beams)
+        if spec.noise:
+            hits = self._noisy(hits, beams)
+        r = np.clip(hits, spec.min_range, spec.max_range)
+        self.ranges[beams] = r[beams]
+        self.fresh[:] = False
+        self.fresh[beams] = True
+        return self.ranges, self.fresh
+
+    def _next_beams(self) -> np.ndarray:
+        n = self.spec.count
+        if self._groups == 1:
+            return np.arange(n)
+        g = self._group
+        self._group = (g + 1) % self._groups
+        return np.arange(g, n, self._groups)
+
+    def _cast(self, mount: list, dirs: list, ends: list, beams: np.ndarray) -> np.ndarray:
+        """Nearest echo (m) per beam over its sub-rays; max_range where nothing echoes."""
+        spec = self.spec
+        m = spec.rays_per_beam
+        space = self.space._space
+        info = self._info
+        radius = spec.ray_radius
+        specular = spec.noise
+        cos_spec = self._cos_specular
+        query = lib.cpSpaceSegmentQueryFirst
+        null = ffi.NULL
+        out = np.full(spec.count, spec.max_range)
+        for b in beams.tolist():
+            ox, oy = mount[b]
+            best = spec.max_range
+            for j in range(b * m, b * m + m):
+                if query(space, (ox, oy), ends[j], radius, SENSE_FILTER, info) == null:
+                    continue
+                dx, dy = dirs[j]
+                if specular and -(dx * info.normal.x + dy * info.normal.y) < cos_spec:
+                    continue  # specular: the echo is reflected away from the transducer
+                r = math.hypot(info.point.x - ox, info.point.y - oy)
+                if r < best:
+                    best = r
+            out[b] = best
+        return out
+
+    def _noisy(self, r: np.ndarray, beams: np.ndarray) -> np.ndarray:
+        spec = self.spec
+        n = spec.count
+        gauss = self.rng.standard_normal(n)
+        drop = self.rng.random(n) < spec.dropout
+        echo = r < spec.max_range
+        r = np.where(echo, r * (1.0 + spec.range_noise * gauss), r)
+        if spec.quantum > 0:
+            r = np.where(echo, np.round(r / spec.quantum) * spec.quantum, r)
+        return np.where(drop, spec.max_range, r)
+
+    def readings(self) -> list[Range]:
+        """The last scan as ROS-style Range messages."""
+        s = self.spec
+        return [
+            Range(float(b), self.fov, s.min_range, s.max_range, float(r))
+            for b, r in zip(self.bearings, self.ranges, strict=True)
+        ]

@@ -1,0 +1,460 @@
+"""World files: TOML text -> validated :class:`WorldSpec`.
+
+The format is DESIGN.md's: SI units, angles in degrees, unknown keys are errors. Every
+section but ``[robot]`` and the top-level ``name`` may be left out; the defaults are the
+Nomad 200 and the paper's controller. Errors are collected, not raised one by one, and
+each names its key path: :class:`WorldFileError` carries them all.
+"""
+
+from __future__ import annotations
+
+import difflib
+import math
+import re
+import tomllib
+from collections.abc import Mapping
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated, Any, Literal
+
+from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+
+from . import geometry
+
+Vec2 = tuple[float, float]
+PositiveM = Annotated[float, Field(gt=0.0)]
+
+
+class _Spec(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+
+class RobotSpec(_Spec):
+    """The Nomad 200: start, goal and the body's limits (defaults from Player's driver)."""
+
+    start: Vec2 = Field(description="Robot centre at t=0, world frame, m.")
+    heading_deg: float = Field(0.0, description="Initial heading, deg, counter-clockwise from +x.")
+    goal: Vec2 = Field(description="Goal point for the robot centre, world frame, m.")
+    goal_tolerance: PositiveM = Field(0.1, description="Goal reached within this distance, m.")
+    radius: PositiveM = Field(0.225, description="Body and sonar-turret radius, m.")
+    mass: PositiveM = Field(60.0, description="Body mass, kg.")
+    max_speed: PositiveM = Field(0.508, description="Translational speed limit, m/s.")
+    max_accel: PositiveM = Field(0.762, description="Translational acceleration limit, m/s^2.")
+    max_steer_rate_deg: PositiveM = Field(45.0, description="Steering-rate limit, deg/s.")
+    max_steer_accel_deg: PositiveM = Field(30.0, description="Steering acceleration, deg/s^2.")
+    traction: PositiveM = Field(
+        300.0, description="Largest force the wheels transmit before slipping, N (mu*m*g)."
+    )
+
+
+class ControllerSpec(_Spec):
+    """The paper's parameters (eq. numbers from Egerstedt & Hu). The paper prints none of
+    the values; the defaults are the ones tuned on this model (see README)."""
+
+    kind: Literal["fused", "switching", "oa-only", "pf-only", "go-to-goal"] = Field(
+        "fused", description="Controller: the paper's fused law or a baseline."
+    )
+    safety_distance: PositiveM = Field(
+        0.5, description="C_s: robot centre to obstacle surface, m."
+    )
+    activation_distance: PositiveM = Field(1.0, description="d_OA of eq. (2), m.")
+    C_OA: float = Field(0.9, ge=0.0, description="Obstacle-avoidance weight of eq. (2).")
+    eps: PositiveM = Field(0.05, description="epsilon of W_OA in eq. (2), m.")
+    step_k: PositiveM = Field(5.0, description="k of the smooth step s(d) of eq. (4).")
+    v0: PositiveM = Field(0.3, description="Desired path speed v_0 of eq. (13), m/s.")
+    c: PositiveM = Field(1.0, description="c of eq. (13).")
+    alpha: float = Field(2.0, ge=0.0, description="alpha of eq. (13), 1/m.")
+    gamma: PositiveM = Field(1.0, description="gamma of eq. (15), 1/s.")
+    k_phi: PositiveM = Field(2.0, description="Heading gain k of eq. (15), 1/s.")
+
+
+class SonarSpec(_Spec):
+    """16 Polaroid 6500 transducers; each beam a cone sampled by thick sub-rays."""
+
+    noise: bool = Field(True, description="false: exact nearest echo in the cone, no randomness.")
+    count: int = Field(16, ge=1, le=64, description="Number of transducers, evenly spaced.")
+    fov_deg: PositiveM = Field(30.0, description="Full cone angle of one beam, deg.")
+    min_range: float = Field(0.15, ge=0.0, description="Blanking range; closer reads this, m.")
+    max_range: PositiveM = Field(6.5, description="No echo reads this, m.")
+    rays_per_beam: int = Field(5, ge=1, le=64, description="Sub-rays sampling one cone.")
+    ray_radius: float = Field(
+        0.05, ge=0.0, description="Sweep radius of each sub-ray, m (thin obstacles)."
+    )
+    range_noise: float = Field(0.01, ge=0.0, description="Gaussian range sigma, fraction of range.")
+    specular_deg: float = Field(
+        22.5, gt=0.0, le=90.0,
+        description="Incidence beyond this (from the normal) gives no echo, deg.",
+    )
+    dropout: float = Field(
+        0.02, ge=0.0, le=1.0, description="Probability a reading reads max range."
+    )
+    quantum: float = Field(0.0254, ge=0.0, description="Range resolution with noise on, m (1 in).")
+    firing: Literal["simultaneous", "sequential"] = Field(
+        "simultaneous", description="All beams every scan, or one after another (real ring)."
+    )
+
+
+class OdometrySpec(_Spec):
+    """Dead reckoning from the encoders: systematic plus random error (noise = true)."""
+
+    noise: bool = Field(True, description="false: perfect dead reckoning of the wheel motion.")
+    scale_error: float = Field(0.01, description="Systematic distance scale error (0.01 = 1%).")
+    heading_bias_deg_per_m: float = Field(
+        0.5, description="Systematic heading drift per metre travelled, deg/m."
+    )
+    sigma_distance: float = Field(
+        0.01, ge=0.0, description="Random distance error, m per sqrt(m) travelled."
+    )
+    sigma_heading_deg: float = Field(
+        1.0, ge=0.0, description="Random heading error, deg per sqrt(rad) turned."
+    )
+    sigma_heading_per_m_deg: float = Field(
+        0.5, ge=0.0, description="Random heading error, deg per sqrt(m) travelled."
+    )
+
+
+class SimSpec(_Spec):
+    """Loop rates and end conditions."""
+
+    physics_hz: PositiveM = Field(100.0, description="Physics steps per second, Hz.")
+    control_hz: PositiveM = Field(10.0, description="Sense-and-control rate, Hz.")
+    time_limit: PositiveM = Field(120.0, description="Run ends after this simulated time, s.")
+    stuck_time: PositiveM = Field(
+        15.0, description="Run ends as stuck if the robot moved < 5 cm in this long, s."
+    )
+
+
+class CircleSpec(_Spec):
+    center: Vec2 = Field(description="Centre, world frame, m.")
+    radius: PositiveM = Field(description="Radius, m.")
+
+
+class ObstacleSpec(_Spec):
+    """A static obstacle: exactly one of ``polygon`` or ``circle``."""
+
+    polygon: list[Vec2] | None = Field(
+        None, description="Vertices [[x, y], ...], m; simple, convex or concave."
+    )
+    circle: CircleSpec | None = None
+
+    @model_validator(mode="after")
+    def _one_shape(self) -> ObstacleSpec:
+        if (self.polygon is None) == (self.circle is None):
+            raise ValueError("give exactly one of 'polygon' or 'circle'")
+        return self
+
+
+class BoundsSpec(_Spec):
+    """Optional walls around the world (four static segments)."""
+
+    min: Vec2 = Field(description="Lower-left corner, m.")
+    max: Vec2 = Field(description="Upper-right corner, m.")
+
+
+class WorldSpec(_Spec):
+    """A whole world file."""
+
+    name: str = Field(min_length=1, description="Short name of the world.")
+    description: str = Field("", description="Free text.")
+    robot: RobotSpec
+    controller: ControllerSpec = ControllerSpec()
+    sonar: SonarSpec = SonarSpec()
+    odometry: OdometrySpec = OdometrySpec()
+    sim: SimSpec = SimSpec()
+    bounds: BoundsSpec | None = None
+    obstacle: list[ObstacleSpec] = Field(default_factory=list, description="Static obstacles.")
+
+
+# --------------------------------------------------------------------------- errors
+
+
+@dataclass(frozen=True)
+class Problem:
+    """One thing wrong (or suspicious) in a world file."""
+
+    path: str  # key path, e.g. "obstacle.2.polygon"
+    message: str
+    line: int | None = None
+
+    def format(self, file: str) -> str:
+        where = f"{file}:{self.line}" if self.line else file
+        return f"{where}: {self.path or '(top)'}: {self.message}"
+
+
+class WorldFileError(Exception):
+    """A world file that cannot be used; ``problems`` lists every reason."""
+
+    def __init__(self, file: str, problems: list[Problem]):
+        self.file = file
+        self.problems = problems
+        super().__init__("\n".join(p.format(file) for p in problems))
+
+
+def _model_at(path: tuple[Any, ...]) -> type[BaseModel] | None:
+    model: type[BaseModel] | None = WorldSpec
+    for part in path:
+        if model is None:
+            return None
+        if isinstance(part, int):
+            continue
+        field = model.model_fields.get(str(part))
+        if field is None:
+            return None
+        model = _submodel(field.annotation)
+    return model
+
+
+def _submodel(annotation: Any) -> type[BaseModel] | None:
+    if isinstance(annotation, type) and issubclass(annotation, BaseModel):
+        return annotation
+    for arg in getattr(annotation, "__args__", ()) or ():
+        found = _submodel(arg)
+        if found is not None:
+            return found
+    return None
+
+
+def _pydantic_problems(err: ValidationError) -> list[Problem]:
+    out = []
+    for e in err.errors():
+        loc = tuple(e["loc"])
+        path = ".".join(str(p) for p in loc)
+        if e["type"] == "extra_forbidden":
+            parent = _model_at(loc[:-1])
+            names = list(parent.model_fields) if parent else []
+            close = difflib.get_close_matches(str(loc[-1]), names, n=1, cutoff=0.5)
+            hint = f"; did you mean '{close[0]}'?" if close else ""
+            allowed = f" (allowed: {', '.join(names)})" if names else ""
+            out.append(Problem(path, f"unknown key{hint}{allowed}"))
+        elif e["type"] == "missing":
+            out.append(Problem(path, "required key is missing"))
+        elif e["type"] == "finite_number":
+            out.append(Problem(path, "must be a finite number (no nan or inf)"))
+        else:
+            msg = e["msg"].removeprefix("Value error, ")
+            out.append(Problem(path, f"{msg} (got {e.get('input')!r})"))
+    return out
+
+
+# --------------------------------------------------------------------------- geometry checks
+
+
+def geometry_problems(spec: WorldSpec) -> list[Problem]:
+    """Checks pydantic cannot express: simple polygons, clear start and goal."""
+    out = polygon_problems(
+        [(i, ob.polygon) for i, ob in enumerate(spec.obstacle) if ob.polygon is not None]
+    )
+    return out or placement_problems(spec)
+
+
+def raw_polygons(data: Mapping[str, Any]) -> list[tuple[int, list[Vec2]]]:
+    """The well-typed polygons of a raw (maybe invalid) world dict, for early checks."""
+    obs = data.get("obstacle")
+    out = []
+    for i, ob in enumerate(obs if isinstance(obs, list) else []):
+        poly = ob.get("polygon") if isinstance(ob, dict) else None
+        if isinstance(poly, list) and all(
+            isinstance(v, list) and len(v) == 2
+            and all(isinstance(c, int | float) and math.isfinite(c) for c in v)
+            for v in poly
+        ):
+            out.append((i, [(float(v[0]), float(v[1])) for v in poly]))
+    return out
+
+
+def polygon_problems(polys: list[tuple[int, list[Vec2]]]) -> list[Problem]:
+    """At least 3 vertices, non-zero area, a simple outline."""
+    out: list[Problem] = []
+    for i, poly in polys:
+        path = f"obstacle.{i}.polygon"
+        if len(poly) < 3:
+            out.append(Problem(path, f"a polygon needs at least 3 vertices, got {len(poly)}"))
+            continue
+        hit = geometry.self_intersection(poly)
+        if hit is not None:
+            a, b = hit
+            out.append(
+                Problem(path, f"edges {a}-{(a + 1) % len(poly)} and {b}-{(b + 1) % len(poly)} "
+                        "cross: the outline must be simple (not self-intersecting)")
+            )
+        elif abs(geometry.signed_area(poly)) < 1e-9:
+            out.append(Problem(path, "polygon has zero area (collinear or repeated vertices)"))
+    return out
+
+
+def placement_problems(spec: WorldSpec) -> list[Problem]:
+    """Start and goal in free space (by the robot radius), apart, inside the bounds."""
+    out: list[Problem] = []
+    r = spec.robot.radius
+    for key in ("start", "goal"):
+        p = getattr(spec.robot, key)
+        for i, ob in enumerate(spec.obstacle):
+            d = obstacle_signed_distance(p, ob)
+            if d < r:
+                where = "inside" if d < 0 else f"{d:.3f} m from"
+                out.append(
+                    Problem(f"robot.{key}", f"{where} obstacle.{i}; the robot centre needs at "
+                            f"least the robot radius {r} m of free space")
+                )
+        b = spec.bounds
+        if b is not None and not (
+            b.min[0] + r <= p[0] <= b.max[0] - r and b.min[1] + r <= p[1] <= b.max[1] - r
+        ):
+            out.append(Problem(f"robot.{key}", "outside the bounds walls (or within the radius)"))
+    if math.dist(spec.robot.start, spec.robot.goal) <= spec.robot.goal_tolerance:
+        out.append(Problem("robot.goal", "start and goal coincide (within goal_tolerance)"))
+    if spec.bounds is not None and not (
+        spec.bounds.min[0] < spec.bounds.max[0] and spec.bounds.min[1] < spec.bounds.max[1]
+    ):
+        out.append(Problem("bounds", "min must be below and left of max"))
+    return out
+
+
+def obstacle_signed_distance(p: geometry.Point, ob: ObstacleSpec) -> float:
+    """Distance in m from p to the obstacle's outline, negative inside."""
+    if ob.circle is not None:
+        return geometry.circle_signed_distance(p, ob.circle.center, ob.circle.radius)
+    assert ob.polygon is not None
+    return geometry.polygon_signed_distance(p, ob.polygon)
+
+
+# --------------------------------------------------------------------------- loading
+
+
+def parse_toml(text: str, file: str = "<string>") -> dict[str, Any]:
+    """TOML text -> dict, or :class:`WorldFileError` naming the line."""
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as e:
+        m = re.search(r"line (\d+)", str(e))
+        line = int(m.group(1)) if m else max(1, text.count("\n") + (not text.endswith("\n")))
+        return _raise(file, [Problem("", f"TOML syntax error: {e}", line)])
+
+
+def _raise(file: str, problems: list[Problem]):
+    raise WorldFileError(file, problems)
+
+
+def from_dict(data: Mapping[str, Any], file: str = "<dict>") -> WorldSpec:
+    """Validate a parsed world; raise :class:`WorldFileError` with every problem found."""
+    try:
+        spec = WorldSpec.model_validate(data)
+    except ValidationError as e:
+        problems = _pydantic_problems(e) + polygon_problems(raw_polygons(data))
+        raise WorldFileError(file, sorted(problems, key=lambda p: p.path)) from None
+    problems = geometry_problems(spec)
+    if problems:
+        raise WorldFileError(file, problems)
+    return spec
+
+
+def load(path: str | Path, overrides: Mapping[str, Any] | None = None) -> WorldSpec:
+    """Read, override (``{"controller.C_OA": 0.5}``) and validate a world file."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as e:
+        raise WorldFileError(str(path), [Problem("", f"cannot read the file: {e}")]) from None
+    data = parse_toml(text, str(path))
+    if overrides:
+        data = apply_overrides(data, overrides, str(path))
+    return from_dict(data, str(path))
+
+
+def apply_overrides(
+    data: Mapping[str, Any], overrides: Mapping[str, Any], file: str = "<overrides>"
+) -> dict[str, Any]:
+    """Return a copy of the raw world dict with ``a.b.c = value`` overrides set."""
+    out: dict[str, Any] = _deepcopy(data)
+    for key, value in overrides.items():
+        parts = key.split(".")
+        node: Any = out
+        for i, part in enumerate(parts[:-1]):
+            nxt = _index(node, part)
+            if nxt is None:
+                node[part] = {}
+                nxt = node[part]
+            elif not isinstance(nxt, dict | list):
+                _raise(file, [Problem(".".join(parts[: i + 1]), "is not a table; cannot set "
+                                      f"'{key}'")])
+            node = nxt
+        last = parts[-1]
+        if isinstance(node, list):
+            if not last.isdigit() or int(last) >= len(node):
+                _raise(file, [Problem(key, f"no element {last} in a list of {len(node)}")])
+            node[int(last)] = value
+        else:
+            node[last] = value
+    return out
+
+
+def _index(node: Any, part: str) -> Any:
+    if isinstance(node, list):
+        return node[int(part)] if part.isdigit() and int(part) < len(node) else None
+    return node.get(part)
+
+
+def _deepcopy(x: Any) -> Any:
+    if isinstance(x, Mapping):
+        return {k: _deepcopy(v) for k, v in x.items()}
+    if isinstance(x, list):
+        return [_deepcopy(v) for v in x]
+    return x
+
+
+def parse_override(text: str) -> tuple[str, Any]:
+    """``"controller.C_OA=0.5"`` -> ``("controller.C_OA", 0.5)``; values are TOML literals,
+    and a bare word that is no TOML value is taken as a string."""
+    if "=" not in text:
+        raise ValueError(f"override {text!r} must look like key.path=value")
+    key, _, raw = text.partition("=")
+    key, raw = key.strip(), raw.strip()
+    if not key:
+        raise ValueError(f"override {text!r} has no key")
+    try:
+        value = tomllib.loads(f"v = {raw}")["v"]
+    except tomllib.TOMLDecodeError:
+        value = raw
+    return key, value
+
+
+def json_schema() -> dict[str, Any]:
+    """The JSON Schema of a world file (for editors: completion and typo flags)."""
+    schema = WorldSpec.model_json_schema()
+    schema["$schema"] = "https://json-schema.org/draft/2020-12/schema"
+    schema["title"] = "nomad_pymunk world file"
+    return schema
+
+
+def to_toml(spec: WorldSpec) -> str:
+    """Write a WorldSpec back as TOML (only what differs from the defaults, plus the
+    required keys), so that ``load(to_toml(s)) == s``."""
+    data = spec.model_dump(exclude_defaults=True, mode="json")
+    data.setdefault("robot", {})
+    data["robot"]["start"] = list(spec.robot.start)
+    data["robot"]["goal"] = list(spec.robot.goal)
+    lines = [f"name = {_toml_value(spec.name)}"]
+    if spec.description:
+        lines.append(f"description = {_toml_value(spec.description)}")
+    for section in ("robot", "controller", "sonar", "odometry", "sim", "bounds"):
+        if section in data and data[section]:
+            lines.append(f"\n[{section}]")
+            lines += [f"{k} = {_toml_value(v)}" for k, v in data[section].items()]
+    for ob in data.get("obstacle", []):
+        lines.append("\n[[obstacle]]")
+        lines += [f"{k} = {_toml_value(v)}" for k, v in ob.items() if v is not None]
+    return "\n".join(lines) + "\n"
+
+
+def _toml_value(v: Any) -> str:
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, int | float):
+        return repr(float(v)) if isinstance(v, float) else str(v)
+    if isinstance(v, str):
+        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+    if isinstance(v, list | tuple):
+        return "[" + ", ".join(_toml_value(x) for x in v) + "]"
+    if isinstance(v, dict):
+        return "{ " + ", ".join(f"{k} = {_toml_value(x)}" for k, x in v.items()) + " }"
+    raise TypeError(f"cannot write {v!r} as TOML")

@@ -1,0 +1,1 @@
+"""World files that ship with nomad_pymunk (``nomad-sim worlds`` lists them)."""
