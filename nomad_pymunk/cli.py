@@ -9,6 +9,8 @@ from __future__ import annotations
 
 import argparse
 import difflib
+import importlib
+import importlib.util
 import json
 import sys
 from collections.abc import Callable, Sequence
@@ -147,8 +149,6 @@ def cmd_worlds(args: argparse.Namespace) -> int:
 
 def _lazy(module: str, func: str) -> Callable[[argparse.Namespace], int]:
     def call(args: argparse.Namespace) -> int:
-        import importlib
-
         return getattr(importlib.import_module(f"nomad_pymunk.{module}"), func)(args)
 
     return call
@@ -190,15 +190,17 @@ def build_parser() -> argparse.ArgumentParser:
     w = sub.add_parser("worlds", help="list the shipped worlds")
     w.set_defaults(func=cmd_worlds)
 
-    for add in EXTRA_COMMANDS:
-        add(sub)
+    for name in COMMAND_MODULES:
+        if importlib.util.find_spec(f"nomad_pymunk.{name}") is not None:
+            importlib.import_module(f"nomad_pymunk.{name}").add_commands(sub, _lazy)
     return p
 
 
 CONTROLLERS = ("fused", "switching", "oa-only", "pf-only", "go-to-goal")
-#: Functions adding the subcommands of later features (render, sweep, ...): each takes the
-#: subparsers object and registers its command with ``func=_lazy(module, function)``.
-EXTRA_COMMANDS: list[Callable[[Any], None]] = []
+#: Modules that add the subcommands of the other features. Each has
+#: ``add_commands(subparsers, lazy)`` and imports nothing heavy at module level (the
+#: command's work is reached through ``lazy(module, function)``), so --help stays fast.
+COMMAND_MODULES = ("cli_media", "cli_sweep", "cli_authoring", "cli_tuning")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
