@@ -2,8 +2,9 @@
 
 The encoders report, per physics step, the distance ``ds`` (m) the drive motor turned
 the wheels and the angle ``dth`` (rad) the steering motor turned them. Integration uses
-the same discretisation as the body (heading before the step), so with ``noise = false``
-and no slip the odometry pose equals the true pose.
+the same discretisation as Chipmunk's integrator (a step moves the body with the velocity
+set the step before), so with ``noise = false`` and no slip the odometry pose equals the
+true pose to rounding.
 
 With ``noise = true`` each increment is corrupted as (systematic, then random):
 
@@ -38,6 +39,7 @@ class Odometry:
         self.spec = spec
         self.rng = rng
         self.x, self.y, self.theta = start
+        self._theta_lag = self.theta
         self.distance = 0.0  # m travelled (encoder)
         self.turned = 0.0  # rad turned (encoder)
         self._bias = math.radians(spec.heading_bias_deg_per_m)
@@ -50,8 +52,11 @@ class Odometry:
         """Integrate one encoder increment: ds m along the heading, dth rad of steering."""
         if self.spec.noise and (ds or dth):
             ds, dth = self._corrupt(ds, dth)
-        self.x += ds * math.cos(self.theta)
-        self.y += ds * math.sin(self.theta)
+        # The body's velocity direction was set one step before the heading it now has
+        # (robot.py), hence the lagged heading in the position update.
+        self.x += ds * math.cos(self._theta_lag)
+        self.y += ds * math.sin(self._theta_lag)
+        self._theta_lag = self.theta
         self.theta += dth
         self.distance += abs(ds)
         self.turned += abs(dth)

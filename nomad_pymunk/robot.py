@@ -76,6 +76,11 @@ class Nomad200:
     def drive(self, dt: float) -> None:
         """Before a physics step of ``dt`` s: ramp the motors toward the command within the
         acceleration limits, set the control body and count the encoders."""
+        # Chipmunk moves bodies with the velocity solved in the previous step, so the motion
+        # of the coming step is the wheel motion set the step before: that is what the
+        # encoders count now.
+        self.ds = self.v_w * dt
+        self.dth = self.omega_w * dt
         lim = self.limits
         dv = lim.max_accel * dt
         self.v_w += max(-dv, min(dv, self.v_cmd - self.v_w))
@@ -84,8 +89,6 @@ class Nomad200:
         a = self.body.angle
         self.control.velocity = (self.v_w * math.cos(a), self.v_w * math.sin(a))
         self.control.angular_velocity = self.omega_w
-        self.ds = self.v_w * dt
-        self.dth = self.omega_w * dt
 
     @property
     def pose(self) -> tuple[float, float, float]:

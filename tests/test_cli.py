@@ -1,0 +1,70 @@
+"""The nomad-sim command as a user types it."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+
+import pytest
+
+from nomad_pymunk.cli import main, shipped_worlds
+
+
+def nomad(*args: str, cwd=None) -> subprocess.CompletedProcess:
+    return subprocess.run([sys.executable, "-m", "nomad_pymunk.cli", *args], cwd=cwd,
+                          capture_output=True, text=True, timeout=120)
+
+
+def test_run_a_shipped_world_by_name_writes_the_run(tmp_path):
+    out = tmp_path / "demo"
+    p = nomad("run", "point-obstacle", "--controller", "go-to-goal", "--out", str(out),
+              "--set", "sim.time_limit=40")
+    assert p.returncode == 0, p.stderr
+    assert "reached goal" in p.stdout and "clearance" in p.stdout
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["world"] == "point-obstacle" and summary["controller"] == "go-to-goal"
+    assert summary["params"]["sim"]["time_limit"] == 40.0
+
+
+def test_set_overrides_any_key(tmp_path, capsys):
+    code = main(["run", "point-obstacle", "--controller", "go-to-goal", "--json",
+                 "--set", "controller.C_OA=0.5", "--set", "robot.goal=[2.0, 1.0]",
+                 "--set", "sim.time_limit=2"])
+    assert code == 0
+    s = json.loads(capsys.readouterr().out)
+    assert s["params"]["controller"]["C_OA"] == 0.5
+    assert s["params"]["robot"]["goal"] == [2.0, 1.0]
+    assert s["end_reason"] == "time_limit"
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "no-such-world"], "no shipped world"),
+    (["run", "point-obstacl"], "did you mean 'point-obstacle'"),
+    (["run", "point-obstacle", "--set", "controller.C_AO=1"], "did you mean 'C_OA'"),
+    (["run", "point-obstacle", "--set", "novalue"], "key.path=value"),
+    (["run", "point-obstacle", "--set", "sonar.noise.x=1"], "sonar.noise: Input should be"),
+    (["run", "point-obstacle", "--set", "robot.start.x=1"], "no element x in a list of 2"),
+    (["run", "point-obstacle", "--set", "name.x=1"], "not a table"),
+])
+def test_user_mistakes_exit_2_without_traceback(args, needle):
+    p = nomad(*args)
+    assert p.returncode == 2
+    assert needle in p.stderr
+    assert "Traceback" not in p.stderr
+
+
+def test_worlds_lists_every_shipped_world():
+    p = nomad("worlds")
+    assert p.returncode == 0
+    names = [line.split()[0] for line in p.stdout.splitlines()]
+    assert names == sorted(shipped_worlds())
+    assert {"point-obstacle", "box", "several", "fig5-worst-case"} <= set(names)
+
+
+def test_schema_is_json_schema_of_world_files():
+    p = nomad("schema")
+    schema = json.loads(p.stdout)
+    assert schema["title"] == "nomad_pymunk world file"
+    assert {"name", "robot"} <= set(schema["required"])
+    assert "C_OA" in schema["$defs"]["ControllerSpec"]["properties"]

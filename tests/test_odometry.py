@@ -1,0 +1,68 @@
+"""Dead reckoning: exact without noise, drifting (within its stated bound) with noise."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from helpers import Scripted, box, world
+
+from nomad_pymunk.odometry import Odometry, drift_bound
+from nomad_pymunk.sim import Simulation
+from nomad_pymunk.worldfile import OdometrySpec
+
+
+def run_arc(noise: bool, seed: int = 0, seconds: float = 20.0) -> Simulation:
+    sim = Simulation(world(noise=noise), seed, Scripted(0.4, 0.25))
+    while sim.t < seconds:
+        sim.tick()
+    return sim
+
+
+def test_noise_free_odometry_equals_truth_without_slip():
+    sim = run_arc(noise=False)
+    x, y, th = sim.robot.pose
+    ox, oy, oth = sim.odometry.pose
+    assert math.hypot(x - ox, y - oy) < 1e-9
+    assert abs(th - oth) < 1e-9
+    assert sim.collisions == 0
+
+
+def test_noisy_odometry_drifts_within_its_bound():
+    errs = []
+    for seed in range(5):
+        sim = run_arc(noise=True, seed=seed)
+        x, y, _ = sim.robot.pose
+        ox, oy, _ = sim.odometry.pose
+        errs.append(math.hypot(x - ox, y - oy))
+        bound, _ = drift_bound(sim.spec.odometry, sim.odometry.distance, sim.odometry.turned)
+        assert errs[-1] <= bound
+    assert min(errs) > 0.01  # 7.6 m driven: 1% scale error alone is 7.6 cm
+    assert len(set(errs)) == 5  # the random part differs by seed
+
+
+def test_scale_error_alone_is_linear_in_distance():
+    spec = OdometrySpec(noise=True, scale_error=0.01, heading_bias_deg_per_m=0.0,
+                        sigma_distance=0.0, sigma_heading_deg=0.0, sigma_heading_per_m_deg=0.0)
+    odo = Odometry(spec, (0.0, 0.0, 0.0), np.random.default_rng(0))
+    for _ in range(1000):
+        odo.update(0.01, 0.0)  # 10 m straight
+    assert odo.x == pytest.approx(10.1, abs=1e-9)  # 0.1 m per 10 m (DESIGN.md)
+    assert odo.y == 0.0
+
+
+def test_heading_bias_turns_the_believed_heading():
+    spec = OdometrySpec(noise=True, scale_error=0.0, heading_bias_deg_per_m=0.5,
+                        sigma_distance=0.0, sigma_heading_deg=0.0, sigma_heading_per_m_deg=0.0)
+    odo = Odometry(spec, (0.0, 0.0, 0.0), np.random.default_rng(0))
+    for _ in range(400):
+        odo.update(0.01, 0.0)  # 4 m
+    assert odo.theta == pytest.approx(math.radians(2.0), rel=1e-9)
+
+
+def test_slip_against_a_wall_is_odometry_error():
+    sim = Simulation(world([box(1.5, -2.0, 1.7, 2.0)]), 0, Scripted(0.4))
+    while sim.t < 12.0:
+        sim.tick()
+    assert sim.odometry.x - sim.robot.pose[0] > 2.0

@@ -1,0 +1,110 @@
+"""The loop end to end: end conditions, run directory, determinism, honesty."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+
+import numpy as np
+from helpers import Scripted, box, circle, world
+
+from nomad_pymunk import runio
+from nomad_pymunk.control.base import Observation
+from nomad_pymunk.sim import Simulation, run_world
+
+
+def test_go_to_goal_reaches_goal_in_free_space():
+    s = run_world(world(), seed=0, controller="go-to-goal")
+    assert s["reached_goal"] and s["end_reason"] == "goal"
+    assert s["final_goal_error_true_m"] < 0.15
+    assert 4.8 < s["path_length_m"] < 5.2
+    assert s["curvature_cost"] < 0.05  # a straight line
+
+
+def test_stuck_robot_is_detected():
+    spec = world([box(1.0, -2.0, 1.2, 2.0)], sim={"stuck_time": 5.0})
+    s = run_world(spec, 0, "go-to-goal")
+    assert s["end_reason"] == "stuck" and not s["reached_goal"]
+    assert s["collisions"] >= 1 and s["min_clearance_m"] > 0.0
+
+
+def test_time_limit_ends_the_run():
+    s = run_world(world(sim={"time_limit": 3.0}), 0, "go-to-goal")
+    assert s["end_reason"] == "time_limit" and s["time_s"] == 3.0
+
+
+def test_observation_carries_no_ground_truth():
+    names = {f.name for f in dataclasses.fields(Observation)}
+    assert names == {"t", "ranges", "bearings", "fov", "min_range", "max_range",
+                     "turret_radius", "fresh", "pose", "goal", "goal_tolerance"}
+    # The pose it carries is the odometry's, not the body's, once they differ.
+    ctrl = Scripted(0.4, 0.2)
+    sim = Simulation(world(noise=True), 3, ctrl)
+    for _ in range(60):
+        sim.tick()
+    obs = ctrl.seen[-1]
+    assert obs.pose != sim.robot.pose
+    assert math.dist(obs.pose[:2], sim.robot.pose[:2]) < 0.5
+
+
+def test_run_directory_contents(tmp_path):
+    spec = world([circle(2.5, 1.0, 0.2)])
+    s = run_world(spec, 0, "go-to-goal", out_dir=tmp_path)
+    run = runio.read_run(tmp_path)
+    assert run.summary == json.loads(json.dumps(s, default=str))
+    for key in ("world", "seed", "controller", "reached_goal", "time_s", "wall_time_s",
+                "min_clearance_m", "safety_distance_m", "collisions", "replans",
+                "path_length_m", "curvature_cost", "final_goal_error_true_m",
+                "final_goal_error_odom_m", "params"):
+        assert key in run.summary
+    assert run.summary["params"]["controller"]["C_OA"] == 0.9
+    assert len(run.records) == round(s["time_s"] * 10)
+    clear = np.array([r.clearance for r in run.records])
+    assert clear.min() >= s["min_clearance_m"] - 1e-9
+    assert run.events[-1]["type"] == "end"
+    assert not list(tmp_path.glob("*.partial"))
+
+
+def test_same_seed_same_bytes(tmp_path):
+    spec = world([box(2.0, 0.3, 2.6, 1.2)], noise=True)
+    for d in ("a", "b", "c"):
+        run_world(spec, 7 if d != "c" else 8, "go-to-goal", out_dir=tmp_path / d)
+    for name in ("trajectory.csv", "events.jsonl"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+    assert (tmp_path / "a" / "trajectory.csv").read_bytes() != (
+        tmp_path / "c" / "trajectory.csv").read_bytes()
+    sa, sb = (json.loads((tmp_path / d / "summary.json").read_text()) for d in "ab")
+    sa.pop("wall_time_s"), sb.pop("wall_time_s")  # the one wall-clock field
+    assert sa == sb
+
+
+def test_interrupted_run_writes_what_it_has(tmp_path):
+    class Interrupting(Scripted):
+        def act(self, obs):
+            if obs.t >= 2.0:
+                raise KeyboardInterrupt
+            return super().act(obs)
+
+    s = Simulation(world(), 0, Interrupting(0.3)).run(tmp_path)
+    assert s["complete"] is False and s["end_reason"] == "interrupted"
+    run = runio.read_run(tmp_path)
+    assert run.summary["complete"] is False
+    assert len(run.records) == 20
+
+
+def test_killed_run_leaves_no_half_final_file(tmp_path):
+    # A writer that never finishes (the process was killed): only .partial files remain,
+    # and reading the directory says so instead of crashing.
+    w = runio.RunWriter(tmp_path, 16)
+    sim = Simulation(world(), 0, "go-to-goal")
+    for _ in range(300):
+        w.tick(sim.tick())
+    w._traj.flush()
+    assert not (tmp_path / "trajectory.csv").exists()
+    try:
+        runio.read_run(tmp_path)
+    except runio.RunDirError as e:
+        assert "killed" in str(e)
+    else:
+        raise AssertionError("a killed run must be reported")
