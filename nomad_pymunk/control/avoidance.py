@@ -18,6 +18,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 
 from ..geometry import wrap_angle
+from .tracking import brake_shape
 
 
 def w_oa(d: float, d_oa: float, eps: float) -> float:
@@ -65,11 +66,14 @@ def ring_avoidance(
     d_oa: float,
     eps: float,
     c_oa: float,
+    brake_accel: float = 0.0,
 ) -> Avoidance:
     """Eq. (2)-(3) for the sonar ring.
 
     ranges: sonar ranges from the turret rim, m; a reading at ``max_range`` is no echo and
-    contributes nothing. bearings: beam axes relative to the heading, rad. phi: heading, rad.
+    contributes nothing; ``brake_accel`` > 0 (rad/s^2) limits the result to the braking
+    curve of :func:`~nomad_pymunk.control.tracking.brake_shape`. bearings: beam axes
+    relative to the heading, rad. phi: heading, rad.
     Each echo at ``d_i = range_i + turret_radius`` contributes the vector
     ``W_OA(d_i) * (cos, sin)(phi + bearing_i + pi)`` (away from the echo).
     """
@@ -91,4 +95,6 @@ def ring_avoidance(
     if w_min <= 0.0 or (sx == 0.0 and sy == 0.0):
         return Avoidance(0.0, math.nan, 0.0, d_min)
     phi_tilde = math.atan2(sy, sx)
-    return Avoidance(omega_oa(c_oa, w_min, phi_tilde, phi), phi_tilde, w_min, d_min)
+    om = brake_shape(omega_oa(c_oa, w_min, phi_tilde, phi), wrap_angle(phi_tilde - phi),
+                     brake_accel)
+    return Avoidance(om, phi_tilde, w_min, d_min)

@@ -93,6 +93,7 @@ def steer(
     x: float, y: float, phi: float,
     p: float, q: float, dp: float, dq: float, ddp: float, ddq: float,
     sd: float, gamma: float, k: float, max_speed: float = math.inf, blend: float = 0.0,
+    heading_scale: bool = False, brake_accel: float = 0.0,
 ) -> Steer:
     """Eq. (15): ``v = gamma * rho``, ``omega = k * e_phi + phi_d_dot``.
 
@@ -106,10 +107,17 @@ def steer(
     aim vector is ``(dx, dy) + lam(rho) * t`` with t the unit path tangent and
     ``lam = blend * (1 - rho/blend)^2``, so phi_d tends to the tangent as rho -> 0 and is
     exactly eq. (15)'s ``atan2(e_y, e_x)`` for rho >= blend; its rate stays analytic.
+
+    Two optional concessions to the real body, both off by default (pure eq. (15)):
+    ``heading_scale`` multiplies v by ``max(0, cos(e_phi))`` (do not drive on while facing
+    away from the reference point), and ``brake_accel`` (rad/s^2) shapes the feedback
+    ``k * e_phi`` by :func:`brake_shape`.
     """
     dx, dy = p - x, q - y
     rho = math.hypot(dx, dy)  # eq. (10)
     v = min(gamma * rho, max_speed)  # eq. (15)
+    if heading_scale:
+        v *= max(0.0, math.cos(wrap_angle(math.atan2(dy, dx) - phi))) if rho > 0.0 else 1.0
     dx_dot = dp * sd - v * math.cos(phi)
     dy_dot = dq * sd - v * math.sin(phi)
     ex, ey, ex_dot, ey_dot = dx, dy, dx_dot, dy_dot
@@ -133,7 +141,20 @@ def steer(
         phi_d = math.atan2(ey, ex)
         phi_d_dot = (ex * ey_dot - ey * ex_dot) / e2
     e_phi = wrap_angle(phi_d - phi)
-    return Steer(v, k * e_phi + phi_d_dot, phi_d, e_phi, phi_d_dot, rho)  # eq. (15)
+    fb = brake_shape(k * e_phi, e_phi, brake_accel)
+    return Steer(v, fb + phi_d_dot, phi_d, e_phi, phi_d_dot, rho)  # eq. (15)
+
+
+def brake_shape(u: float, e: float, accel: float) -> float:
+    """Limit a heading-feedback rate ``u`` (rad/s) toward a heading error ``e`` (rad) to the
+    braking curve ``sqrt(2 * accel * |e|)``: the largest steering rate from which a body
+    whose steering acceleration is limited to ``accel`` (rad/s^2) can still stop at the
+    target heading. Without it a proportional heading loop on the Nomad's slow steering
+    (30 deg/s^2) overshoots and limit-cycles. ``accel <= 0`` disables the shaping."""
+    if accel <= 0.0:
+        return u
+    cap = math.sqrt(2.0 * accel * abs(e))
+    return max(-cap, min(cap, u))
 
 
 def steady_lag(c: float, alpha: float, v0: float, gamma: float) -> float:
@@ -165,10 +186,13 @@ class Tracker:
     control rate, and the steering law eq. (15) toward it. Stateful: s and the clock."""
 
     def __init__(self, path: Path, c: float, alpha: float, v0: float, gamma: float, k: float,
-                 max_speed: float, blend: float = 0.1, s0: float = 0.0):
+                 max_speed: float, blend: float = 0.1, s0: float = 0.0,
+                 heading_scale: bool = False, brake_accel: float = 0.0):
         self.c, self.alpha, self.v0, self.gamma, self.k = c, alpha, v0, gamma, k
         self.max_speed = max_speed
         self.blend = blend
+        self.heading_scale = heading_scale
+        self.brake_accel = brake_accel
         self.path = path
         self.s = min(max(s0, 0.0), path.length)
         self._sd = 0.0
@@ -192,5 +216,5 @@ class Tracker:
         sd = 0.0 if at_end else s_dot(self.c, self.alpha, self.v0, rho, dp, dq)  # eq. (13)
         self._sd = sd
         st = steer(x, y, phi, p, q, dp, dq, ddp, ddq, sd, self.gamma, self.k,
-                   self.max_speed, self.blend)
+                   self.max_speed, self.blend, self.heading_scale, self.brake_accel)
         return Track(st.v, st.omega, (p, q), rho, self.s, at_end)

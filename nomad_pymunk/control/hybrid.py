@@ -1,0 +1,139 @@
+"""The paper's controller and its baselines, assembled from the pure laws.
+
+* ``fused`` (the paper, eq. (4)): planner + path following ``u_PF`` (section 3-4), fused with
+  the reactive avoidance ``omega_OA`` (eq. (2)-(3)) by the smooth step s(d).
+* ``switching`` (section 2.1): the same, but pure avoidance inside d_OA, pure path
+  following outside.
+* ``oa-only`` (Fig. 1): constant speed v0, avoidance only while an echo is inside d_OA;
+  outside it the robot turns toward the goal (``k_phi`` times the bearing error) so that it
+  can still arrive. No planner, no reference point.
+* ``pf-only``: planner + path following, no avoidance.
+
+All in the odometry frame (m, rad, s). The speed is always eq. (15)'s ``v = gamma * rho``
+(fusion acts on the heading rate, as eq. (4) does), saturated to the body's limits.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from ..geometry import wrap_angle
+from .avoidance import ring_avoidance
+from .base import Action, Limits, Observation, saturate
+from .fusion import fused, smooth_step, switching
+from .planner import Planner, PlanParams, warm_up
+from .tracking import Path, Tracker, steady_lag
+
+KINDS = ("fused", "switching", "oa-only", "pf-only")
+
+
+def _p(params: Any, name: str, default: float) -> float:
+    v = getattr(params, name, None)
+    return float(default if v is None else v)
+
+
+class HybridController:
+    """One of :data:`KINDS`; stateful (planner, reference point, done latch)."""
+
+    def __init__(self, kind: str, params: Any, limits: Limits,
+                 start: tuple[float, float] | None = None,
+                 goal: tuple[float, float] | None = None):
+        if kind not in KINDS:
+            raise ValueError(f"unknown controller kind {kind!r}; expected one of {KINDS}")
+        self.name = kind
+        self.limits = limits
+        self.c_s = _p(params, "safety_distance", 0.5)  # C_s, m
+        self.d_oa = _p(params, "activation_distance", 1.0)  # d_OA, m
+        self.c_oa = _p(params, "C_OA", 0.9)
+        self.eps = _p(params, "eps", 0.05)  # m
+        self.step_k = _p(params, "step_k", 5.0)
+        self.v0 = _p(params, "v0", 0.3)  # m/s
+        self.c = _p(params, "c", 1.0)
+        self.alpha = _p(params, "alpha", 2.0)  # 1/m
+        self.gamma = _p(params, "gamma", 1.0)  # 1/s
+        self.k_phi = _p(params, "k_phi", 2.0)  # 1/s
+        self.blend = _p(params, "blend_radius", 0.1)  # m
+        self.heading_scale = bool(getattr(params, "heading_scale", True))
+        # steering shaping: this fraction of the body's steering acceleration (0: off)
+        self.brake_accel = _p(params, "brake_fraction", 0.5) * limits.max_steer_accel
+        self.prm = PlanParams(
+            c_s=self.c_s,
+            margin=_p(params, "plan_margin", 0.05),
+            link=_p(params, "cluster_link", 2.0 * self.c_s),
+        )
+        self.replan_tolerance = _p(params, "replan_tolerance", 0.1)
+        self.map_range = _p(params, "map_range", 3.0)
+        self.switch_ratio = _p(params, "switch_ratio", 0.7)
+        self.uses_planner = kind != "oa-only"
+        self.uses_oa = kind != "pf-only"
+        self._goal0 = goal
+        self._tracker: Tracker | None = None
+        self._planner: Planner | None = None
+        self._rho = 0.0
+        self._lag = steady_lag(self.c, self.alpha, self.v0, self.gamma)
+        self._done = False
+        if self.uses_planner:
+            warm_up()
+
+    @property
+    def planner(self) -> Planner | None:
+        return self._planner
+
+    @property
+    def path(self) -> Path | None:
+        return self._tracker.path if self._tracker else None
+
+    def _init(self, obs: Observation) -> None:
+        x, y, _ = obs.pose
+        goal = (float(obs.goal[0]), float(obs.goal[1]))
+        path = Path.straight((x, y), goal)
+        self._tracker = Tracker(path, self.c, self.alpha, self.v0, self.gamma, self.k_phi,
+                                self.limits.max_speed, self.blend,
+                                heading_scale=self.heading_scale, brake_accel=self.brake_accel)
+        self._planner = Planner(self.prm, goal, path, replan_tolerance=self.replan_tolerance,
+                                switch_ratio=self.switch_ratio, map_range=self.map_range)
+
+    def act(self, obs: Observation) -> Action:
+        x, y, phi = obs.pose
+        gx, gy = obs.goal
+        dist_goal = math.hypot(gx - x, gy - y)
+        if self._done or dist_goal <= obs.goal_tolerance:
+            self._done = True
+            return Action(0.0, 0.0, done=True)
+        av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius, obs.max_range,
+                            self.d_oa, self.eps, self.c_oa, self.brake_accel)
+        if not self.uses_planner:  # oa-only, Fig. 1
+            if av.d < self.d_oa:
+                omega = av.omega  # eq. (2)
+            else:
+                omega = self.k_phi * wrap_angle(math.atan2(gy - y, gx - x) - phi)
+            v, omega = saturate(min(self.v0, dist_goal), omega, self.limits)
+            return Action(v, omega, d=av.d)
+        if self._tracker is None:
+            self._init(obs)
+        assert self._tracker is not None and self._planner is not None
+        new_path, events = self._planner.update(obs, self._tracker.s)
+        if new_path is not None:
+            self._tracker.reset(new_path, min(self._rho, self._lag))
+        tr = self._tracker.step(obs.t, x, y, phi)
+        self._rho = tr.rho
+        s_d = math.nan
+        if self.name == "fused":
+            s_d = smooth_step(av.d, self.d_oa, self.step_k)
+            omega = fused(s_d, av.omega, tr.omega)  # eq. (4)
+        elif self.name == "switching":
+            omega = switching(av.d, self.d_oa, av.omega, tr.omega)
+            s_d = 1.0 if av.d < self.d_oa else 0.0
+        else:
+            omega = tr.omega
+        v, omega = saturate(tr.v, omega, self.limits)
+        return Action(v, omega, s_d=s_d, ref=tr.ref, d=av.d, events=tuple(events))
+
+
+def build(kind: str, params: Any, limits: Limits, start: tuple[float, float],
+          goal: tuple[float, float]) -> HybridController:
+    """The controller ``kind`` (one of :data:`KINDS`) with the world's ControllerSpec
+    ``params``; start and goal (m) are informative, the controller starts from its first
+    observation's odometry pose and goal."""
+    return HybridController(kind, params, limits, start, goal)

@@ -1,0 +1,527 @@
+"""Path planning, section 3: echo map, obstacles, spline candidates above and below, replanning.
+
+Everything here is in the odometry frame (m, rad) unless it says "local": the local frame
+of a plan has its origin at the robot's odometry position when the plan is made and its x
+axis toward the goal; a candidate path is ``y = f(x)`` there, for ``0 <= x <= L``.
+
+* **Echo map** (:class:`EchoMap`): a bounded 0.1 m grid of echo points. An echo is placed
+  with what the ring knows (:func:`place_echoes`): a beam whose neighbour reads about the same
+  range puts its echo in the overlap of the two cones (on the bisector of the two axes);
+  a beam alone puts it on its axis, since the echo must then lie in the part of the cone no
+  neighbour covers. Max-range readings insert nothing. A cell's point is the mean of its
+  echoes weighted by ``1/range^2`` (near echoes count more), and a cell is deleted when a
+  later, nearer echo shows the beam passes through it (:meth:`EchoMap.carve`), which removes
+  the false points far echoes leave around corners.
+* **Obstacles**: echoes within ``cluster_link`` (default ``2 C_s``: no gap narrower than that
+  can be passed at the safety distance) are one obstacle (single-linkage clustering).
+* **Candidates**: an obstacle blocks when the path comes within ``C_s + margin`` of it. For
+  the side "above" the via points are the interior vertices of the upper convex hull of the
+  start, the goal and the obstacle's echoes dilated by ``C_s`` (the taut string over the
+  safety region); "below" likewise with the lower hull. The path is the natural cubic spline
+  through start, via points and goal, which minimises ``integral f''^2 dx`` among curves
+  through those points; that integral is the cost (:func:`bending_cost`, exact).
+* **Several obstacles** are planned *one after another along the start-to-goal axis, fitted
+  jointly*: the first blocking obstacle gets both sides; for each side, the next obstacle
+  the resulting spline comes within ``C_s + margin`` of gets the cheaper of its two sides, and
+  so on (greedy, at most ``max_obstacles``); one natural spline passes through all the via
+  points. The event reports the two candidates for the first obstacle.
+* **Replanning** (Fig. 3b): when echoes in cells that were empty before come within
+  ``C_s - replan_tolerance`` of the path ahead, or when re-evaluation with new echoes finds
+  the other side cheaper by ``switch_ratio``, the planner replans from the robot's current
+  odometry position (never from the reference point, which may have stalled).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+
+from .base import Observation
+from .tracking import Path
+
+SIDES = ("above", "below")
+
+
+# --------------------------------------------------------------------------- echo placement
+
+
+def place_echoes(
+    ranges: np.ndarray, bearings: np.ndarray, pose: tuple[float, float, float],
+    turret_radius: float, max_range: float, fov: float, fresh: np.ndarray | None = None,
+    map_range: float = 3.0, same_abs: float = 0.05, same_rel: float = 0.05,
+) -> tuple[np.ndarray, np.ndarray]:
+    """Echo points (k, 2) in the odometry frame and their ranges (k,), m.
+
+    Beam i fires from the turret rim at bearing b_i (rad, relative to the heading). Its
+    echo is on the axis unless exactly one neighbour reads about the same range
+    (``|r_i - r_j| <= same_abs + same_rel * r_i``) and the two cones overlap; then it is on
+    the bisector of the two axes. Readings at max range, beyond ``map_range`` or not fresh
+    are skipped.
+    """
+    r = np.asarray(ranges, dtype=float)
+    b = np.asarray(bearings, dtype=float)
+    n = r.size
+    valid = r < max_range - 1e-6
+    use = valid & (r <= map_range)
+    if fresh is not None:
+        use &= np.asarray(fresh, dtype=bool)
+    if not use.any():
+        return np.zeros((0, 2)), np.zeros(0)
+    offset = np.zeros(n)
+    if n >= 3:
+        tol = same_abs + same_rel * r
+        idx = np.arange(n)
+        half = []
+        for j in (np.roll(idx, 1), np.roll(idx, -1)):  # neighbours i - 1 and i + 1
+            gap = (b[j] - b + np.pi) % (2 * np.pi) - np.pi
+            match = valid[j] & (np.abs(r[j] - r) <= tol) & (np.abs(gap) < fov)
+            half.append((match, 0.5 * gap))
+        (m_prev, g_prev), (m_next, g_next) = half
+        offset = np.where(m_prev & ~m_next, g_prev, np.where(m_next & ~m_prev, g_next, 0.0))
+    x, y, th = pose
+    a = th + b[use]
+    ao = a + offset[use]
+    ru = r[use]
+    px = x + turret_radius * np.cos(a) + ru * np.cos(ao)
+    py = y + turret_radius * np.sin(a) + ru * np.sin(ao)
+    return np.column_stack([px, py]), ru
+
+
+class EchoMap:
+    """A bounded grid of echo points in the odometry frame (cells of ``cell`` m, at most
+    ``capacity`` of them; when full, the farthest quarter from the robot is dropped)."""
+
+    def __init__(self, cell: float = 0.1, capacity: int = 4000, map_range: float = 3.0):
+        self.cell = cell
+        self.capacity = capacity
+        self.map_range = map_range
+        self._slot: dict[tuple[int, int], int] = {}
+        self._keys: list[tuple[int, int]] = []
+        self._w = np.zeros(capacity)
+        self._wx = np.zeros(capacity)
+        self._wy = np.zeros(capacity)
+        self._best = np.zeros(capacity)  # smallest range the cell was seen from, m
+        self._alive = np.zeros(capacity, dtype=bool)
+        self._n = 0
+
+    def __len__(self) -> int:
+        return int(self._alive[: self._n].sum())
+
+    def points(self) -> np.ndarray:
+        """(n, 2) echo points, m."""
+        a = self._alive[: self._n]
+        w = self._w[: self._n][a]
+        return np.column_stack([self._wx[: self._n][a] / w, self._wy[: self._n][a] / w])
+
+    def add(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float]) -> np.ndarray:
+        """Insert echo points seen from ranges ``rng`` (m); return those that opened a
+        cell that was empty (the newly seen echoes), (k, 2)."""
+        new = []
+        inv = 1.0 / self.cell
+        for (px, py), r in zip(pts.tolist(), rng.tolist(), strict=True):
+            key = (math.floor(px * inv), math.floor(py * inv))
+            w = 1.0 / (r * r + 0.01)
+            i = self._slot.get(key)
+            if i is None or not self._alive[i]:
+                if i is None:
+                    if self._n >= self.capacity:
+                        self._evict(robot)
+                    i = self._n
+                    self._n += 1
+                    self._slot[key] = i
+                    self._keys.append(key)
+                self._w[i], self._wx[i], self._wy[i] = w, w * px, w * py
+                self._best[i] = r
+                self._alive[i] = True
+                new.append((px, py))
+            else:
+                self._w[i] += w
+                self._wx[i] += w * px
+                self._wy[i] += w * py
+                self._best[i] = min(self._best[i], r)
+        return np.array(new).reshape(-1, 2)
+
+    def carve(self, obs: Observation, core: float | None = None) -> int:
+        """Delete cells a fresh echo passes through: inside the beam's core (within
+        ``core`` rad of its axis, default fov/4: no neighbour's cone reaches there) and
+        nearer than ``r - 0.1 - 0.05 r``. Only real echoes carve (a max-range reading may be
+        a specular miss). Returns how many cells were deleted."""
+        if self._n == 0:
+            return 0
+        x, y, th = obs.pose
+        n = self._n
+        alive = self._alive[:n]
+        w = np.where(alive, self._w[:n], 1.0)
+        cx, cy = self._wx[:n] / w - x, self._wy[:n] / w - y
+        dc = np.hypot(cx, cy)
+        near = np.flatnonzero(alive & (dc < self.map_range + obs.turret_radius))
+        if near.size == 0:
+            return 0
+        r = np.asarray(obs.ranges, dtype=float)
+        beams = np.flatnonzero(np.asarray(obs.fresh, dtype=bool) & (r < obs.max_range - 1e-6))
+        if beams.size == 0:
+            return 0
+        core = obs.fov / 4.0 if core is None else core
+        ang = np.arctan2(cy[near], cx[near])[:, None]
+        axis = th + np.asarray(obs.bearings, dtype=float)[beams][None, :]
+        da = np.abs((ang - axis + np.pi) % (2 * np.pi) - np.pi)
+        reach = (r[beams] + obs.turret_radius)[None, :]
+        through = (da < core) & (dc[near][:, None] < reach - 0.1 - 0.05 * reach)
+        kill = near[through.any(axis=1)]
+        self._alive[kill] = False
+        return int(kill.size)
+
+    def _evict(self, robot: tuple[float, float]) -> None:
+        pts_all = np.column_stack([self._wx[: self._n], self._wy[: self._n]])
+        pts_all /= np.maximum(self._w[: self._n], 1e-12)[:, None]
+        d = np.hypot(pts_all[:, 0] - robot[0], pts_all[:, 1] - robot[1])
+        d[~self._alive[: self._n]] = np.inf
+        keep = np.sort(np.argsort(d)[: (3 * self.capacity) // 4])
+        keep = keep[self._alive[keep]]
+        keys = [self._keys[i] for i in keep]
+        m = keep.size
+        for arr in (self._w, self._wx, self._wy, self._best, self._alive):
+            arr[:m] = arr[keep]
+            arr[m:] = 0
+        self._keys = keys
+        self._slot = {k: i for i, k in enumerate(keys)}
+        self._n = m
+
+
+# --------------------------------------------------------------------------- geometry of a plan
+
+
+def to_local(pts: np.ndarray, origin: tuple[float, float], theta: float) -> np.ndarray:
+    """Odometry-frame points (n, 2) -> local frame of a plan (origin, x axis at theta)."""
+    c, s = math.cos(theta), math.sin(theta)
+    d = pts - np.asarray(origin, dtype=float)
+    return np.column_stack([c * d[:, 0] + s * d[:, 1], -s * d[:, 0] + c * d[:, 1]])
+
+
+def upper_hull(pts: np.ndarray) -> np.ndarray:
+    """Vertices of the upper convex hull of (n, 2) points, by increasing x (monotone chain;
+    of points with equal x only the highest is kept)."""
+    if len(pts) == 0:
+        return pts.reshape(0, 2)
+    order = np.lexsort((-pts[:, 1], pts[:, 0]))
+    hull: list[tuple[float, float]] = []
+    last_x = None
+    for px, py in pts[order].tolist():
+        if px == last_x:
+            continue
+        last_x = px
+        while len(hull) >= 2:
+            (ax, ay), (bx, by) = hull[-2], hull[-1]
+            if (bx - ax) * (py - ay) - (by - ay) * (px - ax) >= 0.0:  # b not above a->p
+                hull.pop()
+            else:
+                break
+        hull.append((px, py))
+    return np.array(hull)
+
+
+def via_points(cluster: np.ndarray, length: float, c_s: float, side: str,
+               n_arc: int = 9, x_min: float = 0.1) -> np.ndarray:
+    """Via points (m, 2) in the local frame for passing a cluster of echoes (local, m) on
+    ``side``: the interior vertices of the upper ("above") or lower ("below") convex hull of
+    the start (0, 0), the goal (L, 0) and the echoes dilated by C_s (sampled with ``n_arc``
+    directions over a half circle). Vertices with x outside (x_min, L - x_min) are dropped.
+    """
+    sign = 1.0 if side == "above" else -1.0
+    c = cluster * np.array([1.0, sign])
+    core = upper_hull(c)
+    ang = np.linspace(0.0, math.pi, n_arc)
+    ring = np.column_stack([np.cos(ang), np.sin(ang)]) * c_s
+    dil = (core[:, None, :] + ring[None, :, :]).reshape(-1, 2)
+    dil = dil[(dil[:, 0] > x_min) & (dil[:, 0] < length - x_min)]
+    allp = np.vstack([[[0.0, 0.0], [length, 0.0]], dil])
+    hull = upper_hull(allp)
+    inner = hull[1:-1]
+    return inner * np.array([1.0, sign])
+
+
+def natural_spline(xs: np.ndarray, ys: np.ndarray) -> Any:
+    """The natural cubic spline through the knots (scipy ``CubicSpline``, f'' = 0 at both
+    ends), the minimiser of ``integral f''^2 dx`` among interpolants."""
+    from scipy.interpolate import CubicSpline
+
+    return CubicSpline(xs, ys, bc_type="natural")
+
+
+def bending_cost(spline: Any) -> float:
+    """``integral f''^2 dx`` over the spline, exactly: on a piece ``a t^3 + b t^2 + ...`` of
+    width h, f'' = 6 a t + 2 b and the integral is ``12 a^2 h^3 + 12 a b h^2 + 4 b^2 h``,
+    1/m."""
+    a, b = spline.c[0], spline.c[1]
+    h = np.diff(spline.x)
+    return float(np.sum(12.0 * a * a * h**3 + 12.0 * a * b * h**2 + 4.0 * b * b * h))
+
+
+def spline_path(spline: Any, origin: tuple[float, float], theta: float, length: float) -> Path:
+    """A :class:`Path` from a local-frame spline."""
+    coeffs = tuple(tuple(float(v) for v in spline.c[:, i]) for i in range(spline.c.shape[1]))
+    return Path(float(origin[0]), float(origin[1]), float(theta), float(length),
+                tuple(float(v) for v in spline.x[:-1]), coeffs)  # type: ignore[arg-type]
+
+
+def cluster_labels(pts: np.ndarray, link: float) -> tuple[np.ndarray, Any]:
+    """Single-linkage clusters of (n, 2) points with link distance ``link`` (m): labels (n,)
+    and the KD tree of the points."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    tree = cKDTree(pts)
+    pairs = tree.query_pairs(link, output_type="ndarray")
+    n = len(pts)
+    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+    _, labels = connected_components(g, directed=False)
+    return labels, tree
+
+
+# --------------------------------------------------------------------------- one plan
+
+
+@dataclass
+class Candidate:
+    """One side: its cost (integral of f''^2, 1/m), clearance (m, min distance from the
+    path beyond its first ``skip`` m to any echo), feasibility, knots (local) and the path."""
+
+    side: str
+    cost: float
+    clearance: float
+    feasible: bool
+    knots: np.ndarray
+    path: Path
+
+    def as_event(self, n: int = 40) -> dict[str, Any]:
+        pts = self.path.sample(n)
+        return {"side": self.side, "cost": round(float(self.cost), 6),
+                "clearance": round(float(self.clearance), 4), "feasible": bool(self.feasible),
+                "points": [[round(float(px), 4), round(float(py), 4)] for px, py in pts]}
+
+
+@dataclass
+class Plan:
+    """Both candidates and the choice."""
+
+    candidates: list[Candidate]
+    chosen: str
+    obstacles: int = 0
+
+    @property
+    def path(self) -> Path:
+        return next(c.path for c in self.candidates if c.side == self.chosen)
+
+    def cost(self, side: str) -> float:
+        return next(c.cost for c in self.candidates if c.side == side)
+
+
+@dataclass(frozen=True)
+class PlanParams:
+    """Planner settings, m unless noted."""
+
+    c_s: float = 0.5  # C_s, safety distance from the robot centre
+    margin: float = 0.05  # an obstacle blocks within C_s + margin of the path
+    link: float = 1.0  # cluster link distance (default 2 C_s)
+    lateral: float = 4.0  # echoes farther than this from the start-to-goal axis are ignored
+    max_obstacles: int = 4  # obstacles planned around in one plan
+    feasible_frac: float = 0.5  # a path nearer than this * C_s to an echo is infeasible
+    skip: float = 0.3  # the first metres of a path are not scored for clearance
+    n_samples: int = 80  # path samples for clearance checks
+
+
+def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, float],
+         prm: PlanParams) -> Plan | None:
+    """Plan from ``start`` to ``goal`` (odometry frame, m) around the echoes ``points``
+    (n, 2). Returns None when no obstacle blocks the straight segment."""
+    theta = math.atan2(goal[1] - start[1], goal[0] - start[0])
+    length = math.hypot(goal[0] - start[0], goal[1] - start[1])
+    if length < 2.0 * prm.skip or len(points) == 0:
+        return None
+    loc = to_local(points, start, theta)
+    keep = (loc[:, 0] > -prm.link) & (loc[:, 0] < length + prm.link)
+    keep &= np.abs(loc[:, 1]) < prm.lateral
+    loc = loc[keep]
+    if len(loc) == 0:
+        return None
+    labels, tree = cluster_labels(loc, prm.link)
+    reach = prm.c_s + prm.margin
+    xs = np.clip(loc[:, 0], 0.0, length)
+    dseg = np.hypot(loc[:, 0] - xs, loc[:, 1])
+    blocking = dseg < reach
+    if not blocking.any():
+        return None
+    idx = np.flatnonzero(blocking)
+    first = int(labels[idx[np.argmin(loc[idx, 0])]])
+    members = {int(lab): loc[labels == lab] for lab in np.unique(labels)}
+    cache: dict[tuple[int, str], np.ndarray] = {}
+
+    def vias(lab: int, side: str) -> np.ndarray:
+        key = (lab, side)
+        if key not in cache:
+            cache[key] = via_points(members[lab], length, prm.c_s, side)
+        return cache[key]
+
+    def fit(assign: list[tuple[int, str]]) -> tuple[Any, np.ndarray]:
+        vp = [vias(lab, side) for lab, side in assign]
+        allv = np.vstack([np.zeros((0, 2))] + vp)
+        allv = allv[np.argsort(allv[:, 0], kind="stable")]
+        knots = [(0.0, 0.0)]
+        for vx, vy in allv.tolist():
+            if vx - knots[-1][0] >= 0.1 and length - vx >= 0.1:
+                knots.append((vx, vy))
+        knots.append((length, 0.0))
+        k = np.array(knots)
+        return natural_spline(k[:, 0], k[:, 1]), k
+
+    sx = np.linspace(0.0, length, prm.n_samples)
+    scored = sx >= min(prm.skip, 0.5 * length)
+
+    def score(spl: Any) -> tuple[np.ndarray, float]:
+        samp = np.column_stack([sx, spl(sx)])
+        dist, _ = tree.query(samp[scored])
+        return samp, float(np.min(dist)) if dist.size else math.inf
+
+    def candidate(side: str) -> Candidate:
+        assign = [(first, side)]
+        spl, knots = fit(assign)
+        samp, clear = score(spl)
+        for _ in range(prm.max_obstacles - 1):
+            near = tree.query_ball_point(samp[scored], reach)
+            hit = {int(labels[j]) for lst in near for j in lst} - {lab for lab, _ in assign}
+            if not hit:
+                break
+            nxt = min(hit, key=lambda lab: float(members[lab][:, 0].min()))
+            best = None
+            for s2 in SIDES:
+                spl2, knots2 = fit(assign + [(nxt, s2)])
+                samp2, clear2 = score(spl2)
+                ok = clear2 >= prm.feasible_frac * prm.c_s
+                key = (not ok, bending_cost(spl2))
+                if best is None or key < best[0]:
+                    best = (key, s2, spl2, knots2, samp2, clear2)
+            assert best is not None
+            assign.append((nxt, best[1]))
+            spl, knots, samp, clear = best[2], best[3], best[4], best[5]
+        cost = bending_cost(spl)
+        feasible = clear >= prm.feasible_frac * prm.c_s
+        return Candidate(side, cost, clear, feasible, knots,
+                         spline_path(spl, start, theta, length))
+
+    cands = [candidate(s) for s in SIDES]
+    best = min(cands, key=lambda c: (not c.feasible, c.cost if c.feasible else -c.clearance))
+    return Plan(cands, best.side, len(np.unique(labels)))
+
+
+# --------------------------------------------------------------------------- the planner's state
+
+
+@dataclass
+class Planner:
+    """The planning behaviour over time: the echo map, the current path and when to replan.
+
+    ``update`` is called every control tick; it returns a new path (or None) and the
+    events of the tick. Times in s.
+    """
+
+    prm: PlanParams
+    goal: tuple[float, float]
+    path: Path
+    replan_tolerance: float = 0.1  # replan when new echoes are within C_s - this of the path, m
+    min_interval: float = 0.5  # at most one replan per this long, s
+    eval_interval: float = 1.0  # re-evaluate the other side at most this often, s
+    switch_ratio: float = 0.7  # switch sides when the other costs less than this fraction
+    map_range: float = 3.0  # echoes farther than this (sonar range, m) are not mapped
+    echo_map: EchoMap = field(init=False)
+    side: str | None = None
+    last_plan_t: float = -math.inf
+    last_eval_t: float = -math.inf
+    pending: str | None = None
+    plans: int = 0
+    _samples: np.ndarray = field(init=False)
+    _sample_s: np.ndarray = field(init=False)
+
+    def __post_init__(self) -> None:
+        self.echo_map = EchoMap(map_range=self.map_range)
+        self._set_path(self.path)
+
+    def _set_path(self, path: Path) -> None:
+        self.path = path
+        n = max(2, min(120, int(path.length / 0.05) + 2))
+        self._sample_s = np.linspace(0.0, path.length, n)
+        self._samples = np.array([path.point(float(s)) for s in self._sample_s])
+
+    def update(self, obs: Observation, s_ref: float) -> tuple[Path | None, list[dict[str, Any]]]:
+        """Map this scan, and plan or replan if it calls for it."""
+        x, y, _ = obs.pose
+        pts, rng = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
+                                obs.max_range, obs.fov, obs.fresh, self.map_range)
+        if len(pts) == 0:
+            new = pts
+        else:
+            self.echo_map.carve(obs)
+            new = self.echo_map.add(pts, rng, (x, y))
+        events: list[dict[str, Any]] = []
+        reason = self.pending
+        if math.hypot(self.goal[0] - x, self.goal[1] - y) < 2.0 * self.prm.skip:
+            return None, events
+        if len(new):
+            ahead = self._samples[self._sample_s >= s_ref - 0.3]
+            if len(ahead):
+                dd = np.hypot(new[:, None, 0] - ahead[None, :, 0],
+                              new[:, None, 1] - ahead[None, :, 1])
+                dmin = float(dd.min())
+            else:
+                dmin = math.inf
+            if self.side is None and dmin < self.prm.c_s + self.prm.margin:
+                events.append({"type": "obstacle_detected", "t": round(obs.t, 4),
+                               "reason": f"echo {dmin:.2f} m from the path "
+                               f"(< C_s + margin = {self.prm.c_s + self.prm.margin:.2f} m)",
+                               "distance": round(dmin, 4)})
+                reason = "obstacle detected"
+            elif self.side is not None and dmin < self.prm.c_s - self.replan_tolerance:
+                reason = (f"new echoes {dmin:.2f} m from the path "
+                          f"(< C_s - tolerance = {self.prm.c_s - self.replan_tolerance:.2f} m)")
+        if reason is not None and obs.t - self.last_plan_t < self.min_interval:
+            self.pending = reason
+            return None, events
+        if reason is not None:
+            self.pending = None
+            p = plan(self.echo_map.points(), (x, y), self.goal, self.prm)
+            self.last_plan_t = self.last_eval_t = obs.t
+            if p is None:
+                return None, events
+            return self._adopt(p, obs.t, reason, events)
+        if (self.side is not None and len(new)
+                and obs.t - self.last_eval_t >= self.eval_interval):
+            self.last_eval_t = obs.t
+            p = plan(self.echo_map.points(), (x, y), self.goal, self.prm)
+            if (p is not None and p.chosen != self.side
+                    and p.cost(p.chosen) < self.switch_ratio * p.cost(self.side)):
+                self.last_plan_t = obs.t
+                return self._adopt(p, obs.t, f"other side cheaper ({p.cost(p.chosen):.3g} vs "
+                                   f"{p.cost(self.side):.3g})", events)
+        return None, events
+
+    def _adopt(self, p: Plan, t: float, reason: str, events: list[dict[str, Any]]
+               ) -> tuple[Path, list[dict[str, Any]]]:
+        kind = "plan" if self.side is None else "replan"
+        self.side = p.chosen
+        self.plans += 1
+        self._set_path(p.path)
+        events.append({"type": kind, "t": round(t, 4), "reason": reason,
+                       "start": [round(p.path.ox, 4), round(p.path.oy, 4)],
+                       "obstacles": p.obstacles,
+                       "candidates": [c.as_event() for c in p.candidates],
+                       "chosen": p.chosen})
+        return p.path, events
+
+
+def warm_up() -> None:
+    """Import scipy's pieces and run one tiny plan, so that the first real plan is fast."""
+    pts = np.array([[1.0, 0.05], [1.05, 0.0], [1.0, -0.05]])
+    plan(pts, (0.0, 0.0), (2.0, 0.0), PlanParams())
