@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 
 import pymunk
+from pymunk._chipmunk_cffi import lib
 
 from .control.base import Limits
 from .world import ROBOT_CATEGORY, ROBOT_TYPE
@@ -59,6 +60,7 @@ class Nomad200:
         gear.max_bias = 0.0
         gear.max_force = spec.traction * r  # slipping torque of the steering, N m
         space.add(self.body, self.shape, self.control, pivot, gear)
+        self._cp_body, self._cp_control = self.body._body, self.control._body
 
         self.v_cmd = 0.0
         self.omega_cmd = 0.0
@@ -86,9 +88,11 @@ class Nomad200:
         self.v_w += max(-dv, min(dv, self.v_cmd - self.v_w))
         dw = lim.max_steer_accel * dt
         self.omega_w += max(-dw, min(dw, self.omega_cmd - self.omega_w))
-        a = self.body.angle
-        self.control.velocity = (self.v_w * math.cos(a), self.v_w * math.sin(a))
-        self.control.angular_velocity = self.omega_w
+        # Hot path: the C calls behind pymunk's angle/velocity properties, without the
+        # property and __setattr__ overhead (10 calls per control tick).
+        a = lib.cpBodyGetAngle(self._cp_body)
+        lib.cpBodySetVelocity(self._cp_control, (self.v_w * math.cos(a), self.v_w * math.sin(a)))
+        lib.cpBodySetAngularVelocity(self._cp_control, self.omega_w)
 
     @property
     def pose(self) -> tuple[float, float, float]:

@@ -21,6 +21,7 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from pymunk._chipmunk_cffi import lib
 
 from . import __version__
 from .control.base import Action, Controller, Observation, make_controller
@@ -115,18 +116,17 @@ class Simulation:
         return rec
 
     def _physics(self) -> None:
-        robot, odo, space, world, dt = self.robot, self.odometry, self.world.space, self.world, \
-            self.dt
-        body = robot.body
+        robot, odo, world, dt = self.robot, self.odometry, self.world, self.dt
+        step, cp_body = world.space.step, robot._cp_body
         for _ in range(self.substeps):
             robot.drive(dt)
-            space.step(dt)
+            step(dt)
             odo.update(robot.ds, robot.dth)
-            p = body.position
+            p = lib.cpBodyGetPosition(cp_body)
             c = world.clearance(p.x, p.y, 1.0 + self.min_clearance)
             if c < self.min_clearance:
                 self.min_clearance = c
-        p = body.position
+        p = lib.cpBodyGetPosition(cp_body)
         self.path_length.add(p.x, p.y)
         self.curvature.add(p.x, p.y)
         self._recent.append((p.x, p.y))
