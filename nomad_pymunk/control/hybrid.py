@@ -54,7 +54,7 @@ class HybridController:
         self.gamma = _p(params, "gamma", 1.0)  # 1/s
         self.k_phi = _p(params, "k_phi", 2.0)  # 1/s
         self.blend = _p(params, "blend_radius", 0.1)  # m
-        self.heading_scale = bool(getattr(params, "heading_scale", True))
+        self.heading_floor = _p(params, "heading_floor", 0.25)
         # steering shaping: this fraction of the body's steering acceleration (0: off)
         self.brake_accel = _p(params, "brake_fraction", 0.5) * limits.max_steer_accel
         self.prm = PlanParams(
@@ -90,7 +90,7 @@ class HybridController:
         path = Path.straight((x, y), goal)
         self._tracker = Tracker(path, self.c, self.alpha, self.v0, self.gamma, self.k_phi,
                                 self.limits.max_speed, self.blend,
-                                heading_scale=self.heading_scale, brake_accel=self.brake_accel)
+                                heading_floor=self.heading_floor, brake_accel=self.brake_accel)
         self._planner = Planner(self.prm, goal, path, replan_tolerance=self.replan_tolerance,
                                 switch_ratio=self.switch_ratio, map_range=self.map_range)
 

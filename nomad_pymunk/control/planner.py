@@ -51,15 +51,24 @@ SIDES = ("above", "below")
 def place_echoes(
     ranges: np.ndarray, bearings: np.ndarray, pose: tuple[float, float, float],
     turret_radius: float, max_range: float, fov: float, fresh: np.ndarray | None = None,
-    map_range: float = 3.0, same_abs: float = 0.05, same_rel: float = 0.05,
+    map_range: float = 3.0, same_abs: float = 0.03, same_rel: float = 0.02,
 ) -> tuple[np.ndarray, np.ndarray]:
     """Echo points (k, 2) in the odometry frame and their ranges (k,), m.
 
-    Beam i fires from the turret rim at bearing b_i (rad, relative to the heading). Its
-    echo is on the axis unless exactly one neighbour reads about the same range
-    (``|r_i - r_j| <= same_abs + same_rel * r_i``) and the two cones overlap; then it is on
-    the bisector of the two axes. Readings at max range, beyond ``map_range`` or not fresh
-    are skipped.
+    A reading is the nearest echo anywhere in the beam's cone (half-angle fov/2, rad); the
+    neighbours' readings narrow down where in the cone it is. Start from the whole cone and,
+    for each neighbour j whose cone overlaps it:
+
+    * j reads about the same (``|r_j - r_i| <= same_abs + same_rel * r_i``): the echo is the
+      same point, in the overlap of the two cones;
+    * j reads longer, or nothing: the echo is not in j's cone (j would read it), so it is
+      in the part of the cone j does not cover;
+    * j reads shorter: j's nearer surface most likely runs on into this cone, whose nearest
+      point is then at the cone's edge toward j.
+
+    The echo goes at the middle of what is left (on the axis if the constraints conflict),
+    at ``range_i`` from the transducer on the turret rim. Readings at max range, beyond
+    ``map_range`` or not fresh are skipped.
     """
     r = np.asarray(ranges, dtype=float)
     b = np.asarray(bearings, dtype=float)
@@ -70,17 +79,31 @@ def place_echoes(
         use &= np.asarray(fresh, dtype=bool)
     if not use.any():
         return np.zeros((0, 2)), np.zeros(0)
-    offset = np.zeros(n)
+    half = 0.5 * fov
+    lo = np.full(n, -half)
+    hi = np.full(n, half)
     if n >= 3:
         tol = same_abs + same_rel * r
         idx = np.arange(n)
-        half = []
         for j in (np.roll(idx, 1), np.roll(idx, -1)):  # neighbours i - 1 and i + 1
-            gap = (b[j] - b + np.pi) % (2 * np.pi) - np.pi
-            match = valid[j] & (np.abs(r[j] - r) <= tol) & (np.abs(gap) < fov)
-            half.append((match, 0.5 * gap))
-        (m_prev, g_prev), (m_next, g_next) = half
-        offset = np.where(m_prev & ~m_next, g_prev, np.where(m_next & ~m_prev, g_next, 0.0))
+            gap = (b[j] - b + np.pi) % (2 * np.pi) - np.pi  # signed angle to j's axis
+            over = np.abs(gap) < fov
+            edge = gap - np.sign(gap) * half  # j's cone edge nearest our axis
+            diff = np.where(valid[j], r[j] - r, np.inf)
+            same = over & (np.abs(diff) <= tol)
+            longer = over & (diff > tol)
+            shorter = over & (diff < -tol)
+            pos = gap > 0
+            # same: restrict to the overlap
+            lo = np.where(same & pos, np.maximum(lo, edge), lo)
+            hi = np.where(same & ~pos, np.minimum(hi, edge), hi)
+            # longer: exclude the overlap
+            hi = np.where(longer & pos, np.minimum(hi, edge), hi)
+            lo = np.where(longer & ~pos, np.maximum(lo, edge), lo)
+            # shorter: the cone's edge toward j
+            lo = np.where(shorter & pos, np.maximum(lo, half), lo)
+            hi = np.where(shorter & ~pos, np.minimum(hi, -half), hi)
+    offset = np.where(lo <= hi, 0.5 * (lo + hi), 0.0)
     x, y, th = pose
     a = th + b[use]
     ao = a + offset[use]
@@ -144,11 +167,13 @@ class EchoMap:
                 self._best[i] = min(self._best[i], r)
         return np.array(new).reshape(-1, 2)
 
-    def carve(self, obs: Observation, core: float | None = None) -> int:
-        """Delete cells a fresh echo passes through: inside the beam's core (within
-        ``core`` rad of its axis, default fov/4: no neighbour's cone reaches there) and
-        nearer than ``r - 0.1 - 0.05 r``. Only real echoes carve (a max-range reading may be
-        a specular miss). Returns how many cells were deleted."""
+    def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
+        """Delete cells that this scan shows are empty. A reading is the nearest echo in the
+        beam's cone, so a cell inside a fresh beam's cone nearer than the reading
+        (by ``tol_abs + tol_rel * r``, m, above the range noise) holds nothing, if it was
+        seen only from farther away than it is now (near echoes are trusted over far ones,
+        not the other way round). Only real echoes carve: a max-range reading may be a
+        specular miss. Returns how many cells were deleted."""
         if self._n == 0:
             return 0
         x, y, th = obs.pose
@@ -157,19 +182,19 @@ class EchoMap:
         w = np.where(alive, self._w[:n], 1.0)
         cx, cy = self._wx[:n] / w - x, self._wy[:n] / w - y
         dc = np.hypot(cx, cy)
-        near = np.flatnonzero(alive & (dc < self.map_range + obs.turret_radius))
+        near = np.flatnonzero(alive & (dc < self.map_range + obs.turret_radius)
+                              & (self._best[:n] + obs.turret_radius > dc))
         if near.size == 0:
             return 0
         r = np.asarray(obs.ranges, dtype=float)
         beams = np.flatnonzero(np.asarray(obs.fresh, dtype=bool) & (r < obs.max_range - 1e-6))
         if beams.size == 0:
             return 0
-        core = obs.fov / 4.0 if core is None else core
         ang = np.arctan2(cy[near], cx[near])[:, None]
         axis = th + np.asarray(obs.bearings, dtype=float)[beams][None, :]
         da = np.abs((ang - axis + np.pi) % (2 * np.pi) - np.pi)
         reach = (r[beams] + obs.turret_radius)[None, :]
-        through = (da < core) & (dc[near][:, None] < reach - 0.1 - 0.05 * reach)
+        through = (da < 0.5 * obs.fov) & (dc[near][:, None] < reach - tol_abs - tol_rel * reach)
         kill = near[through.any(axis=1)]
         self._alive[kill] = False
         return int(kill.size)

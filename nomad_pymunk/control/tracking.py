@@ -93,7 +93,7 @@ def steer(
     x: float, y: float, phi: float,
     p: float, q: float, dp: float, dq: float, ddp: float, ddq: float,
     sd: float, gamma: float, k: float, max_speed: float = math.inf, blend: float = 0.0,
-    heading_scale: bool = False, brake_accel: float = 0.0,
+    heading_floor: float = 1.0, brake_accel: float = 0.0,
 ) -> Steer:
     """Eq. (15): ``v = gamma * rho``, ``omega = k * e_phi + phi_d_dot``.
 
@@ -109,15 +109,16 @@ def steer(
     exactly eq. (15)'s ``atan2(e_y, e_x)`` for rho >= blend; its rate stays analytic.
 
     Two optional concessions to the real body, both off by default (pure eq. (15)):
-    ``heading_scale`` multiplies v by ``max(0, cos(e_phi))`` (do not drive on while facing
-    away from the reference point), and ``brake_accel`` (rad/s^2) shapes the feedback
+    ``heading_floor`` < 1 multiplies v by ``max(heading_floor, cos(angle to the reference
+    point))`` (do not race on while facing away from it, but keep creeping so that the
+    avoidance can still move the robot), and ``brake_accel`` (rad/s^2) shapes the feedback
     ``k * e_phi`` by :func:`brake_shape`.
     """
     dx, dy = p - x, q - y
     rho = math.hypot(dx, dy)  # eq. (10)
     v = min(gamma * rho, max_speed)  # eq. (15)
-    if heading_scale:
-        v *= max(0.0, math.cos(wrap_angle(math.atan2(dy, dx) - phi))) if rho > 0.0 else 1.0
+    if heading_floor < 1.0 and rho > 0.0:
+        v *= max(heading_floor, math.cos(wrap_angle(math.atan2(dy, dx) - phi)))
     dx_dot = dp * sd - v * math.cos(phi)
     dy_dot = dq * sd - v * math.sin(phi)
     ex, ey, ex_dot, ey_dot = dx, dy, dx_dot, dy_dot
@@ -187,11 +188,11 @@ class Tracker:
 
     def __init__(self, path: Path, c: float, alpha: float, v0: float, gamma: float, k: float,
                  max_speed: float, blend: float = 0.1, s0: float = 0.0,
-                 heading_scale: bool = False, brake_accel: float = 0.0):
+                 heading_floor: float = 1.0, brake_accel: float = 0.0):
         self.c, self.alpha, self.v0, self.gamma, self.k = c, alpha, v0, gamma, k
         self.max_speed = max_speed
         self.blend = blend
-        self.heading_scale = heading_scale
+        self.heading_floor = heading_floor
         self.brake_accel = brake_accel
         self.path = path
         self.s = min(max(s0, 0.0), path.length)
@@ -216,5 +217,5 @@ class Tracker:
         sd = 0.0 if at_end else s_dot(self.c, self.alpha, self.v0, rho, dp, dq)  # eq. (13)
         self._sd = sd
         st = steer(x, y, phi, p, q, dp, dq, ddp, ddq, sd, self.gamma, self.k,
-                   self.max_speed, self.blend, self.heading_scale, self.brake_accel)
+                   self.max_speed, self.blend, self.heading_floor, self.brake_accel)
         return Track(st.v, st.omega, (p, q), rho, self.s, at_end)
