@@ -13,15 +13,16 @@ import math
 import re
 import tomllib
 from collections.abc import Mapping
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Annotated, Any, Literal, TypeVar
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
 
 from . import geometry
 
 Vec2 = tuple[float, float]
+_M = TypeVar("_M", bound=BaseModel)
 PositiveM = Annotated[float, Field(gt=0.0)]
 
 
@@ -125,6 +126,8 @@ class SimSpec(_Spec):
 
 
 class CircleSpec(_Spec):
+    """A disc obstacle."""
+
     center: Vec2 = Field(description="Centre, world frame, m.")
     radius: PositiveM = Field(description="Radius, m.")
 
@@ -135,7 +138,9 @@ class ObstacleSpec(_Spec):
     polygon: list[Vec2] | None = Field(
         None, description="Vertices [[x, y], ...], m; simple, convex or concave."
     )
-    circle: CircleSpec | None = None
+    circle: CircleSpec | None = Field(
+        None, description="A disc: { center = [x, y], radius = r }, m."
+    )
 
     @model_validator(mode="after")
     def _one_shape(self) -> ObstacleSpec:
@@ -156,12 +161,12 @@ class WorldSpec(_Spec):
 
     name: str = Field(min_length=1, description="Short name of the world.")
     description: str = Field("", description="Free text.")
-    robot: RobotSpec
-    controller: ControllerSpec = ControllerSpec()
-    sonar: SonarSpec = SonarSpec()
-    odometry: OdometrySpec = OdometrySpec()
-    sim: SimSpec = SimSpec()
-    bounds: BoundsSpec | None = None
+    robot: RobotSpec = Field(description="Start, goal and the Nomad 200 body (required).")
+    controller: ControllerSpec = Field(ControllerSpec(), description="The paper's controller.")
+    sonar: SonarSpec = Field(SonarSpec(), description="The 16-transducer sonar ring.")
+    odometry: OdometrySpec = Field(OdometrySpec(), description="Dead-reckoning errors.")
+    sim: SimSpec = Field(SimSpec(), description="Loop rates and end conditions.")
+    bounds: BoundsSpec | None = Field(None, description="Walls around the world (optional).")
     obstacle: list[ObstacleSpec] = Field(default_factory=list, description="Static obstacles.")
 
 
@@ -170,15 +175,18 @@ class WorldSpec(_Spec):
 
 @dataclass(frozen=True)
 class Problem:
-    """One thing wrong (or suspicious) in a world file."""
+    """One thing wrong (or, with ``severity="warning"``, suspicious) in a world file."""
 
     path: str  # key path, e.g. "obstacle.2.polygon"
     message: str
     line: int | None = None
+    severity: Literal["error", "warning"] = "error"
 
     def format(self, file: str) -> str:
+        """``FILE:LINE: key.path: message`` (``warning: message`` for a warning)."""
         where = f"{file}:{self.line}" if self.line else file
-        return f"{where}: {self.path or '(top)'}: {self.message}"
+        tag = "warning: " if self.severity == "warning" else ""
+        return f"{where}: {self.path or '(top)'}: {tag}{self.message}"
 
 
 class WorldFileError(Exception):
@@ -230,9 +238,14 @@ def _pydantic_problems(err: ValidationError) -> list[Problem]:
             out.append(Problem(path, "required key is missing"))
         elif e["type"] == "finite_number":
             out.append(Problem(path, "must be a finite number (no nan or inf)"))
+        elif e["type"] == "list_type" and loc == ("obstacle",):
+            out.append(Problem(path, "must be an array of tables: write [[obstacle]] "
+                               "(double brackets), once per obstacle"))
         else:
             msg = e["msg"].removeprefix("Value error, ")
-            out.append(Problem(path, f"{msg} (got {e.get('input')!r})"))
+            got = repr(e.get("input"))
+            got = got if len(got) <= 80 else got[:77] + "..."
+            out.append(Problem(path, f"{msg} (got {got})"))
     return out
 
 
@@ -240,11 +253,40 @@ def _pydantic_problems(err: ValidationError) -> list[Problem]:
 
 
 def geometry_problems(spec: WorldSpec) -> list[Problem]:
-    """Checks pydantic cannot express: simple polygons, clear start and goal."""
+    """Checks pydantic cannot express: simple polygons, clear start and goal (placement is
+    checked against the obstacles whose outlines are good)."""
     out = polygon_problems(
         [(i, ob.polygon) for i, ob in enumerate(spec.obstacle) if ob.polygon is not None]
     )
-    return out or placement_problems(spec)
+    bad = {int(p.path.split(".")[1]) for p in out}
+    good = [(i, ob) for i, ob in enumerate(spec.obstacle) if i not in bad]
+    return out + _placement(spec.robot, good, spec.bounds)
+
+
+def _partial_problems(data: Mapping[str, Any]) -> list[Problem]:
+    """Placement problems of a world that failed validation elsewhere, from the sections
+    that do validate on their own (so that one bad key does not hide the others)."""
+    robot = _known(RobotSpec, data.get("robot"))
+    if robot is None:
+        return []
+    obs = data.get("obstacle")
+    good: list[tuple[int, ObstacleSpec]] = []
+    bad = {int(p.path.split(".")[1]) for p in polygon_problems(raw_polygons(data))}
+    for i, ob in enumerate(obs if isinstance(obs, list) else []):
+        spec = _known(ObstacleSpec, ob)
+        if spec is not None and i not in bad:
+            good.append((i, spec))
+    return _placement(robot, good, _known(BoundsSpec, data.get("bounds")))
+
+
+def _known(model: type[_M], raw: Any) -> _M | None:
+    """The section validated with its unknown keys dropped, or None if still invalid."""
+    if not isinstance(raw, Mapping):
+        return None
+    try:
+        return model.model_validate({k: v for k, v in raw.items() if k in model.model_fields})
+    except ValidationError:
+        return None
 
 
 def raw_polygons(data: Mapping[str, Any]) -> list[tuple[int, list[Vec2]]]:
@@ -284,11 +326,17 @@ def polygon_problems(polys: list[tuple[int, list[Vec2]]]) -> list[Problem]:
 
 def placement_problems(spec: WorldSpec) -> list[Problem]:
     """Start and goal in free space (by the robot radius), apart, inside the bounds."""
+    return _placement(spec.robot, list(enumerate(spec.obstacle)), spec.bounds)
+
+
+def _placement(
+    robot: RobotSpec, obstacles: list[tuple[int, ObstacleSpec]], bounds: BoundsSpec | None
+) -> list[Problem]:
     out: list[Problem] = []
-    r = spec.robot.radius
+    r = robot.radius
     for key in ("start", "goal"):
-        p = getattr(spec.robot, key)
-        for i, ob in enumerate(spec.obstacle):
+        p = getattr(robot, key)
+        for i, ob in obstacles:
             d = obstacle_signed_distance(p, ob)
             if d < r:
                 where = "inside" if d < 0 else f"{d:.3f} m from"
@@ -296,15 +344,15 @@ def placement_problems(spec: WorldSpec) -> list[Problem]:
                     Problem(f"robot.{key}", f"{where} obstacle.{i}; the robot centre needs at "
                             f"least the robot radius {r} m of free space")
                 )
-        b = spec.bounds
+        b = bounds
         if b is not None and not (
             b.min[0] + r <= p[0] <= b.max[0] - r and b.min[1] + r <= p[1] <= b.max[1] - r
         ):
             out.append(Problem(f"robot.{key}", "outside the bounds walls (or within the radius)"))
-    if math.dist(spec.robot.start, spec.robot.goal) <= spec.robot.goal_tolerance:
+    if math.dist(robot.start, robot.goal) <= robot.goal_tolerance:
         out.append(Problem("robot.goal", "start and goal coincide (within goal_tolerance)"))
-    if spec.bounds is not None and not (
-        spec.bounds.min[0] < spec.bounds.max[0] and spec.bounds.min[1] < spec.bounds.max[1]
+    if bounds is not None and not (
+        bounds.min[0] < bounds.max[0] and bounds.min[1] < bounds.max[1]
     ):
         out.append(Problem("bounds", "min must be below and left of max"))
     return out
@@ -340,7 +388,9 @@ def from_dict(data: Mapping[str, Any], file: str = "<dict>") -> WorldSpec:
     try:
         spec = WorldSpec.model_validate(data)
     except ValidationError as e:
-        problems = _pydantic_problems(e) + polygon_problems(raw_polygons(data))
+        problems = (
+            _pydantic_problems(e) + polygon_problems(raw_polygons(data)) + _partial_problems(data)
+        )
         raise WorldFileError(file, sorted(problems, key=lambda p: p.path)) from None
     problems = geometry_problems(spec)
     if problems:
@@ -355,10 +405,42 @@ def load(path: str | Path, overrides: Mapping[str, Any] | None = None) -> WorldS
         text = path.read_text(encoding="utf-8")
     except (OSError, UnicodeDecodeError) as e:
         raise WorldFileError(str(path), [Problem("", f"cannot read the file: {e}")]) from None
-    data = parse_toml(text, str(path))
+    return loads(text, str(path), overrides)
+
+
+def loads(
+    text: str, file: str = "<string>", overrides: Mapping[str, Any] | None = None
+) -> WorldSpec:
+    """Parse, override and validate world-file text; every problem gets the line of its
+    key (or of the nearest enclosing key) where the text has one, sorted by line."""
+    data = parse_toml(text, file)
     if overrides:
-        data = apply_overrides(data, overrides, str(path))
-    return from_dict(data, str(path))
+        data = apply_overrides(data, overrides, file)
+    try:
+        return from_dict(data, file)
+    except WorldFileError as e:
+        raise WorldFileError(file, with_lines(e.problems, text, overrides)) from None
+
+
+def with_lines(
+    problems: list[Problem], text: str, overrides: Mapping[str, Any] | None = None
+) -> list[Problem]:
+    """The problems with ``line`` filled in from the TOML text, sorted by line. A problem
+    under an overridden key is marked as coming from the override instead."""
+    from .tomlpos import Locator
+
+    where = Locator(text)
+    out = []
+    for p in problems:
+        over = next((k for k in overrides or () if p.path == k or p.path.startswith(k + ".")),
+                    None)
+        if over is not None:
+            out.append(replace(p, message=f"{p.message} (from override {over})"))
+        elif p.line is None:
+            out.append(replace(p, line=where.line(p.path)))
+        else:
+            out.append(p)
+    return sorted(out, key=lambda p: (p.line or 0, p.path))
 
 
 def apply_overrides(
@@ -446,13 +528,18 @@ def to_toml(spec: WorldSpec) -> str:
     return "\n".join(lines) + "\n"
 
 
+_ESCAPES = {'"': '\\"', "\\": "\\\\", "\n": "\\n", "\t": "\\t", "\r": "\\r", "\b": "\\b",
+            "\f": "\\f", "\x7f": "\\u007F"}
+_ESCAPES.update({chr(c): f"\\u{c:04X}" for c in range(0x20) if chr(c) not in _ESCAPES})
+
+
 def _toml_value(v: Any) -> str:
     if isinstance(v, bool):
         return "true" if v else "false"
     if isinstance(v, int | float):
         return repr(float(v)) if isinstance(v, float) else str(v)
     if isinstance(v, str):
-        return '"' + v.replace("\\", "\\\\").replace('"', '\\"').replace("\n", "\\n") + '"'
+        return '"' + "".join(_ESCAPES.get(c, c) for c in v) + '"'
     if isinstance(v, list | tuple):
         return "[" + ", ".join(_toml_value(x) for x in v) + "]"
     if isinstance(v, dict):
