@@ -112,22 +112,29 @@ def format_summary(s: dict[str, Any], out: str | None) -> str:
 
 
 def cmd_validate(args: argparse.Namespace) -> int:
-    from . import worldfile
+    """Every error of every file (``FILE:LINE: key.path: message``, exit 2), then for the
+    valid ones every warning (``FILE:LINE: key.path: warning: message``, still exit 0)."""
+    from . import lint, worldfile
 
     bad = 0
     for arg in args.files:
         try:
-            load_world(arg)
+            path = resolve_world(arg)
+            spec = worldfile.load(path)
         except worldfile.WorldFileError as e:
             bad += 1
             for p in e.problems:
                 print(p.format(arg), file=sys.stderr)
+            print(f"{arg}: {len(e.problems)} error(s)", file=sys.stderr)
             continue
         except UsageError as e:
             bad += 1
             print(e, file=sys.stderr)
             continue
-        print(f"{arg}: OK")
+        warnings = lint.lint(spec, path.read_text(encoding="utf-8"))
+        for p in warnings:
+            print(p.format(arg), file=sys.stderr)
+        print(f"{arg}: OK" + (f" ({len(warnings)} warning(s))" if warnings else ""))
     return EXIT_USAGE if bad else 0
 
 
