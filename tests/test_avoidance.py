@@ -1,0 +1,81 @@
+"""Reactive avoidance, eq. (2)-(3), against values worked out by hand."""
+
+import math
+
+import pytest
+
+from nomad_pymunk.control.avoidance import omega_oa, point_heading, ring_avoidance, w_oa
+
+D_OA, EPS, C_OA = 1.0, 0.05, 0.9
+BEARINGS = [math.radians(22.5 * i) for i in range(16)]
+MAX = 6.5
+TURRET = 0.225
+
+
+def test_w_oa_inside_and_outside():
+    assert w_oa(0.5, D_OA, EPS) == pytest.approx(0.5 / 0.55**3)  # (1 - .5)/(.5 + .05)^3
+    assert w_oa(0.5, D_OA, EPS) == pytest.approx(3.005259, rel=1e-6)
+    assert w_oa(0.0, D_OA, EPS) == pytest.approx(8000.0)  # 1/0.05^3
+    assert w_oa(0.8, D_OA, EPS) == pytest.approx(0.2 / 0.614125)  # 0.85^3 = 0.614125
+    assert w_oa(1.0, D_OA, EPS) == 0.0
+    assert w_oa(1.7, D_OA, EPS) == 0.0
+
+
+def test_point_heading_points_away_from_the_obstacle():
+    assert abs(point_heading(0.0, 0.0, 1.0, 0.0)) == pytest.approx(math.pi)
+    assert point_heading(0.0, 0.0, 0.0, 1.0) == pytest.approx(-math.pi / 2)
+    assert point_heading(2.0, 2.0, 1.0, 1.0) == pytest.approx(math.pi / 4)
+
+
+def test_omega_oa_wraps_the_heading_error():
+    assert omega_oa(0.9, 2.0, math.pi / 2, 0.0) == pytest.approx(0.9 * 2.0 * math.pi / 2)
+    # 3.0 - (-3.0) = 6.0 rad is -0.28319 rad the short way round
+    assert omega_oa(0.9, 1.0, 3.0, -3.0) == pytest.approx(0.9 * (6.0 - 2 * math.pi))
+
+
+def _ranges(**echo):
+    r = [MAX] * 16
+    for k, v in echo.items():
+        r[int(k[1:])] = v
+    return r
+
+
+def test_ring_single_echo_on_the_left_turns_right():
+    # beam 4 looks left (90 deg); range 0.275 from the rim is d = 0.5 from the centre
+    av = ring_avoidance(_ranges(b4=0.275), BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA)
+    assert av.d == pytest.approx(0.5)
+    assert av.phi_tilde == pytest.approx(-math.pi / 2)
+    assert av.w == pytest.approx(0.5 / 0.55**3)
+    assert av.omega == pytest.approx(0.9 * (0.5 / 0.55**3) * (-math.pi / 2))
+
+
+def test_ring_weighted_vector_sum_of_two_echoes():
+    # ahead at d = 0.5 (W1 = 3.005259), left at d = 0.8 (W2 = 0.325666); the sum of the
+    # away vectors is (-W1, -W2), so phi_tilde = -pi + atan(W2/W1) = -3.033657 rad
+    av = ring_avoidance(_ranges(b0=0.275, b4=0.575), BEARINGS, 0.0, TURRET, MAX, D_OA, EPS,
+                        C_OA)
+    w1, w2 = 3.005259, 0.325666
+    assert av.phi_tilde == pytest.approx(-math.pi + math.atan(w2 / w1), abs=1e-5)
+    assert av.phi_tilde == pytest.approx(-3.033657, abs=1e-5)
+    assert av.d == pytest.approx(0.5)
+    assert av.omega == pytest.approx(0.9 * w1 * -3.033657, rel=1e-5)
+
+
+def test_ring_heading_is_in_the_odometry_frame():
+    # the same echo with the robot facing +y: the echo is at -x, away is +x (0 rad)
+    av = ring_avoidance(_ranges(b4=0.275), BEARINGS, math.pi / 2, TURRET, MAX, D_OA, EPS, C_OA)
+    assert av.phi_tilde == pytest.approx(0.0, abs=1e-12)
+    assert av.omega == pytest.approx(0.9 * (0.5 / 0.55**3) * (-math.pi / 2))
+
+
+def test_ring_ignores_max_range_and_far_echoes():
+    av = ring_avoidance(_ranges(), BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA)
+    assert av.omega == 0.0 and math.isinf(av.d)
+    av = ring_avoidance(_ranges(b2=1.5), BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA)
+    assert av.omega == 0.0 and av.d == pytest.approx(1.725) and math.isnan(av.phi_tilde)
+
+
+def test_ring_braking_curve_limits_the_rate():
+    av = ring_avoidance(_ranges(b4=0.275), BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA,
+                        brake_accel=0.25)
+    assert av.omega == pytest.approx(-math.sqrt(2 * 0.25 * math.pi / 2))

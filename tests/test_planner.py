@@ -1,0 +1,258 @@
+"""Section 3: echo placement, spline cost, the above/below choice and replanning."""
+
+import json
+import math
+import time
+
+import numpy as np
+import pytest
+
+from nomad_pymunk.control.base import Observation
+from nomad_pymunk.control.planner import (
+    EchoMap,
+    Planner,
+    PlanParams,
+    bending_cost,
+    natural_spline,
+    place_echoes,
+    plan,
+    upper_hull,
+    via_points,
+)
+from nomad_pymunk.control.tracking import Path
+
+BEARINGS = np.radians(22.5 * np.arange(16))
+FOV = math.radians(30.0)
+MAX = 6.5
+R = 0.225
+
+
+def _ranges(**echo):
+    r = np.full(16, MAX)
+    for k, v in echo.items():
+        r[int(k[1:])] = v
+    return r
+
+
+# --------------------------------------------------------------------------- spline cost
+
+
+def test_natural_spline_cost_single_via_point_by_hand():
+    # knots (0,0), (a,h), (L,0), natural ends: M1 = -3h/(a(L-a)), f'' piecewise linear,
+    # integral f''^2 = (a/3) M1^2 + ((L-a)/3) M1^2 = 3 L h^2 / (a^2 (L-a)^2)
+    L, a, h = 6.0, 2.0, 0.5
+    spl = natural_spline(np.array([0.0, a, L]), np.array([0.0, h, 0.0]))
+    assert bending_cost(spl) == pytest.approx(3 * 6.0 * 0.25 / (4.0 * 16.0))  # 0.0703125
+    spl = natural_spline(np.array([0.0, 3.0, 6.0]), np.array([0.0, 0.5, 0.0]))
+    assert bending_cost(spl) == pytest.approx(48 * 0.25 / 216)  # 48 h^2 / L^3
+    assert bending_cost(natural_spline(np.array([0.0, 3.0, 6.0]), np.zeros(3))) == 0.0
+
+
+def test_bending_cost_equals_quadrature():
+    from scipy.integrate import quad
+
+    xs = np.array([0.0, 0.8, 1.5, 2.9, 4.0, 6.5])
+    ys = np.array([0.0, 0.3, -0.2, 0.7, 0.6, 0.0])
+    spl = natural_spline(xs, ys)
+    num = sum(quad(lambda x: float(spl(x, 2)) ** 2, xs[i], xs[i + 1])[0] for i in range(5))
+    assert bending_cost(spl) == pytest.approx(num, rel=1e-9)
+
+
+def test_upper_hull():
+    pts = np.array([[0.0, 0.0], [1.0, 0.5], [1.0, 1.0], [2.0, 0.0], [1.5, 0.2]])
+    assert upper_hull(pts).tolist() == [[0.0, 0.0], [1.0, 1.0], [2.0, 0.0]]
+
+
+def test_via_points_of_a_point_obstacle_clear_it_by_c_s():
+    c = np.array([[3.0, 0.1]])
+    above = via_points(c, 6.0, 0.5, "above")
+    below = via_points(c, 6.0, 0.5, "below")
+    assert [3.0, 0.6] in np.round(above, 9).tolist()
+    assert [3.0, -0.4] in np.round(below, 9).tolist()
+    for v in above:
+        assert math.hypot(v[0] - 3.0, v[1] - 0.1) == pytest.approx(0.5)
+
+
+# --------------------------------------------------------------------------- the choice
+
+
+def _blob(cx, cy, r=0.2, n=9):
+    a = np.linspace(math.pi / 2, 3 * math.pi / 2, n)  # the face seen from the start
+    return np.column_stack([cx + r * np.cos(a), cy + r * np.sin(a)])
+
+
+def test_choice_goes_round_the_side_with_less_bending():
+    prm = PlanParams()
+    p = plan(_blob(3.0, 0.15), (0.0, 0.0), (6.0, 0.0), prm)
+    assert p is not None and p.chosen == "below"
+    assert p.cost("below") < p.cost("above")
+    p = plan(_blob(3.0, -0.15), (0.0, 0.0), (6.0, 0.0), prm)
+    assert p is not None and p.chosen == "above"
+    # a point obstacle on the line at x = L/2: one via point each side at C_s,
+    # cost 48 C_s^2 / L^3 by the formula above
+    p = plan(np.array([[3.0, 0.0]]), (0.0, 0.0), (6.0, 0.0), prm)
+    assert p.cost("above") == pytest.approx(48 * 0.25 / 216, rel=1e-6)
+
+
+def test_plan_in_a_rotated_frame_and_no_plan_when_clear():
+    th = math.radians(40.0)
+    c, s = math.cos(th), math.sin(th)
+    blob = _blob(3.0, 0.15) @ np.array([[c, s], [-s, c]])  # rotate points by +40 deg
+    p = plan(blob, (0.0, 0.0), (6.0 * c, 6.0 * s), PlanParams())
+    assert p.chosen == "below"
+    assert p.path.end == pytest.approx((6.0 * c, 6.0 * s))
+    assert plan(_blob(3.0, 1.5), (0.0, 0.0), (6.0, 0.0), PlanParams()) is None
+
+
+def test_planned_path_keeps_c_s_from_the_known_boundary():
+    p = plan(_blob(3.0, 0.15, r=0.3, n=15), (0.0, 0.0), (6.0, 0.0), PlanParams())
+    pts = p.path.sample(200)
+    blob = _blob(3.0, 0.15, r=0.3, n=15)
+    d = np.min(np.hypot(pts[:, None, 0] - blob[None, :, 0], pts[:, None, 1] - blob[None, :, 1]))
+    assert d >= 0.5 - 0.03
+
+
+def test_infeasible_side_through_a_wall_is_not_chosen():
+    # obstacle just above the line, touching a long wall at y = 1.0 above it:
+    # "above" has to pass through the wall
+    wall = np.column_stack([np.linspace(0.0, 6.0, 61), np.full(61, 1.0)])
+    pts = np.vstack([wall, np.array([[3.0, 0.9], [3.0, 0.7], [3.0, 0.5], [3.0, 0.3]])])
+    p = plan(pts, (0.0, 0.0), (6.0, 0.0), PlanParams())
+    assert p.chosen == "below"
+    above = next(c for c in p.candidates if c.side == "above")
+    assert not above.feasible or above.cost > p.cost("below")
+
+
+def test_several_obstacles_one_spline_round_all():
+    pts = np.vstack([_blob(2.0, 0.1), _blob(4.5, -0.1)])
+    p = plan(pts, (0.0, 0.0), (7.0, 0.0), PlanParams())
+    s = p.path.sample(300)
+    for cx, cy in ((2.0, 0.1), (4.5, -0.1)):
+        assert np.min(np.hypot(s[:, 0] - cx, s[:, 1] - cy)) > 0.5 + 0.2 - 0.05
+
+
+def test_plan_time_is_milliseconds():
+    rng = np.random.default_rng(1)
+    box = np.vstack([np.column_stack([np.full(15, 3.0), np.linspace(-0.8, 0.6, 15)]),
+                     np.column_stack([np.linspace(3.0, 4.0, 10), np.full(10, 0.6)])])
+    walls = np.vstack([np.column_stack([np.linspace(-1, 9, 100), np.full(100, 3.0)]),
+                       np.column_stack([np.linspace(-1, 9, 100), np.full(100, -3.0)])])
+    pts = np.vstack([box, walls, _blob(6.0, 1.0)])
+    pts = pts + rng.normal(0, 0.01, pts.shape)
+    plan(pts, (0.0, 0.0), (8.0, 0.0), PlanParams())
+    times = []
+    for _ in range(20):
+        t0 = time.perf_counter()
+        plan(pts, (0.0, 0.0), (8.0, 0.0), PlanParams())
+        times.append(time.perf_counter() - t0)
+    assert float(np.median(times)) < 5e-3
+
+
+# --------------------------------------------------------------------------- echo map
+
+
+def test_lone_beam_echo_on_its_axis():
+    pts, rng = place_echoes(_ranges(b2=1.0), BEARINGS, (1.0, 2.0, 0.0), R, MAX, FOV)
+    a = math.radians(45.0)
+    assert pts[0].tolist() == pytest.approx([1.0 + 1.225 * math.cos(a), 2.0 + 1.225 * math.sin(a)])
+    assert rng.tolist() == [1.0]
+
+
+def test_two_beams_same_range_put_the_echo_in_their_overlap():
+    pts, _ = place_echoes(_ranges(b0=2.0, b1=2.0), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV)
+    # both on the bisector, 11.25 deg, each from its own transducer
+    for (px, py), b in zip(pts, (0.0, math.radians(22.5)), strict=True):
+        ox, oy = R * math.cos(b), R * math.sin(b)
+        assert math.atan2(py - oy, px - ox) == pytest.approx(math.radians(11.25))
+
+
+def test_shorter_neighbour_puts_the_echo_at_the_cone_edge():
+    pts, _ = place_echoes(_ranges(b0=1.0, b1=1.3), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV)
+    (x0, y0), (x1, y1) = pts
+    assert math.atan2(y0, x0 - R) == pytest.approx(0.0)  # beam 0: its neighbour reads longer
+    ox, oy = R * math.cos(math.radians(22.5)), R * math.sin(math.radians(22.5))
+    assert math.atan2(y1 - oy, x1 - ox) == pytest.approx(math.radians(22.5 - 15.0))
+
+
+def test_max_range_and_stale_beams_insert_nothing():
+    pts, _ = place_echoes(_ranges(), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV)
+    assert len(pts) == 0
+    fresh = np.zeros(16, bool)
+    pts, _ = place_echoes(_ranges(b3=1.0), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, fresh)
+    assert len(pts) == 0
+    pts, _ = place_echoes(_ranges(b3=4.0), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV,
+                          map_range=3.0)
+    assert len(pts) == 0
+
+
+def _obs(t, pose, ranges, goal=(6.0, 0.0)):
+    return Observation(t, np.asarray(ranges, float), BEARINGS, FOV, 0.15, MAX, R,
+                       np.ones(16, bool), pose, goal, 0.1)
+
+
+def test_echo_map_new_cells_and_carving():
+    m = EchoMap(map_range=3.0)
+    new = m.add(np.array([[2.0, 0.0], [2.01, 0.02]]), np.array([2.0, 2.0]), (0.0, 0.0))
+    assert len(new) == 1 and len(m) == 1  # the same 0.1 m cell
+    assert m.points()[0] == pytest.approx([2.005, 0.01])
+    # a nearer robot whose beam 0 reads 2.5 m through that cell: it is empty
+    killed = m.carve(_obs(0.0, (0.5, 0.0, 0.0), _ranges(b0=2.5)))
+    assert killed == 1 and len(m) == 0
+
+
+def test_echo_map_is_bounded():
+    m = EchoMap(capacity=100)
+    pts = np.column_stack([np.arange(300) * 0.2, np.zeros(300)])
+    m.add(pts, np.ones(300), (0.0, 0.0))
+    assert len(m) <= 100
+    assert m.points()[:, 0].max() > 50.0  # the latest, nearest to the robot, are kept
+
+
+# --------------------------------------------------------------------------- replanning
+
+
+def _beam_at(pose_xy, target):
+    """A pose (facing the target) and ranges whose beam 0 echoes exactly at target."""
+    th = math.atan2(target[1] - pose_xy[1], target[0] - pose_xy[0])
+    d = math.hypot(target[0] - pose_xy[0], target[1] - pose_xy[1]) - R
+    return (pose_xy[0], pose_xy[1], th), _ranges(b0=d)
+
+
+def test_detection_plan_then_replan_from_the_robot_pose():
+    goal = (6.0, 0.0)
+    pl = Planner(PlanParams(), goal, Path.straight((0.0, 0.0), goal))
+    pose, r = _beam_at((0.0, 0.0), (3.0, 0.2))
+    path, ev = pl.update(_obs(0.0, pose, r), 0.0)
+    assert [e["type"] for e in ev] == ["obstacle_detected", "plan"]
+    p = ev[1]
+    assert p["chosen"] == "below" and {c["side"] for c in p["candidates"]} == {"above", "below"}
+    assert all(len(c["points"]) <= 50 for c in p["candidates"])
+    json.dumps(ev, allow_nan=False)
+    assert path is not None and path.point(0.0) == pytest.approx((0.0, 0.0))
+    # the same echo again: nothing new, no replan
+    path2, ev2 = pl.update(_obs(1.0, pose, r), 0.2)
+    assert path2 is None and not ev2
+    # the obstacle turns out to reach down to y = -0.45, right where the path goes
+    below = np.array(pl.path.sample(60))
+    assert np.min(np.hypot(below[:, 0] - 3.0, below[:, 1] + 0.45)) < 0.4
+    pose, r = _beam_at((1.0, -0.1), (3.0, -0.45))
+    path3, ev3 = pl.update(_obs(2.0, pose, r), 1.0)
+    assert [e["type"] for e in ev3] == ["replan"]
+    assert "new echoes" in ev3[0]["reason"]
+    assert ev3[0]["start"] == pytest.approx([1.0, -0.1])  # the robot, not the reference
+    assert path3.point(0.0) == pytest.approx((1.0, -0.1))
+    s = path3.sample(200)
+    for target in ((3.0, 0.2), (3.0, -0.45)):
+        assert np.min(np.hypot(s[:, 0] - target[0], s[:, 1] - target[1])) > 0.45
+
+
+def test_replans_are_rate_limited_but_not_lost():
+    goal = (6.0, 0.0)
+    pl = Planner(PlanParams(), goal, Path.straight((0.0, 0.0), goal), min_interval=0.5)
+    pose, r = _beam_at((0.0, 0.0), (3.0, 0.2))
+    pl.update(_obs(0.0, pose, r), 0.0)
+    pose, r = _beam_at((0.1, 0.0), (3.0, -0.45))
+    path, ev = pl.update(_obs(0.1, pose, r), 0.1)
+    assert path is None and not ev  # too soon: pending
+    path, ev = pl.update(_obs(0.6, pose, _ranges()), 0.1)
+    assert path is not None and ev[0]["type"] == "replan"
