@@ -70,47 +70,44 @@ def place_echoes(
     at ``range_i`` from the transducer on the turret rim. Readings at max range, beyond
     ``map_range`` or not fresh are skipped.
     """
-    r = np.asarray(ranges, dtype=float)
-    b = np.asarray(bearings, dtype=float)
-    n = r.size
-    valid = r < max_range - 1e-6
-    use = valid & (r <= map_range)
-    if fresh is not None:
-        use &= np.asarray(fresh, dtype=bool)
-    if not use.any():
-        return np.zeros((0, 2)), np.zeros(0)
-    half = 0.5 * fov
-    lo = np.full(n, -half)
-    hi = np.full(n, half)
-    if n >= 3:
-        tol = same_abs + same_rel * r
-        idx = np.arange(n)
-        for j in (np.roll(idx, 1), np.roll(idx, -1)):  # neighbours i - 1 and i + 1
-            gap = (b[j] - b + np.pi) % (2 * np.pi) - np.pi  # signed angle to j's axis
-            over = np.abs(gap) < fov
-            edge = gap - np.sign(gap) * half  # j's cone edge nearest our axis
-            diff = np.where(valid[j], r[j] - r, np.inf)
-            same = over & (np.abs(diff) <= tol)
-            longer = over & (diff > tol)
-            shorter = over & (diff < -tol)
-            pos = gap > 0
-            # same: restrict to the overlap
-            lo = np.where(same & pos, np.maximum(lo, edge), lo)
-            hi = np.where(same & ~pos, np.minimum(hi, edge), hi)
-            # longer: exclude the overlap
-            hi = np.where(longer & pos, np.minimum(hi, edge), hi)
-            lo = np.where(longer & ~pos, np.maximum(lo, edge), lo)
-            # shorter: the cone's edge toward j
-            lo = np.where(shorter & pos, np.maximum(lo, half), lo)
-            hi = np.where(shorter & ~pos, np.minimum(hi, -half), hi)
-    offset = np.where(lo <= hi, 0.5 * (lo + hi), 0.0)
+    r = [float(v) for v in ranges]
+    b = [float(v) for v in bearings]
+    n = len(r)
+    no_echo = max_range - 1e-6
+    valid = [v < no_echo for v in r]
+    fr = [True] * n if fresh is None else [bool(v) for v in fresh]
     x, y, th = pose
-    a = th + b[use]
-    ao = a + offset[use]
-    ru = r[use]
-    px = x + turret_radius * np.cos(a) + ru * np.cos(ao)
-    py = y + turret_radius * np.sin(a) + ru * np.sin(ao)
-    return np.column_stack([px, py]), ru
+    half = 0.5 * fov
+    out: list[tuple[float, float]] = []
+    rng: list[float] = []
+    for i in range(n):
+        ri = r[i]
+        if not (valid[i] and fr[i] and ri <= map_range):
+            continue
+        lo, hi = -half, half
+        if n >= 3:
+            tol = same_abs + same_rel * ri
+            for j in ((i - 1) % n, (i + 1) % n):
+                gap = (b[j] - b[i] + math.pi) % (2.0 * math.pi) - math.pi  # to j's axis
+                if abs(gap) >= fov:
+                    continue  # the cones do not overlap
+                edge = gap - math.copysign(half, gap)  # j's cone edge nearest our axis
+                diff = r[j] - ri if valid[j] else math.inf
+                pos = gap > 0.0
+                if abs(diff) <= tol:  # the same echo: in the overlap
+                    lo, hi = (max(lo, edge), hi) if pos else (lo, min(hi, edge))
+                elif diff > tol:  # j would have seen it: not in the overlap
+                    lo, hi = (lo, min(hi, edge)) if pos else (max(lo, edge), hi)
+                else:  # j's nearer surface runs on into our cone: our edge toward j
+                    lo, hi = (max(lo, half), hi) if pos else (lo, min(hi, -half))
+        off = 0.5 * (lo + hi) if lo <= hi else 0.0
+        a = th + b[i]
+        out.append((x + turret_radius * math.cos(a) + ri * math.cos(a + off),
+                    y + turret_radius * math.sin(a) + ri * math.sin(a + off)))
+        rng.append(ri)
+    if not out:
+        return np.zeros((0, 2)), np.zeros(0)
+    return np.array(out), np.array(rng)
 
 
 class EchoMap:
