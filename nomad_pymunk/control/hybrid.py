@@ -9,8 +9,20 @@
   can still arrive. No planner, no reference point.
 * ``pf-only``: planner + path following, no avoidance.
 
-All in the odometry frame (m, rad, s). The speed is always eq. (15)'s ``v = gamma * rho``
-(fusion acts on the heading rate, as eq. (4) does), saturated to the body's limits.
+All in the odometry frame (m, rad, s). The speed is eq. (15)'s ``v = gamma * rho`` (fusion
+acts on the heading rate, as eq. (4) does), saturated to the body's limits.
+
+Two concessions to the Nomad's slow steering (30 deg/s^2), which the paper's laws assume
+away (it controls the heading rate directly, eq. (1)); set them to the paper's pure form
+with ``brake_fraction = 0`` and ``heading_floor = 1``:
+
+* ``brake_fraction`` (default 0.5): the heading feedbacks ``k * e_phi`` of eq. (15) and
+  ``C_OA W_OA (phi_tilde - phi)`` of eq. (2) are limited to the braking curve
+  ``sqrt(2 a |error|)`` with ``a`` this fraction of the body's steering acceleration, so the
+  loop does not overshoot and limit-cycle (without it the robot circles its reference point).
+* ``heading_floor`` (default 0.25): v is multiplied by ``max(heading_floor, cos)`` of the
+  angle between the heading and the direction to the reference point, so the robot does not
+  race away while it turns, yet keeps creeping so the avoidance can still move it.
 """
 
 from __future__ import annotations

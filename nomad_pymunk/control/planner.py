@@ -322,7 +322,9 @@ class Candidate:
     def as_event(self, n: int = 40) -> dict[str, Any]:
         pts = self.path.sample(n)
         return {"side": self.side, "cost": round(float(self.cost), 6),
-                "clearance": round(float(self.clearance), 4), "feasible": bool(self.feasible),
+                "clearance": (round(float(self.clearance), 4) if math.isfinite(self.clearance)
+                              else None),
+                "feasible": bool(self.feasible),
                 "points": [[round(float(px), 4), round(float(py), 4)] for px, py in pts]}
 
 
