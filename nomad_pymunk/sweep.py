@@ -622,13 +622,15 @@ class LocalBackend:
 class DaskBackend:
     """A ``distributed.Client`` to an existing scheduler; nothing else is started."""
 
-    def __init__(self, address: str, connect_timeout: float = 20.0):
+    def __init__(self, address: str):
+        """Connect; the timeout is Dask's ``distributed.comm.timeouts.connect`` (30 s by
+        default; e.g. DASK_DISTRIBUTED__COMM__TIMEOUTS__CONNECT=5s)."""
         try:
             from distributed import Client
         except ImportError as e:
             raise UsageError(f"--scheduler needs dask.distributed: {e}") from None
         try:
-            self.client = Client(address, timeout=connect_timeout, set_as_default=False)
+            self.client = Client(address, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as e:
             raise UsageError(f"--scheduler {address}: cannot connect: {e}") from None
         self.description = f"Dask scheduler {address}"
@@ -641,7 +643,9 @@ class DaskBackend:
         from distributed import wait
 
         try:
-            return set(wait(list(futures), timeout=timeout, return_when="FIRST_COMPLETED").done)
+            with self.client.as_current():
+                return set(wait(list(futures), timeout=timeout,
+                                return_when="FIRST_COMPLETED").done)
         except TimeoutError:
             return set()
 
@@ -790,26 +794,41 @@ def _drive(plan: SweepPlan, out: Path, results: ResultsFile, todo: list[RunTask]
         say(f"sweep: {total} runs ({skipped} done before, {len(todo)} to go) on "
             f"{backend.description} -> {out}/")
         queue = deque(todo)
+        # tasks in flight when a worker process died: rerun one at a time, so only the one
+        # that kills its process (when alone) uses up attempts
+        suspects: deque[RunTask] = deque()
         attempts: dict[int, int] = {}
-        inflight: dict[Any, RunTask] = {}
+        inflight: dict[Any, tuple[RunTask, bool]] = {}  # future -> (task, ran alone)
         stopping = False
         bar = None
         try:
-            while queue or inflight:
+            while queue or suspects or inflight:
                 try:
+                    if suspects and not inflight and not stopping:
+                        task = suspects.popleft()
+                        inflight[backend.submit(task)] = (task, True)
                     limit = 2 * backend.slots() + 2
-                    while queue and not stopping and len(inflight) < limit:
+                    while queue and not suspects and not stopping and len(inflight) < limit:
                         task = queue.popleft()
-                        inflight[backend.submit(task)] = task
+                        inflight[backend.submit(task)] = (task, False)
                     if bar is None:
                         bar = _bar(total, skipped, progress)
                     if not inflight:
                         break
                     for fut in backend.wait_any(set(inflight), timeout=1.0):
-                        task = inflight.pop(fut)
-                        row = _result(fut, task, attempts, queue, stopping)
+                        task, alone = inflight.pop(fut)
+                        row = _result(fut, task)
                         if row is None:
                             continue
+                        if row is _DIED:
+                            if alone:
+                                attempts[task.index] = attempts.get(task.index, 0) + 1
+                            n = attempts.get(task.index, 0)
+                            if n < MAX_ATTEMPTS and not stopping:
+                                suspects.append(task)
+                                continue
+                            row = error_row(task, f"worker process died ({n} attempts alone "
+                                                  "in a pool; killed, or out of memory?)")
                         tb = row.pop("_traceback", None)
                         if row["status"] != "ok":
                             errors += 1
@@ -825,6 +844,7 @@ def _drive(plan: SweepPlan, out: Path, results: ResultsFile, todo: list[RunTask]
                         raise
                     stopping = interrupted = True
                     queue.clear()
+                    suspects.clear()
                     backend.cancel({f for f in inflight if not _running(f)})
                     say("\ninterrupted: finishing the runs in flight (Ctrl-C again to "
                         "abandon them); rerun the same command to resume")
@@ -857,9 +877,11 @@ def _running(f: Any) -> bool:
         return getattr(f, "status", "") not in ("pending",)
 
 
-def _result(fut: Any, task: RunTask, attempts: dict[int, int], queue: deque[RunTask],
-            stopping: bool) -> dict[str, Any] | None:
-    """The row of a finished future; None if the task was requeued or cancelled."""
+_DIED: dict[str, Any] = {}  # sentinel: the task's worker process died
+
+
+def _result(fut: Any, task: RunTask) -> dict[str, Any] | None:
+    """The row of a finished future; None if cancelled; ``_DIED`` if its process died."""
     if fut.cancelled():
         return None
     try:
@@ -869,12 +891,7 @@ def _result(fut: Any, task: RunTask, attempts: dict[int, int], queue: deque[RunT
     if exc is None:
         return fut.result()
     if isinstance(exc, BrokenProcessPool):
-        attempts[task.index] = attempts.get(task.index, 0) + 1
-        if attempts[task.index] < MAX_ATTEMPTS and not stopping:
-            queue.appendleft(task)
-            return None
-        return error_row(task, f"worker process died ({attempts[task.index]} attempts): "
-                               f"{error_text(exc)}")
+        return _DIED
     return error_row(task, f"lost by the executor: {error_text(exc)}")
 
 
