@@ -1,0 +1,482 @@
+"""Frames out: numbered PNG sequences, MP4 (H.264 via PyAV) and GIF; live and replayed.
+
+A frame is an (H, W, 3) uint8 RGB array (Gymnasium's ``rgb_array``), as
+:meth:`nomad_pymunk.render.Renderer.frame` returns it. Writers take frames one at a time
+and never hold a whole video in memory:
+
+* :class:`PngSequence` writes ``frame_000000.png``, ... with Pillow on worker threads
+  (zlib releases the GIL), each via a temp name and a rename, so a killed export leaves
+  no half-written PNG.
+* :class:`VideoWriter` writes MP4 (libx264, yuv420p, ``preset`` fast by default; odd
+  sizes are padded to even) or GIF (PyAV's gif encoder on a fixed 256-colour palette),
+  to a temp name renamed into place on :meth:`close`.
+
+Also here: :func:`live_output` (what ``nomad-sim run --frames/--video`` calls), and the
+``replay`` and ``render`` commands.
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import os
+import sys
+from collections import deque
+from collections.abc import Callable, Iterable, Sequence
+from concurrent.futures import Future, ThreadPoolExecutor
+from pathlib import Path
+from typing import Any, Protocol
+
+import numpy as np
+
+from .records import TickRecord
+from .worldfile import WorldSpec
+
+VIDEO_SUFFIXES = (".mp4", ".gif")
+#: x264 preset. "ultrafast" keeps MP4 export of every tick near 10x a headless run's wall
+#: time (about 4 ms per 800x800 frame here, with colour conversion); "veryfast" makes files
+#: about 3x smaller for about 1.5x the time. Flat drawings compress well either way.
+DEFAULT_PRESET = "ultrafast"
+
+
+class MediaError(ValueError):
+    """A bad media request (size, file type); the message says what to change."""
+
+
+class FrameSink(Protocol):
+    """Something that takes (H, W, 3) uint8 frames."""
+
+    def write(self, frame: np.ndarray) -> None: ...
+
+    def close(self) -> None: ...
+
+
+def parse_size(text: str) -> tuple[int, int]:
+    """``"800x600"`` -> (800, 600) px; MediaError if malformed or out of 16..8192."""
+    parts = str(text).lower().replace(" ", "").split("x")
+    if len(parts) != 2 or not all(p.isdigit() for p in parts):
+        raise MediaError(f"--size {text!r}: expected WIDTHxHEIGHT in pixels, e.g. 800x800")
+    w, h = int(parts[0]), int(parts[1])
+    if not (16 <= w <= 8192 and 16 <= h <= 8192):
+        raise MediaError(f"--size {text!r}: width and height must be 16..8192 px")
+    return w, h
+
+
+def even_frame(frame: np.ndarray) -> np.ndarray:
+    """Pad an odd width or height by repeating the last column/row (H.264 with yuv420p
+    needs even sizes)."""
+    h, w = frame.shape[:2]
+    if h % 2 == 0 and w % 2 == 0:
+        return frame
+    return np.pad(frame, ((0, h % 2), (0, w % 2), (0, 0)), mode="edge")
+
+
+def _tmp_name(path: Path) -> Path:
+    return path.with_name(f".{path.name}.{os.getpid()}.tmp")
+
+
+# --------------------------------------------------------------------------- PNG
+
+
+def write_png(frame: np.ndarray, path: str | Path, compress_level: int = 1) -> None:
+    """One frame to ``path`` atomically (temp file, then rename). Deterministic bytes."""
+    from PIL import Image
+
+    path = Path(path)
+    tmp = _tmp_name(path)
+    Image.fromarray(np.ascontiguousarray(frame), "RGB").save(
+        tmp, format="PNG", compress_level=compress_level)
+    os.replace(tmp, path)
+
+
+class PngSequence:
+    """``out_dir/frame_000000.png`` ... written by ``workers`` threads.
+
+    At most ``2 * workers`` frames are in flight (memory stays bounded); the first error
+    of a worker is raised from the next :meth:`write` or from :meth:`close`.
+    """
+
+    def __init__(self, out_dir: str | Path, workers: int | None = None,
+                 compress_level: int = 1, prefix: str = "frame_"):
+        self.dir = Path(out_dir)
+        self.dir.mkdir(parents=True, exist_ok=True)
+        self.workers = workers or min(4, os.cpu_count() or 1)
+        self.compress_level = compress_level
+        self.prefix = prefix
+        self.count = 0
+        self._pool = ThreadPoolExecutor(self.workers, thread_name_prefix="png")
+        self._pending: deque[Future[None]] = deque()
+
+    def path(self, index: int) -> Path:
+        """Where frame ``index`` goes."""
+        return self.dir / f"{self.prefix}{index:06d}.png"
+
+    def write(self, frame: np.ndarray) -> None:
+        while len(self._pending) >= 2 * self.workers:
+            self._pending.popleft().result()
+        self._pending.append(self._pool.submit(write_png, frame, self.path(self.count),
+                                               self.compress_level))
+        self.count += 1
+
+    def close(self) -> None:
+        try:
+            while self._pending:
+                self._pending.popleft().result()
+        finally:
+            self._pool.shutdown(wait=True)
+
+
+# --------------------------------------------------------------------------- video
+
+
+class VideoWriter:
+    """MP4 (H.264) or GIF, chosen by the suffix of ``path``; ``fps`` frames per second.
+
+    MP4: libx264, yuv420p, ``preset`` (x264's speed/size trade-off) and ``crf`` (quality,
+    lower is better). GIF: a fixed 6x7x6 colour cube palette, no dithering, so flat
+    drawings stay crisp. The file appears under its name only when closed.
+
+    With ``background`` (default) colour conversion and encoding run on a worker thread
+    (PyAV releases the GIL in both), overlapping the drawing of the next frame; at most
+    ``queue`` frames wait. An encoder error is raised from the next write or from close.
+    """
+
+    def __init__(self, path: str | Path, fps: float, preset: str = DEFAULT_PRESET, crf: int = 23,
+                 background: bool = True, queue: int = 4):
+        import av
+
+        self.path = Path(path)
+        suffix = self.path.suffix.lower()
+        if suffix not in VIDEO_SUFFIXES:
+            raise MediaError(f"{path}: video must end in .mp4 or .gif")
+        self.kind = suffix[1:]
+        if self.path.parent and not self.path.parent.exists():
+            self.path.parent.mkdir(parents=True, exist_ok=True)
+        self._tmp = self.path.with_name(f".{self.path.stem}.{os.getpid()}.tmp{suffix}")
+        self.fps = fps
+        self.preset, self.crf = preset, crf
+        self.count = 0
+        self._av = av
+        self._container = av.open(str(self._tmp), mode="w")
+        self._stream: Any = None
+        self._closed = False
+        self._pool = ThreadPoolExecutor(1, thread_name_prefix="encode") if background else None
+        self._pending: deque[Future[None]] = deque()
+        self._queue = max(1, queue)
+
+    def _open_stream(self, w: int, h: int) -> None:
+        from fractions import Fraction
+
+        rate = Fraction(self.fps).limit_denominator(1000)
+        if self.kind == "mp4":
+            s = self._container.add_stream("libx264", rate=rate)
+            s.pix_fmt = "yuv420p"
+            s.options = {"preset": self.preset, "crf": str(self.crf)}
+        else:
+            s = self._container.add_stream("gif", rate=rate)
+            s.pix_fmt = "pal8"
+        s.width, s.height = w, h
+        self._stream = s
+
+    def write(self, frame: np.ndarray) -> None:
+        if self.kind == "mp4":
+            frame = even_frame(frame)
+        h, w = frame.shape[:2]
+        if self._stream is None:
+            self._open_stream(w, h)
+        elif (w, h) != (self._stream.width, self._stream.height):
+            raise MediaError(f"frame {self.count} is {w}x{h}, the video is "
+                             f"{self._stream.width}x{self._stream.height}")
+        if self._pool is None:
+            self._encode(frame, self.count)
+        else:
+            while len(self._pending) >= self._queue:
+                self._pending.popleft().result()
+            self._pending.append(self._pool.submit(self._encode, frame, self.count))
+        self.count += 1
+
+    def _encode(self, frame: np.ndarray, index: int) -> None:
+        if self.kind == "mp4":
+            vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="rgb24")
+            vf = vf.reformat(format="yuv420p")
+        else:
+            indices = quantize(frame)
+            vf = self._av.VideoFrame.from_ndarray((indices, _PALETTE["argb"]), format="pal8")
+        vf.pts = index
+        for packet in self._stream.encode(vf):
+            self._container.mux(packet)
+
+    def _drain(self) -> None:
+        try:
+            while self._pending:
+                self._pending.popleft().result()
+        finally:
+            if self._pool is not None:
+                self._pool.shutdown(wait=True)
+
+    def close(self) -> None:
+        """Flush the encoder and move the file to its name (nothing if no frame came)."""
+        if self._closed:
+            return
+        self._closed = True
+        try:
+            self._drain()
+            if self._stream is not None:
+                for packet in self._stream.encode(None):
+                    self._container.mux(packet)
+        finally:
+            self._container.close()
+        if self.count:
+            os.replace(self._tmp, self.path)
+        else:
+            self._tmp.unlink(missing_ok=True)
+
+    def abort(self) -> None:
+        """Close without keeping the file."""
+        self._closed = True
+        try:
+            for f in self._pending:
+                f.cancel()
+            self._drain()
+        except Exception:
+            pass  # the file is being thrown away; its encoder's errors do not matter
+        finally:
+            self._container.close()
+            self._tmp.unlink(missing_ok=True)
+
+
+def gif_palette() -> np.ndarray:
+    """(256, 3) uint8: every colour of the renderer's style, a grey ramp, then a
+    6x6x6 colour cube, so flat drawings map to their exact colours."""
+    from . import render
+
+    style = [v for k, v in vars(render).items() if k.isupper() and isinstance(v, tuple)
+             and len(v) == 3 and all(isinstance(c, int) for c in v)]
+    greys = [(g, g, g) for g in range(0, 256, 16)]
+    cube = [(r * 51, g * 51, b * 51) for r in range(6) for g in range(6) for b in range(6)]
+    seen: dict[tuple[int, int, int], None] = {}
+    for c in [*style, *greys, *cube]:
+        seen.setdefault(tuple(int(x) for x in c), None)  # type: ignore[arg-type]
+    cols = list(seen)[:256]
+    cols += [cols[-1]] * (256 - len(cols))
+    return np.array(cols, np.uint8)
+
+
+_PALETTE: dict[str, Any] = {}
+
+
+def quantize(frame: np.ndarray) -> np.ndarray:
+    """(H, W, 3) RGB -> (H, W) uint8 indices into :func:`gif_palette`, nearest colour,
+    no dithering."""
+    from PIL import Image
+
+    if "img" not in _PALETTE:
+        pal = gif_palette()
+        img = Image.new("P", (1, 1))
+        img.putpalette(pal.ravel().tolist())
+        argb = np.zeros((256, 4), np.uint8)
+        argb[:, 0] = 255
+        argb[:, 1:] = pal
+        _PALETTE.update(img=img, argb=argb)
+    q = Image.fromarray(np.ascontiguousarray(frame), "RGB").quantize(
+        palette=_PALETTE["img"], dither=Image.Dither.NONE)
+    return np.asarray(q, np.uint8)
+
+
+# --------------------------------------------------------------------------- driving
+
+
+class FrameExporter:
+    """Feeds records to a Renderer and its frames to sinks, one frame per ``every`` ticks.
+
+    ``on_record(rec, events=())`` takes every tick (so the trail stays whole);
+    ``close()`` finishes the sinks. With ``progress`` a tqdm bar counts ticks.
+    """
+
+    def __init__(self, spec: WorldSpec, sinks: Sequence[FrameSink], every: int = 1,
+                 size: tuple[int, int] = (800, 800), options: Any = None,
+                 progress: bool = False, total: int | None = None):
+        from . import render
+
+        if every < 1:
+            raise MediaError(f"--every {every}: must be 1 or more")
+        opts = options or render.RenderOptions()
+        from dataclasses import replace
+
+        self.renderer = render.Renderer(spec, replace(opts, width=size[0], height=size[1]))
+        self.sinks = list(sinks)
+        self.every = every
+        self.ticks = 0
+        self.frames = 0
+        self._bar = None
+        if progress:
+            from tqdm import tqdm
+
+            self._bar = tqdm(total=total, unit="tick", desc="frames", file=sys.stderr,
+                             dynamic_ncols=True)
+
+    def on_record(self, rec: TickRecord, events: Iterable[dict[str, Any]] = ()) -> None:
+        self.renderer.update(rec, events)
+        if self.ticks % self.every == 0:
+            self.emit()
+        self.ticks += 1
+        if self._bar is not None:
+            self._bar.update(1)
+
+    def emit(self) -> None:
+        """Draw the current state and hand the frame to every sink."""
+        frame = self.renderer.frame()
+        for s in self.sinks:
+            s.write(frame)
+        self.frames += 1
+
+    def close(self) -> None:
+        errors = []
+        for s in self.sinks:
+            try:
+                s.close()
+            except Exception as e:  # close every sink, then report the first failure
+                errors.append(e)
+        if self._bar is not None:
+            self._bar.close()
+        if errors:
+            raise errors[0]
+
+
+def open_sinks(frames_dir: str | Path | None, video_path: str | Path | None,
+               fps: float, preset: str = DEFAULT_PRESET) -> list[FrameSink]:
+    """The PNG sequence and/or video writer asked for (MediaError on a bad suffix)."""
+    sinks: list[FrameSink] = []
+    if video_path:
+        if Path(video_path).suffix.lower() not in VIDEO_SUFFIXES:
+            raise MediaError(f"--video {video_path}: must end in .mp4 or .gif")
+        sinks.append(VideoWriter(video_path, fps, preset=preset))
+    if frames_dir:
+        sinks.append(PngSequence(frames_dir))
+    return sinks
+
+
+def live_output(spec: WorldSpec, frames_dir: str | None, video_path: str | None, every: int,
+                size_str: str, progress: bool
+                ) -> tuple[Callable[..., None], Callable[[], None]]:
+    """For ``nomad-sim run --frames DIR --video FILE``: ``(on_record, close)``.
+
+    ``on_record(rec, events=())`` is called each control tick (pass the tick's events to
+    see the planned paths); ``close()`` finishes the files. Video runs in real time:
+    ``control_hz / every`` frames per second. Bad options raise cli.UsageError.
+    """
+    from .cli import UsageError
+
+    try:
+        size = parse_size(size_str)
+        if every < 1:
+            raise MediaError(f"--every {every}: must be 1 or more")
+        sinks = open_sinks(frames_dir, video_path, spec.sim.control_hz / every)
+    except MediaError as e:
+        raise UsageError(str(e)) from None
+    total = int(math.ceil(spec.sim.time_limit * spec.sim.control_hz))
+    exp = FrameExporter(spec, sinks, every, size, progress=progress, total=total)
+    return exp.on_record, exp.close
+
+
+def spec_of_run(summary: dict[str, Any]) -> WorldSpec:
+    """The WorldSpec a run was made with, from its summary's ``world`` and ``params``."""
+    from .worldfile import from_dict
+
+    params = dict(summary.get("params") or {})
+    return from_dict({"name": summary.get("world") or "run", **params}, "summary.json")
+
+
+def events_by_tick(records: Sequence[TickRecord], events: Sequence[dict[str, Any]]
+                   ) -> list[list[dict[str, Any]]]:
+    """Events grouped under the record they belong to: an event at time t goes with the
+    last record whose time is <= t (the tick that produced it); earlier ones with the first."""
+    out: list[list[dict[str, Any]]] = [[] for _ in records]
+    if not records:
+        return out
+    times = np.array([r.t for r in records])
+    for ev in events:
+        t = ev.get("t")
+        i = 0 if t is None else int(np.searchsorted(times, float(t) + 1e-9, side="right")) - 1
+        out[max(0, min(i, len(records) - 1))].append(ev)
+    return out
+
+
+def replay(run: Any, video: str | Path | None = None, frames: str | Path | None = None,
+           every: int = 1, size: tuple[int, int] = (800, 800), fps: float | None = None,
+           options: Any = None, progress: bool = False, preset: str = DEFAULT_PRESET) -> int:
+    """Render a finished run (a ``runio.Run``) to a video and/or PNG frames; returns the
+    number of frames written. ``fps`` defaults to real time, control_hz / every."""
+    spec = spec_of_run(run.summary)
+    fps = fps or spec.sim.control_hz / every
+    sinks = open_sinks(frames, video, fps, preset)
+    exp = FrameExporter(spec, sinks, every, size, options, progress, total=len(run.records))
+    ok = False
+    try:
+        for rec, evs in zip(run.records, events_by_tick(run.records, run.events), strict=True):
+            exp.on_record(rec, evs)
+        if run.records and (len(run.records) - 1) % every:
+            exp.emit()  # always end on the last tick
+        ok = True
+    finally:
+        if ok:
+            exp.close()
+        else:
+            for s in sinks:
+                (s.abort if isinstance(s, VideoWriter) else s.close)()
+    return exp.frames
+
+
+# --------------------------------------------------------------------------- commands
+
+
+def _options(args: argparse.Namespace) -> Any:
+    from . import render
+
+    return render.RenderOptions(
+        camera="follow" if getattr(args, "follow", None) else "fit",
+        follow_span=getattr(args, "follow", None) or 4.0,
+        circles=getattr(args, "circles", "obstacle"),
+        hud=not getattr(args, "no_hud", False),
+    )
+
+
+def cmd_replay(args: argparse.Namespace) -> int:
+    """``nomad-sim replay RUN_DIR --video FILE [--frames DIR]``."""
+    from . import runio
+    from .cli import UsageError
+
+    if not args.video and not args.frames:
+        raise UsageError("give --video FILE.mp4|FILE.gif and/or --frames DIR")
+    try:
+        run = runio.read_run(args.run_dir)
+        size = parse_size(args.size)
+        n = replay(run, args.video, args.frames, args.every, size, args.fps, _options(args),
+                   progress=not args.no_progress, preset=args.preset)
+    except (runio.RunDirError, MediaError) as e:
+        raise UsageError(str(e)) from None
+    outs = [str(p) for p in (args.video, args.frames) if p]
+    print(f"{n} frames from {len(run.records)} ticks -> {', '.join(outs)}")
+    return 0
+
+
+def cmd_render(args: argparse.Namespace) -> int:
+    """``nomad-sim render WORLD -o world.png``: the world alone, for world authors."""
+    from dataclasses import replace
+
+    from . import render
+    from .cli import UsageError, load_world
+
+    spec = load_world(args.world, args.set)
+    try:
+        w, h = parse_size(args.size)
+    except MediaError as e:
+        raise UsageError(str(e)) from None
+    out = Path(args.output)
+    if out.suffix.lower() != ".png":
+        raise UsageError(f"-o {out}: the picture is written as PNG; name it .png")
+    opts = replace(_options(args), width=w, height=h, camera="fit")
+    out.parent.mkdir(parents=True, exist_ok=True)
+    write_png(render.render_world(spec, opts), out, compress_level=6)
+    print(f"{spec.name} -> {out} ({w}x{h})")
+    return 0

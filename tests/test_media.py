@@ -1,0 +1,170 @@
+"""Frames out: PNG sequences, MP4 and GIF decoded back, live output, replay, CLI."""
+
+from __future__ import annotations
+
+import os
+
+os.environ.setdefault("SDL_VIDEODRIVER", "dummy")  # belt and braces; the code needs none
+
+import av  # noqa: E402
+import numpy as np  # noqa: E402
+import pytest  # noqa: E402
+from PIL import Image  # noqa: E402
+from test_render import mask, plan_event, spec, synthetic_records, write_synthetic_run  # noqa: E402
+
+from nomad_pymunk import cli, media, render, runio  # noqa: E402
+
+
+def frames(n: int, w: int = 96, h: int = 64) -> list[np.ndarray]:
+    """n distinct frames: a white field with a red square moving right."""
+    out = []
+    for i in range(n):
+        f = np.full((h, w, 3), 255, np.uint8)
+        f[10:30, 5 + 4 * i:25 + 4 * i] = (215, 30, 90)
+        out.append(f)
+    return out
+
+
+def decode(path) -> list[np.ndarray]:
+    with av.open(str(path)) as c:
+        return [fr.to_ndarray(format="rgb24") for fr in c.decode(video=0)]
+
+
+def test_parse_size():
+    assert media.parse_size("800x600") == (800, 600)
+    for bad in ("800", "axb", "0x10", "10x99999"):
+        with pytest.raises(media.MediaError):
+            media.parse_size(bad)
+
+
+def test_mp4_decodes_to_frame_count_and_size(tmp_path):
+    path = tmp_path / "v.mp4"
+    w = media.VideoWriter(path, fps=10)
+    for f in frames(12):
+        w.write(f)
+    w.close()
+    got = decode(path)
+    assert len(got) == 12
+    assert got[0].shape == (64, 96, 3)
+    # the red square is still red where it was drawn (lossy, so within a tolerance)
+    assert np.abs(got[5][20, 40].astype(int) - (215, 30, 90)).max() < 40
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_mp4_odd_size_is_padded_to_even(tmp_path):
+    path = tmp_path / "odd.mp4"
+    w = media.VideoWriter(path, fps=5, background=False)
+    for f in frames(3, 95, 63):
+        w.write(f)
+    w.close()
+    got = decode(path)
+    assert len(got) == 3 and got[0].shape == (64, 96, 3)
+
+
+def test_gif_keeps_style_colours_exactly(tmp_path):
+    path = tmp_path / "v.gif"
+    img = render.render_world(spec(), render.RenderOptions(width=120, height=80))
+    w = media.VideoWriter(path, fps=5)
+    for _ in range(4):
+        w.write(img)
+    w.close()
+    got = decode(path)
+    assert len(got) == 4 and got[0].shape == (80, 120, 3)
+    assert mask(got[0], render.OBSTACLE_FILL).sum() == mask(img, render.OBSTACLE_FILL).sum()
+
+
+def test_video_refuses_unknown_suffix(tmp_path):
+    with pytest.raises(media.MediaError, match=".mp4 or .gif"):
+        media.VideoWriter(tmp_path / "v.avi", fps=5)
+
+
+def test_png_sequence_numbered_exact_and_atomic(tmp_path):
+    seq = media.PngSequence(tmp_path / "f", workers=2)
+    fs = frames(7)
+    for f in fs:
+        seq.write(f)
+    seq.close()
+    names = sorted(p.name for p in (tmp_path / "f").iterdir())
+    assert names == [f"frame_{i:06d}.png" for i in range(7)]  # no temp files left
+    for i, f in enumerate(fs):
+        assert np.array_equal(np.asarray(Image.open(seq.path(i)).convert("RGB")), f)
+
+
+def test_live_output_writes_frames_every_n(tmp_path):
+    sp = spec()
+    on_record, close = media.live_output(sp, str(tmp_path / "f"), str(tmp_path / "v.mp4"), 3,
+                                         "160x120", False)
+    recs = synthetic_records(10)
+    for i, r in enumerate(recs):
+        on_record(r, [plan_event(r.t)] if i == 2 else ())
+    close()
+    assert len(list((tmp_path / "f").glob("*.png"))) == 4  # ticks 0, 3, 6, 9
+    got = decode(tmp_path / "v.mp4")
+    assert len(got) == 4 and got[0].shape == (120, 160, 3)
+    last = np.asarray(Image.open(tmp_path / "f" / "frame_000003.png").convert("RGB"))
+    assert mask(last, render.PATH).any()  # the plan passed with the events is drawn
+
+
+def test_live_output_bad_options_are_usage_errors(tmp_path):
+    with pytest.raises(cli.UsageError):
+        media.live_output(spec(), None, str(tmp_path / "v.avi"), 1, "800x800", False)
+    with pytest.raises(cli.UsageError):
+        media.live_output(spec(), str(tmp_path), None, 1, "big", False)
+    with pytest.raises(cli.UsageError):
+        media.live_output(spec(), str(tmp_path), None, 0, "80x80", False)
+
+
+def test_events_go_with_the_tick_that_made_them():
+    recs = synthetic_records(5)
+    groups = media.events_by_tick(recs, [{"type": "plan", "t": 0.2}, {"type": "x"},
+                                         {"type": "end", "t": 9.0}])
+    assert [len(g) for g in groups] == [1, 0, 1, 0, 1]
+
+
+def test_replay_matches_live_rendering(tmp_path):
+    sp = write_synthetic_run(tmp_path / "run", 12)
+    run = runio.read_run(tmp_path / "run")
+    assert media.spec_of_run(run.summary).obstacle == sp.obstacle
+    n = media.replay(run, frames=tmp_path / "a", every=5, size=(200, 150))
+    assert n == 4  # ticks 0, 5, 10, and the last (11)
+    on_record, close = media.live_output(sp, str(tmp_path / "b"), None, 5, "200x150", False)
+    for r, evs in zip(run.records, media.events_by_tick(run.records, run.events), strict=True):
+        on_record(r, evs)
+    close()
+    for i in range(3):
+        name = f"frame_{i:06d}.png"
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+def test_cli_replay_video(tmp_path, capsys):
+    write_synthetic_run(tmp_path / "run", 15)
+    out = tmp_path / "v.mp4"
+    rc = cli.main(["replay", str(tmp_path / "run"), "--video", str(out), "--size", "160x120",
+                   "--no-progress"])
+    assert rc == 0
+    got = decode(out)
+    assert len(got) == 15 and got[0].shape == (120, 160, 3)
+    assert "15 frames" in capsys.readouterr().out
+
+
+def test_cli_replay_partial_run_dir_exits_2(tmp_path, capsys):
+    d = tmp_path / "run"
+    d.mkdir()
+    (d / "trajectory.csv.partial").write_text("t,x\n")
+    rc = cli.main(["replay", str(d), "--video", str(tmp_path / "v.mp4")])
+    assert rc == 2
+    err = capsys.readouterr().err
+    assert "not a finished run directory" in err and "killed" in err
+    assert not (tmp_path / "v.mp4").exists()
+    assert cli.main(["replay", str(tmp_path / "missing"), "--video", "x.mp4"]) == 2
+    assert cli.main(["replay", str(d)]) == 2  # neither --video nor --frames
+
+
+def test_cli_render_world(tmp_path):
+    out = tmp_path / "w.png"
+    assert cli.main(["render", "fig3-hidden-extent", "-o", str(out), "--size", "300x200"]) == 0
+    img = np.asarray(Image.open(out).convert("RGB"))
+    assert img.shape == (200, 300, 3)
+    assert mask(img, render.OBSTACLE_FILL).sum() > 500
+    assert cli.main(["render", "fig3-hidden-extent", "-o", str(tmp_path / "w.jpg")]) == 2
+    assert cli.main(["render", "no-such-world", "-o", str(out)]) == 2
