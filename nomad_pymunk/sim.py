@@ -49,7 +49,7 @@ class Simulation:
         self.world = World(spec)
         self.robot = Nomad200(self.world.space, spec.robot)
         self.sonar = SonarRing(self.world.space, spec.sonar, spec.robot.radius,
-                               np.random.default_rng(sonar_ss))
+                               np.random.default_rng(sonar_ss), self.world.circles)
         self.odometry = Odometry(spec.odometry, self.robot.pose, np.random.default_rng(odom_ss))
         if controller is None or isinstance(controller, str):
             self.controller_name = controller or spec.controller.kind

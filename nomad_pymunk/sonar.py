@@ -10,11 +10,14 @@ for an obstacle of width w (1.15 m for a 5 cm pole with the defaults, i.e. every
 inside the avoidance zone). The reading is the nearest echo over the cone, measured from
 the transducer to the surface point hit.
 
-With ``noise = true`` a reading also has: specular loss (a sub-ray meeting a surface more
-than ``specular_deg`` from its normal returns no echo, so a beam whose every sub-ray
-grazes reads max range), Gaussian range error (sigma = ``range_noise`` x range), random
-dropouts (read max range) and the Nomad's whole-inch resolution. With ``noise = false``
-the reading is the exact nearest hit in the cone and no random number is drawn.
+A round obstacle (a pole) echoes from its point nearest the transducer, where the surface
+faces the transducer squarely, whichever part of it a sub-ray met: a cylinder in the cone
+is always heard, as on the real robot. With ``noise = true`` a reading also has: specular
+loss on flat faces (a sub-ray meeting a face more than ``specular_deg`` from its normal
+returns no echo, so a beam whose every sub-ray grazes a wall reads max range), Gaussian
+range error (sigma = ``range_noise`` x range), random dropouts (read max range) and the
+Nomad's whole-inch resolution. With ``noise = false`` the reading is the exact nearest
+hit in the cone and no random number is drawn.
 
 Ranges below the blanking distance read ``min_range``; no echo reads ``max_range``.
 """
@@ -28,7 +31,7 @@ import numpy as np
 import pymunk
 from pymunk._chipmunk_cffi import ffi, lib
 
-from .world import SENSE_FILTER
+from .world import SENSE_FILTER, shape_key
 from .worldfile import SonarSpec
 
 
@@ -55,8 +58,10 @@ class SonarRing:
     """
 
     def __init__(self, space: pymunk.Space, spec: SonarSpec, turret_radius: float,
-                 rng: np.random.Generator):
+                 rng: np.random.Generator,
+                 circles: dict[int, tuple[float, float, float]] | None = None):
         self.space = space
+        self.circles = circles or {}
         self.spec = spec
         self.rng = rng
         self.turret_radius = turret_radius
@@ -114,16 +119,24 @@ class SonarRing:
         query = lib.cpSpaceSegmentQueryFirst
         null = ffi.NULL
         out = np.full(spec.count, spec.max_range)
+        circles = self.circles
         for b in beams.tolist():
             ox, oy = mount[b]
             best = spec.max_range
             for j in range(b * m, b * m + m):
-                if query(space, (ox, oy), ends[j], radius, SENSE_FILTER, info) == null:
+                shape = query(space, (ox, oy), ends[j], radius, SENSE_FILTER, info)
+                if shape == null:
                     continue
-                dx, dy = dirs[j]
-                if specular and -(dx * info.normal.x + dy * info.normal.y) < cos_spec:
-                    continue  # specular: the echo is reflected away from the transducer
-                r = math.hypot(info.point.x - ox, info.point.y - oy)
+                round_ = circles.get(shape_key(shape)) if circles else None
+                if round_ is not None:
+                    # A cylinder has a normal-incidence point facing the transducer: it
+                    # echoes from there, whatever part of it the sub-ray met.
+                    r = math.hypot(round_[0] - ox, round_[1] - oy) - round_[2]
+                else:
+                    dx, dy = dirs[j]
+                    if specular and -(dx * info.normal.x + dy * info.normal.y) < cos_spec:
+                        continue  # specular: the echo is reflected away from the transducer
+                    r = math.hypot(info.point.x - ox, info.point.y - oy)
                 if r < best:
                     best = r
             out[b] = best

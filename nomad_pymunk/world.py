@@ -43,10 +43,16 @@ class World:
         self.space.collision_slop = COLLISION_SLOP
         self.space.iterations = 10
         self.obstacle_shapes: list[list[pymunk.Shape]] = []
+        #: Round obstacles by Chipmunk shape address: (centre x m, centre y m, radius m),
+        #: for the sonar's echo geometry (a cylinder echoes from its nearest point).
+        self.circles: dict[int, tuple[float, float, float]] = {}
         for ob in spec.obstacle:
             shapes = obstacle_shapes(self.space.static_body, ob)
             self.space.add(*shapes)
             self.obstacle_shapes.append(shapes)
+            if ob.circle is not None:
+                c = ob.circle
+                self.circles[shape_key(shapes[0]._shape)] = (*c.center, c.radius)
         if spec.bounds is not None:
             self.space.add(*bounds_shapes(self.space.static_body, spec.bounds.min,
                                           spec.bounds.max))
@@ -70,6 +76,11 @@ class World:
     def inside(self, x: float, y: float) -> bool:
         """True if (x, y) lies inside an obstacle."""
         return self.clearance(x, y, 0.0) < 0.0
+
+
+def shape_key(cp_shape: object) -> int:
+    """A Chipmunk shape's address, as returned in query results."""
+    return int(ffi.cast("uintptr_t", cp_shape))
 
 
 def obstacle_shapes(body: pymunk.Body, ob: ObstacleSpec) -> list[pymunk.Shape]:

@@ -67,6 +67,36 @@ class ControllerSpec(_Spec):
     alpha: float = Field(2.0, ge=0.0, description="alpha of eq. (13), 1/m.")
     gamma: PositiveM = Field(1.0, description="gamma of eq. (15), 1/s.")
     k_phi: PositiveM = Field(2.0, description="Heading gain k of eq. (15), 1/s.")
+    # Planner and the two concessions to the body's slow steering (README, "Controller").
+    map_range: PositiveM = Field(
+        3.0, description="Sonar ranges beyond this are not mapped (detection range), m."
+    )
+    plan_margin: float = Field(
+        0.05, ge=0.0, description="An obstacle blocks when the path is within C_s + this, m."
+    )
+    cluster_link: PositiveM | None = Field(
+        None, description="Echoes closer than this are one obstacle, m (default 2 C_s)."
+    )
+    replan_tolerance: float = Field(
+        0.1, ge=0.0, description="Replan when new echoes come within C_s - this of the path, m."
+    )
+    switch_ratio: float = Field(
+        0.7, gt=0.0, le=1.0,
+        description="Switch sides when the other side costs less than this fraction.",
+    )
+    blend_radius: PositiveM = Field(
+        0.1, description="Within this rho the aim turns toward the path tangent, m."
+    )
+    brake_fraction: float = Field(
+        0.5, ge=0.0, le=1.0,
+        description="Share of the steering acceleration the heading braking curve may use "
+        "(0: the paper's unshaped laws).",
+    )
+    heading_floor: float = Field(
+        0.25, ge=0.0, le=1.0,
+        description="Lowest factor on v while facing away from the reference point "
+        "(1: the paper's v = gamma rho unscaled).",
+    )
 
 
 class SonarSpec(_Spec):

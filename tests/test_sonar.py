@@ -63,6 +63,18 @@ def test_thin_pole_seen_anywhere_in_the_cone(offset_deg):
     assert obs.ranges[0] == pytest.approx(1.0 - 0.025, abs=0.01)
 
 
+@pytest.mark.parametrize("offset_deg", [-13.0, -6.0, 0.0, 4.0, 12.0])
+def test_pole_is_not_lost_to_the_specular_rule(offset_deg):
+    # With noise on, a sub-ray grazing a pole still hears it: a cylinder always has a
+    # normal-incidence point toward the transducer. Ranges vary by ~1% and whole inches.
+    a = math.radians(offset_deg)
+    spec = world([circle(R + 1.2 * math.cos(a), 1.2 * math.sin(a), 0.025)], noise=True,
+                 sonar={"dropout": 0.0})
+    sim = Simulation(spec, 0, "go-to-goal")
+    reads = [sim.observe().ranges[0] for _ in range(20)]
+    assert max(reads) < 1.3 and min(reads) > 1.1
+
+
 def test_pole_outside_the_cone_is_not_seen_by_that_beam():
     a = math.radians(-30.0)  # 30 deg off beam 0's axis, 15 deg outside its cone
     obs = scan(world([circle(R + 1.0 * math.cos(a), math.sin(a), 0.025)]))
