@@ -1,0 +1,239 @@
+"""World files: bad input gives `FILE:LINE: key.path: message` and exit 2 (never a
+traceback), every error at once; the line locator; load -> to_toml -> load round trips."""
+
+from __future__ import annotations
+
+import subprocess
+import sys
+import textwrap
+from pathlib import Path
+
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from nomad_pymunk import cli, worldfile
+from nomad_pymunk.tomlpos import Locator
+
+GOOD = """\
+name = "t"
+
+[robot]
+start = [0.0, 0.0]
+goal = [6.0, 0.0]
+
+[[obstacle]]
+polygon = [[2.5, -0.4], [3.5, -0.4], [3.5, 0.6], [2.5, 0.6]]
+
+[[obstacle]]
+circle = { center = [5.0, 1.0], radius = 0.3 }
+"""
+
+
+def validate(tmp_path: Path, text: str, capsys: pytest.CaptureFixture[str]
+             ) -> tuple[int, list[str], str]:
+    """Run `nomad-sim validate` in-process on the text; (exit code, stderr lines, stdout)."""
+    f = tmp_path / "w.toml"
+    f.write_text(textwrap.dedent(text), encoding="utf-8")
+    code = cli.main(["validate", str(f)])
+    out, err = capsys.readouterr()
+    assert "Traceback" not in err
+    prefix = f"{f}:"
+    lines = [line[len(prefix):].lstrip() for line in err.splitlines()
+             if line.startswith(prefix) and not line.endswith("error(s)")]
+    return code, lines, out
+
+
+def test_good_file_is_ok(tmp_path, capsys):
+    code, lines, out = validate(tmp_path, GOOD, capsys)
+    assert code == 0 and lines == [] and out.strip().endswith(": OK")
+
+
+@pytest.mark.parametrize(
+    ("text", "expected"),
+    [
+        ('name = "t"\n[robot\nstart = [0, 0]\n', "2: (top): TOML syntax error"),
+        (GOOD.replace("goal =", "gaol ="), "5: robot.gaol: unknown key; did you mean 'goal'?"),
+        (GOOD.replace("[robot]", "[robto]"), "3: robto: unknown key; did you mean 'robot'?"),
+        (GOOD.replace('name = "t"', ""), "name: required key is missing"),
+        ('name = "t"\n', "robot: required key is missing"),
+        (GOOD.replace("[robot]\nstart = [0.0, 0.0]\n", "[robot]\n"),
+         "3: robot.start: required key is missing"),
+        (GOOD.replace("[[2.5, -0.4], [3.5, -0.4], [3.5, 0.6], [2.5, 0.6]]",
+                      "[[2.5, -0.4], [3.5, -0.4]]"),
+         "8: obstacle.0.polygon: a polygon needs at least 3 vertices, got 2"),
+        (GOOD.replace("[[2.5, -0.4], [3.5, -0.4], [3.5, 0.6], [2.5, 0.6]]",
+                      "[[2.5, -0.4], [3.5, 0.6], [3.5, -0.4], [2.5, 0.6]]"),
+         "8: obstacle.0.polygon: edges 0-1 and 2-3 cross"),
+        (GOOD.replace("[[2.5, -0.4], [3.5, -0.4], [3.5, 0.6], [2.5, 0.6]]",
+                      "[[2.5, 0.0], [3.0, 0.0], [3.5, 0.0]]"),
+         "8: obstacle.0.polygon: polygon has zero area"),
+        (GOOD.replace("radius = 0.3", "radius = 0.0"),
+         "11: obstacle.1.circle.radius: Input should be greater than 0"),
+        (GOOD.replace("radius = 0.3", "radius = -2"),
+         "11: obstacle.1.circle.radius: Input should be greater than 0"),
+        (GOOD.replace("goal = [6.0, 0.0]", "goal = [nan, 0.0]"),
+         "5: robot.goal.0: must be a finite number"),
+        (GOOD.replace("center = [5.0, 1.0]", "center = [inf, 1.0]"),
+         "11: obstacle.1.circle.center.0: must be a finite number"),
+        (GOOD.replace("start = [0.0, 0.0]", "start = [3.0, 0.0]"),
+         "4: robot.start: inside obstacle.0"),
+        (GOOD.replace("goal = [6.0, 0.0]", "goal = [5.0, 0.6]"),
+         "5: robot.goal: 0.100 m from obstacle.1; the robot centre needs at least the robot "
+         "radius 0.225 m"),
+        (GOOD.replace("goal = [6.0, 0.0]", "goal = [0.0, 0.0]"),
+         "5: robot.goal: start and goal coincide"),
+        (GOOD.replace("[[obstacle]]\npolygon", "[obstacle]\npolygon", 1).replace(
+            "[[obstacle]]\ncircle = { center = [5.0, 1.0], radius = 0.3 }", ""),
+         "7: obstacle: must be an array of tables: write [[obstacle]]"),
+    ],
+    ids=["syntax", "unknown-key", "unknown-section", "no-name", "no-robot", "no-start",
+         "two-vertices", "self-intersecting", "zero-area", "radius-0", "radius-neg", "nan",
+         "inf", "start-inside", "goal-too-close", "start-is-goal", "obstacle-table"],
+)
+def test_bad_input_message(tmp_path, capsys, text, expected):
+    code, lines, _ = validate(tmp_path, text, capsys)
+    assert code == 2
+    assert any(line.startswith(expected) for line in lines), lines
+
+
+def test_every_error_at_once_sorted_by_line(tmp_path, capsys):
+    text = """\
+        name = "t"
+        [robot]
+        start = [3.0, 0.0]
+        goal = [6.0, 0.0]
+        radius = -1
+        [controller]
+        C_0A = 0.5
+        [[obstacle]]
+        polygon = [[2.5, -0.4], [3.5, -0.4], [3.5, 0.6], [2.5, 0.6]]
+        [[obstacle]]
+        polygon = [[0, 5], [1, 6], [0, 6], [1, 5]]
+        [[obstacle]]
+        circle = { center = [9.0, 1.0], radius = 0 }
+        """
+    code, lines, _ = validate(tmp_path, text, capsys)
+    assert code == 2
+    assert [line.split(":")[0] for line in lines] == ["5", "7", "11", "13"]
+    assert "did you mean 'C_OA'?" in lines[1]
+    # with a valid radius the start-inside-obstacle problem is reported with the others
+    code, lines, _ = validate(tmp_path, text.replace("radius = -1", "radius = 0.2"), capsys)
+    assert [line.split(":")[0] for line in lines] == ["3", "7", "11", "13"]
+    assert "robot.start: inside obstacle.0" in lines[0]
+
+
+def test_real_command_exit_2_without_traceback(tmp_path):
+    f = tmp_path / "bad.toml"
+    f.write_text('name = "x"\n[robot]\nstart = [0, 0]\ngoal = [1, 0]\nspeed = 3\n')
+    r = subprocess.run([sys.executable, "-m", "nomad_pymunk.cli", "validate", str(f)],
+                       capture_output=True, text=True, timeout=60)
+    assert r.returncode == 2
+    assert "Traceback" not in r.stderr
+    assert f"{f}:5: robot.speed: unknown key" in r.stderr
+
+
+def test_warnings_keep_exit_0(tmp_path, capsys):
+    text = GOOD + "\n[[obstacle]]\ncircle = { center = [5.1, 1.0], radius = 0.3 }\n"
+    code, lines, out = validate(tmp_path, text, capsys)
+    assert code == 0
+    assert lines == ["13: obstacle.2: warning: overlaps obstacle.1: merge them into one polygon "
+                     "or move them apart (the sonar and the truth then disagree on which "
+                     "surface is outside)"]
+    assert "OK (1 warning(s))" in out
+
+
+# --------------------------------------------------------------------------- locator
+
+
+def test_locator_lines():
+    text = textwrap.dedent("""\
+        # comment [robot]
+        name = "x"  # [not a table]
+        description = '''
+        [robot]
+        '''
+        [robot]
+        "start" = [0,
+          0]
+        [[obstacle]]
+        polygon = [
+          [0, 0],  # [comment]
+          [1, 0],
+          [1, 1],
+        ]
+        [[obstacle]]
+        circle = { center = [5.0, 1.0], radius = 0.3 }
+        [[obstacle]]
+        [obstacle.circle]
+        radius = 2
+        """)
+    at = Locator(text)
+    assert at.line("name") == 2
+    assert at.line("robot") == 6
+    assert at.line("robot.start.1") == 8
+    assert at.line("robot.goal") == 6  # missing key: its section
+    assert at.line("obstacle.0.polygon") == 10
+    assert at.line("obstacle.0.polygon.2.1") == 13
+    assert at.line("obstacle.1.circle.radius") == 16
+    assert at.line("obstacle.2") == 17
+    assert at.line("obstacle.2.circle.radius") == 19
+    assert at.line("sonar.noise") is None
+
+
+def test_locator_never_raises_on_odd_text():
+    for text in ["[", "a = [1,", "a = \"x", "= 3", "[[a]\n", "a.b = {", "\x00"]:
+        Locator(text).line("a.b")
+
+
+# --------------------------------------------------------------------------- round trip
+
+
+def test_shipped_worlds_round_trip():
+    for path in cli.shipped_worlds().values():
+        spec = worldfile.load(path)
+        assert worldfile.loads(worldfile.to_toml(spec)) == spec
+
+
+finite = st.floats(-50, 50, allow_nan=False, allow_infinity=False)
+point = st.tuples(finite, finite)
+text = st.text(st.characters(codec="utf-8", exclude_categories=("Cs",)), max_size=20)
+
+
+@st.composite
+def worlds(draw: st.DrawFn) -> dict:
+    data: dict = {
+        "name": draw(text.filter(bool)),
+        "description": draw(text),
+        "robot": {"start": [-100.0, -100.0], "goal": [100.0, 100.0],
+                  "heading_deg": draw(finite),
+                  "radius": draw(st.floats(0.01, 1.0))},
+        "controller": {"kind": draw(st.sampled_from(["fused", "switching"])),
+                       "C_OA": draw(st.floats(0, 5))},
+        "sonar": {"count": draw(st.integers(1, 64)), "noise": draw(st.booleans())},
+        "obstacle": [],
+    }
+    for _ in range(draw(st.integers(0, 4))):
+        if draw(st.booleans()):
+            data["obstacle"].append({"circle": {"center": list(draw(point)),
+                                                "radius": draw(st.floats(0.01, 5))}})
+        else:
+            c = draw(point)
+            w, h = draw(st.floats(0.01, 5)), draw(st.floats(0.01, 5))
+            data["obstacle"].append({"polygon": [[c[0], c[1]], [c[0] + w, c[1]],
+                                                 [c[0] + w, c[1] + h]]})
+    return data
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(worlds())
+def test_round_trip_property(data):
+    spec = worldfile.from_dict(data)
+    assert worldfile.loads(worldfile.to_toml(spec)) == spec
+
+
+def test_problem_format():
+    p = worldfile.Problem("robot.goal", "bad", 4)
+    assert p.format("f.toml") == "f.toml:4: robot.goal: bad"
+    w = worldfile.Problem("obstacle.1", "odd", None, "warning")
+    assert w.format("f.toml") == "f.toml: obstacle.1: warning: odd"
