@@ -1,0 +1,38 @@
+"""Shared pytest configuration: the hypothesis profiles.
+
+``ci`` (the default) is fast and bounded: few examples per property, derandomised so a CI
+run is reproducible, no per-example deadline (the simulation examples are seconds-long by
+design and the machine is shared). ``long`` is for a soak run before a release or after a
+change to the physics, sensing or world loader::
+
+    HYPOTHESIS_PROFILE=long python -m pytest tests/test_properties_worldfile.py \
+        tests/test_properties_sim.py
+
+Both are registered here and picked by the ``HYPOTHESIS_PROFILE`` environment variable.
+"""
+
+from __future__ import annotations
+
+import os
+
+from hypothesis import HealthCheck, settings
+
+_SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
+
+settings.register_profile(
+    "ci",
+    max_examples=40,
+    deadline=None,
+    derandomize=True,
+    print_blob=True,
+    suppress_health_check=_SLOW_OK,
+)
+settings.register_profile(
+    "long",
+    max_examples=2000,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=_SLOW_OK,
+)
+settings.load_profile(os.environ.get("HYPOTHESIS_PROFILE", "ci"))
+
