@@ -338,6 +338,8 @@ class FrameExporter:
             except Exception as e:  # close every sink, then report the first failure
                 errors.append(e)
         if self._bar is not None:
+            self._bar.total = self.ticks  # the run may end before its time limit
+            self._bar.refresh()
             self._bar.close()
         if errors:
             raise errors[0]
