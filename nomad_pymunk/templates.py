@@ -129,7 +129,11 @@ def _keys(model: type[BaseModel], given: dict[str, Any]) -> list[str]:
             desc += " One of: " + ", ".join(map(str, choices)) + "."
         if key in given:
             rows.append((f"{key} = {_toml_value(given[key])}", desc))
-        elif not field.is_required():
+        elif field.is_required():
+            continue
+        elif field.default is None:  # TOML has no null: an unset key is just absent
+            rows.append((f"# {key}: not set", desc))
+        else:
             rows.append((f"# {key} = {_toml_value(field.default)}", desc))
     width = max((len(a) for a, _ in rows), default=0)
     return [f"{a:<{width}}  # {d}" if d else a for a, d in rows]

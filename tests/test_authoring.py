@@ -1,0 +1,235 @@
+"""Authoring: templates, lint warnings, the passage planner, procedural generation."""
+
+from __future__ import annotations
+
+import math
+import re
+import subprocess
+import sys
+import tomllib
+
+import numpy as np
+import pytest
+
+from nomad_pymunk import cli, generate, lint, passage, templates, worldfile
+from nomad_pymunk.cli_authoring import GENERATOR_KINDS, TEMPLATE_NAMES
+from nomad_pymunk.world import World
+
+
+def spec_of(text: str) -> worldfile.WorldSpec:
+    return worldfile.loads(text)
+
+
+def check_path(spec: worldfile.WorldSpec, path: list[tuple[float, float]]) -> float:
+    """Independent check with pymunk's truth: min clearance along the path (dense)."""
+    w = World(spec)
+    assert path[0] == tuple(spec.robot.start) and path[-1] == tuple(spec.robot.goal)
+    worst = math.inf
+    for a, b in zip(path, path[1:], strict=False):
+        n = max(2, int(math.dist(a, b) / 0.01) + 1)
+        for t in np.linspace(0, 1, n):
+            worst = min(worst, w.clearance(a[0] + t * (b[0] - a[0]), a[1] + t * (b[1] - a[1])))
+    return worst
+
+
+# --------------------------------------------------------------------------- templates
+
+
+@pytest.mark.parametrize("name", TEMPLATE_NAMES)
+def test_template_validates_without_warnings(name, tmp_path, capsys):
+    assert cli.main(["new", f"my {name}", "--template", name]) == 0
+    text = capsys.readouterr().out
+    spec = spec_of(text)
+    assert spec.name == f"my {name}"
+    assert lint.lint(spec, text) == []
+    # every section appears, every default key is shown with its description
+    for section in ("robot", "controller", "sonar", "odometry", "sim", "bounds"):
+        assert f"[{section}]" in text
+    for key, field in worldfile.SonarSpec.model_fields.items():
+        assert f"# {key} = " in text and field.description in text
+    # uncommenting every default gives the same world (the comments tell the truth)
+    uncommented = "\n".join(line[2:] if re.match(r"# [A-Za-z_]+ = ", line) else line
+                            for line in text.splitlines())
+    if name in ("empty", "box"):  # their [bounds] is a commented example: leave it out
+        uncommented = uncommented.replace("[bounds]\nmin = [-1.0, -3.0]", "[x]\nmin = 1").replace(
+            "max = [12.0, 3.0]", "")
+        uncommented = uncommented.replace("[x]\nmin = 1", "")
+    assert spec_of(uncommented) == spec
+
+
+def test_template_schema_line_and_help_is_fast():
+    text = templates.commented_world("w", "box", schema="./world.schema.json")
+    assert text.splitlines()[0] == "#:schema ./world.schema.json"
+    code = ("import sys, nomad_pymunk.cli_authoring, nomad_pymunk.cli as c; c.build_parser(); "
+            "print(sorted(m for m in ('numpy', 'pygame', 'pydantic', 'scipy') "
+            "if m in sys.modules))")
+    r = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=60)
+    assert r.stdout.strip() == "[]", r.stdout + r.stderr
+
+
+# --------------------------------------------------------------------------- passage
+
+
+def test_path_through_a_gap_and_none_through_a_too_narrow_one():
+    def world(gap: float) -> str:
+        return f"""name = "gap"
+[robot]
+start = [0.0, 0.0]
+goal = [6.0, 0.0]
+[bounds]
+min = [-1.0, -3.0]
+max = [7.0, 3.0]
+[[obstacle]]
+polygon = [[3.0, -3.0], [3.3, -3.0], [3.3, {-gap / 2}], [3.0, {-gap / 2}]]
+[[obstacle]]
+polygon = [[3.0, {gap / 2}], [3.3, {gap / 2}], [3.3, 3.0], [3.0, 3.0]]
+"""
+
+    wide = spec_of(world(0.7))
+    path = passage.find_path(wide)
+    assert path is not None
+    assert check_path(wide, path) >= wide.robot.radius - 1e-9
+    assert min(abs(p[0] - 3.15) for p in path) < 0.05  # it goes through the gap
+    narrow = spec_of(world(0.4))  # narrower than the robot's 0.45 m diameter
+    assert passage.find_path(narrow) is None
+    assert not passage.connected(narrow)
+    assert passage.connected(narrow, radius=0.15)
+
+
+def test_path_around_a_concave_trap_is_collision_free():
+    spec = spec_of("""name = "u"
+[robot]
+start = [0.0, 0.0]
+goal = [6.0, 0.0]
+[[obstacle]]
+polygon = [[2, -1.5], [4, -1.5], [4, 1.5], [2, 1.5], [2, 1.0], [3.5, 1.0], [3.5, -1.0], [2, -1.0]]
+""")
+    path = passage.find_path(spec)
+    assert path is not None
+    assert check_path(spec, path) >= spec.robot.radius - 1e-9
+
+
+# --------------------------------------------------------------------------- lint
+
+
+def test_lint_unreachable_and_never_seen():
+    spec = spec_of("""name = "sealed"
+[robot]
+start = [1, 1]
+goal = [18, 1]
+[bounds]
+min = [0, 0]
+max = [20, 4]
+[[obstacle]]
+polygon = [[9, 0], [9.5, 0], [9.5, 4], [9, 4]]
+[[obstacle]]
+circle = { center = [19, 3], radius = 0.3 }
+""")
+    warnings = {p.path: p for p in lint.lint(spec)}
+    assert set(warnings) == {"robot.goal", "obstacle.1"}
+    assert warnings["robot.goal"].message.startswith("unreachable")
+    assert "can never see it" in warnings["obstacle.1"].message
+    assert all(p.severity == "warning" for p in warnings.values())
+
+
+def test_lint_far_from_the_straight_line_and_overlap_and_lines():
+    text = """name = "far"
+[robot]
+start = [0, 0]
+goal = [10, 0]
+[[obstacle]]
+circle = { center = [5, 9], radius = 0.5 }
+[[obstacle]]
+polygon = [[3, 1], [4, 1], [4, 2], [3, 2]]
+[[obstacle]]
+polygon = [[3.5, 1.5], [4.5, 1.5], [4.5, 2.5], [3.5, 2.5]]
+[[obstacle]]
+polygon = [[4, 1], [5, 1], [5, 2], [4, 2]]
+"""
+    warnings = lint.lint(spec_of(text), text)
+    assert [(p.line, p.path) for p in warnings] == [(5, "obstacle.0"), (9, "obstacle.2"),
+                                                    (11, "obstacle.3")]
+    assert "straight start-goal line" in warnings[0].message
+    assert "overlaps obstacle.1" in warnings[1].message
+    assert "overlaps obstacle.2" in warnings[2].message  # touching obstacle.1 is fine
+
+
+def test_lint_tight_gaps_and_parameters():
+    spec = spec_of("""name = "tight"
+[robot]
+start = [0.0, 0.0]
+goal = [6.0, 0.0]
+[controller]
+safety_distance = 0.2
+[bounds]
+min = [-1.0, -0.4]
+max = [7.0, 0.4]
+""")
+    assert [p.path for p in lint.lint(spec)] == ["controller.safety_distance"]
+    spec = spec.model_copy(update={"controller": worldfile.ControllerSpec()})
+    (w,) = lint.lint(spec)
+    assert w.path == "robot.goal" and "closer than safety_distance" in w.message
+
+
+# --------------------------------------------------------------------------- generate
+
+
+@pytest.mark.parametrize("kind", GENERATOR_KINDS)
+def test_generated_worlds_are_checked_files(kind, tmp_path, capsys):
+    assert cli.main(["generate", "--kind", kind, "--count", "4", "--seed", "11",
+                     "--out", str(tmp_path)]) == 0
+    files = sorted(tmp_path.glob("*.toml"))
+    assert len(files) == 4 and capsys.readouterr().out.split() == [str(f) for f in files]
+    for f in files:
+        spec = worldfile.load(f)
+        assert worldfile.loads(worldfile.to_toml(spec)) == spec
+        assert lint.lint(spec, f.read_text()) == []
+        path = passage.find_path(spec)
+        assert path is not None, f
+        assert check_path(spec, path) >= spec.robot.radius - 1e-9, f
+        assert len(spec.obstacle) >= 1
+    kinds = {("circle" if ob.circle else "polygon") for f in files
+             for ob in worldfile.load(f).obstacle}
+    assert "polygon" in kinds
+    assert cli.main(["validate", *map(str, files)]) == 0
+
+
+def test_generation_is_deterministic_per_seed_and_independent_of_count(tmp_path):
+    a = generate.write_worlds("scattered", 3, 5, tmp_path / "a")
+    b = generate.write_worlds("scattered", 2, 5, tmp_path / "b")
+    c = generate.write_worlds("scattered", 2, 6, tmp_path / "c")
+    assert [p.read_bytes() for p in a[:2]] == [p.read_bytes() for p in b]
+    assert a[0].read_bytes() != c[0].read_bytes()
+    assert a[0].read_bytes() != a[1].read_bytes()
+
+
+def test_generated_shapes_include_concave_polygons_and_circles():
+    from nomad_pymunk import geometry
+
+    specs = [generate.generate("scattered", 3, i) for i in range(6)]
+    obs = [ob for s in specs for ob in s.obstacle]
+    assert any(ob.circle for ob in obs)
+    assert any(ob.polygon and geometry.is_convex(ob.polygon) for ob in obs)
+    assert any(ob.polygon and not geometry.is_convex(ob.polygon) for ob in obs)
+
+
+def test_generate_refuses_to_overwrite(tmp_path, capsys):
+    args = ["generate", "--kind", "paper-random", "--count", "1", "--out", str(tmp_path)]
+    assert cli.main(args) == 0
+    assert cli.main(args) == 2
+    assert "--force" in capsys.readouterr().err
+    assert cli.main([*args, "--force"]) == 0
+
+
+def test_generate_honours_a_larger_clearance():
+    spec = generate.generate("corridor", 2, 0, clearance=0.6)
+    assert passage.connected(spec, 0.6)
+
+
+def test_commands_are_registered():
+    with pytest.raises(SystemExit):
+        cli.main(["new", "--help"])
+    parser = cli.build_parser()
+    for cmd in ("new", "generate", "edit", "import-svg"):
+        assert cmd in parser._subparsers._group_actions[0].choices  # type: ignore[union-attr]
+    assert tomllib.loads(templates.commented_world("x"))["name"] == "x"
