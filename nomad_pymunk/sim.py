@@ -189,8 +189,12 @@ class Simulation:
         }
 
     def run(self, out_dir: str | Path | None = None,
-            on_record: Callable[[TickRecord], None] | None = None) -> dict[str, Any]:
+            on_record: Callable[[TickRecord, list[dict[str, Any]]], None] | None = None
+            ) -> dict[str, Any]:
         """Run to the end; stream to ``out_dir`` if given; return the summary.
+
+        ``on_record(record, events)`` is called every tick with the tick's events (the
+        list is reused: copy what you keep), e.g. to draw frames live.
 
         Ctrl-C ends the run early: what is there is written and the summary says
         ``"complete": false``.
@@ -205,9 +209,9 @@ class Simulation:
                     writer.tick(rec)
                     for ev in self.events:
                         writer.event(ev)
-                self.events.clear()
                 if on_record is not None:
-                    on_record(rec)
+                    on_record(rec, self.events)
+                self.events.clear()
         except KeyboardInterrupt:
             self.end_reason, complete = "interrupted", False
         except BaseException:
