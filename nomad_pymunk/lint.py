@@ -59,8 +59,17 @@ def parameter_warnings(spec: WorldSpec) -> list[Problem]:
 # --------------------------------------------------------------------------- reachability
 
 
+#: Worlds wider than this (m) are not searched on a grid (the cells would be meaningless).
+MAX_SPAN = 1e5
+
+
 def reachability_warnings(spec: WorldSpec) -> list[Problem]:
     """Goal unreachable (or only through tight gaps), obstacles the sonar cannot reach."""
+    x0, y0, x1, y1 = passage.world_extent(spec, pad=1.0)
+    span = max(x1 - x0, y1 - y0)
+    if not span <= MAX_SPAN:
+        return [Problem("robot", f"the world spans {span:.3g} m, more than {MAX_SPAN:.0f} m: "
+                        "reachability and sonar-range checks skipped (units are metres)")]
     out = []
     res = passage.search(spec)
     h = res.grid.h

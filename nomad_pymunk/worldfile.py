@@ -483,6 +483,9 @@ def apply_overrides(
         node: Any = out
         for i, part in enumerate(parts[:-1]):
             nxt = _index(node, part)
+            if nxt is None and isinstance(node, list):
+                _raise(file, [Problem(".".join(parts[: i + 1]), f"no element {part} in a list "
+                                      f"of {len(node)}; cannot set '{key}'")])
             if nxt is None:
                 node[part] = {}
                 nxt = node[part]

@@ -237,3 +237,20 @@ def test_problem_format():
     assert p.format("f.toml") == "f.toml:4: robot.goal: bad"
     w = worldfile.Problem("obstacle.1", "odd", None, "warning")
     assert w.format("f.toml") == "f.toml: obstacle.1: warning: odd"
+
+
+def test_override_through_a_missing_list_index_is_a_problem():
+    text = GOOD
+    for key in ("obstacle.7.circle.radius", "obstacle.x.polygon"):
+        with pytest.raises(worldfile.WorldFileError) as ei:
+            worldfile.loads(text, "w.toml", {key: 1.0})
+        (p,) = ei.value.problems
+        assert p.path == ".".join(key.split(".")[:2]) and "no element" in p.message
+
+
+def test_validate_of_an_absurdly_large_world_warns_instead_of_crashing(tmp_path, capsys):
+    code, lines, _ = validate(tmp_path, GOOD.replace("goal = [6.0, 0.0]",
+                                                     "goal = [1e308, 1e308]"), capsys)
+    assert code == 0
+    assert lines == ["3: robot: warning: the world spans 1e+308 m, more than 100000 m: "
+                     "reachability and sonar-range checks skipped (units are metres)"]
