@@ -1,0 +1,41 @@
+"""The ``tune`` subcommand (parsing only; the work is imported lazily)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+from typing import Any
+
+TUNE_EPILOG = """\
+The worst case (section 5): the robot cruises toward a pole its planner first maps at the
+minimal detection distance --detect. Every C_OA of the grid is run against every lateral
+offset of the pole (and seed); C_OA is safe when every one of them reaches the goal with no
+collision and min_clearance >= C_s. Writes OUT/tuning.csv (one row per run), OUT/tuning.json
+(the verdicts) and OUT/runs/ (the sweep, resumable: rerun the same command).
+"""
+
+
+def add_commands(subparsers: Any, lazy: Callable[[str, str], Any]) -> None:
+    """Register ``tune`` on the ``nomad-sim`` subparsers."""
+    t = subparsers.add_parser(
+        "tune", help="worst-case tuning of C_OA (section 5): smallest safe weight",
+        epilog=TUNE_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
+    t.add_argument("world", nargs="?", default="fig5-worst-case",
+                   help="worst-case world whose first obstacle is a circle "
+                        "(default fig5-worst-case)")
+    t.add_argument("--c-oa", default="0:1.5:0.1", metavar="SPEC",
+                   help="C_OA values: start:stop:step or v1,v2,... (default 0:1.5:0.1)")
+    t.add_argument("--offsets", default="0:0.4:0.05", metavar="SPEC",
+                   help="lateral offsets of the pole from the line, m (default 0:0.4:0.05)")
+    t.add_argument("--detect", type=float, default=None, metavar="M",
+                   help="minimal detection distance from the robot centre, m "
+                        "(default: the world's controller.map_range + robot radius)")
+    t.add_argument("--seeds", type=int, default=1, metavar="N", help="seeds per case")
+    t.add_argument("--noise", action="store_true", help="sonar and odometry noise on")
+    t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="fix a world-file key, e.g. --set controller.d_OA=1.2")
+    t.add_argument("--out", default="tuning", metavar="DIR", help="output folder (tuning/)")
+    t.add_argument("--workers", type=int, metavar="N", help="local processes (all cores)")
+    t.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:PORT")
+    t.add_argument("--quiet", action="store_true", help="no progress bar")
+    t.set_defaults(func=lazy("tuning", "cmd_tune"))
