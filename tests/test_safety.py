@@ -1,0 +1,116 @@
+"""Monte Carlo safety evidence on the shipped worlds (a small tools/safety_study.py).
+
+Every shipped world x SEEDS noise seeds, sonar and odometry noise forced on, ``fused``
+(the tuned C_OA in force) and ``switching``, through the sweep machinery. Acceptance:
+
+- zero collisions, for both controllers;
+- at least 95% of the noisy fused runs keep ``min_clearance_m >= C_s - 0.05 m``.
+
+On failure the message lists every offending run (world, seed, clearance) so the numbers
+can be reported as measured; the thresholds are not to be weakened to make it pass.
+"""
+
+from __future__ import annotations
+
+import importlib.util
+import sys
+from pathlib import Path
+from types import ModuleType
+
+import pytest
+
+SEEDS = 4
+KEEP_SHARE = 0.95
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _study_module() -> ModuleType:
+    spec = importlib.util.spec_from_file_location("safety_study",
+                                                  ROOT / "tools" / "safety_study.py")
+    assert spec is not None and spec.loader is not None
+    mod = importlib.util.module_from_spec(spec)
+    sys.modules["safety_study"] = mod
+    spec.loader.exec_module(mod)
+    return mod
+
+
+study = _study_module()
+
+
+@pytest.fixture(scope="module")
+def shipped_study(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list]:
+    out = tmp_path_factory.mktemp("safety")
+    rows = study.run_study(study.shipped_world_paths(), SEEDS, ["fused", "switching"], out,
+                           workers=2)
+    return out, rows
+
+
+def _describe(rows: list) -> str:
+    return "\n".join(f"  {r.world} seed {r.seed} {r.controller}: min clearance "
+                     f"{r.min_clearance_m:.3f} m (C_s {r.safety_distance_m}), collisions "
+                     f"{r.collisions}, {r.end_reason}" for r in rows)
+
+
+def test_every_run_completed(shipped_study: tuple[Path, list]) -> None:
+    _, rows = shipped_study
+    n_worlds = len(study.shipped_world_paths())
+    assert len(rows) == n_worlds * SEEDS * 2
+    bad = [r for r in rows if r.status != "ok"]
+    assert not bad, "\n".join(f"{r.world} {r.seed} {r.controller}: {r.error}" for r in bad)
+
+
+def test_noise_was_on_and_tuned_c_oa_in_force(shipped_study: tuple[Path, list]) -> None:
+    """The study measures what it says: noise forced on, the default C_OA for fused."""
+    out, _ = shipped_study
+    import json
+
+    from nomad_pymunk import sweep, worldfile
+
+    rows = sweep.canonical_rows(out / "sweep")
+    default_c_oa = worldfile.ControllerSpec().C_OA
+    for r in rows:
+        params = json.loads(r["params"])
+        assert params["sonar"]["noise"] is True and params["odometry"]["noise"] is True
+        assert params["controller"]["C_OA"] == default_c_oa, r["world"]
+
+
+@pytest.mark.parametrize("controller", ["fused", "switching"])
+def test_zero_collisions(shipped_study: tuple[Path, list], controller: str) -> None:
+    _, rows = shipped_study
+    hit = [r for r in rows if r.controller == controller and r.collisions > 0]
+    assert not hit, f"{len(hit)} {controller} run(s) touched an obstacle:\n{_describe(hit)}"
+
+
+def test_fused_keeps_the_safety_distance(shipped_study: tuple[Path, list]) -> None:
+    _, rows = shipped_study
+    fused = [r for r in rows if r.controller == "fused" and r.status == "ok"]
+    below = [r for r in fused if r.margin < -study.TOLERANCE]
+    share = 1 - len(below) / len(fused)
+    assert share >= KEEP_SHARE, (
+        f"only {share:.1%} of {len(fused)} noisy fused runs kept C_s - 0.05 m; below:\n"
+        f"{_describe(below)}")
+
+
+def test_report_is_written(shipped_study: tuple[Path, list]) -> None:
+    out, rows = shipped_study
+    path = study.write_report(rows, out, "test", {}, worst=2)
+    text = path.read_text(encoding="utf-8")
+    assert "| fused |" in text and "| switching |" in text and "## Worst runs" in text
+    s = study.stats("fused", [r for r in rows if r.controller == "fused"])
+    assert s.runs == len(study.shipped_world_paths()) * SEEDS
+
+
+def test_stats_count_violations() -> None:
+    """The figures themselves, on hand-made rows (a run 0.1 m inside C_s, one collision)."""
+    base = dict(world="w", world_file="w.toml", family="shipped", controller="fused",
+                status="ok", error="", reached_goal=True, end_reason="goal", time_s=1.0,
+                safety_distance_m=0.5, c_oa=0.9)
+    rows = [study.RunRow(index=0, seed=0, min_clearance_m=0.4, collisions=0, **base),
+            study.RunRow(index=1, seed=1, min_clearance_m=0.48, collisions=0, **base),
+            study.RunRow(index=2, seed=2, min_clearance_m=0.2, collisions=1, **base),
+            study.RunRow(index=3, seed=3, min_clearance_m=0.9, collisions=0, **base)]
+    s = study.stats("g", rows)
+    assert (s.below_cs, s.below_cs_tol, s.collisions, s.runs_with_collision) == (3, 2, 1, 1)
+    assert s.shortfall_max == pytest.approx(0.3)
+    assert s.keep_share == pytest.approx(0.5)
+    assert [r.index for r in study.worst_runs(rows, 2)] == [2, 0]
