@@ -10,7 +10,8 @@ and goal), seed, controller and parameter set (C_OA, safety_distance, noise on/o
   beyond the collision slop), and in fact above ``radius - (max_speed dt + SLOP)`` (the
   body never overlaps a wall by more than one step of travel plus the slop);
 - while no contact has happened (``sim.collisions == 0``) the odometry error stays within
-  :func:`~nomad_pymunk.odometry.drift_bound` (exact to rounding with noise off);
+  :func:`~nomad_pymunk.odometry.drift_bound` of the wheel motion so far (exact to rounding
+  with noise off); every rate in {20, 50, 100, 200} Hz;
 - the controller's raw command (its ``Action``, before the body clips it) never exceeds the
   body's speed and steering-rate limits, and is finite.
 
@@ -64,6 +65,11 @@ class CheckedSimulation(Simulation):
                  controller: str | Controller | None = None, check_limits: bool = True):
         super().__init__(spec, seed, controller)
         self.steps_checked = 0
+        # Encoder totals of the wheel motion (uncorrupted): what drift_bound is a function
+        # of. odometry.distance/.turned sum the CORRUPTED increments, and a bound taken
+        # from them can be beaten (a noisy first turn increment read 10x too small).
+        self.wheel_distance = 0.0
+        self.wheel_turned = 0.0
         self.worst_clearance = math.inf
         self.actions_checked = 0
         self.violations: list[str] = []
@@ -99,6 +105,8 @@ class CheckedSimulation(Simulation):
 
     def _check_step(self) -> None:
         self.steps_checked += 1
+        self.wheel_distance += abs(self.robot.ds)
+        self.wheel_turned += abs(self.robot.dth)
         b = self.robot.body
         x, y = b.position
         state = (x, y, b.angle, *b.velocity, b.angular_velocity, *self.odometry.pose,
@@ -150,13 +158,13 @@ def run_checked(spec: WorldSpec, seed: int, controller: str | Controller | None,
         if not all(s.min_range - 1e-9 <= r <= s.max_range + 1e-9 for r in rec.ranges):
             sim._fail(f"sonar range outside [{s.min_range}, {s.max_range}]: {rec.ranges}")
         if sim.collisions == 0:
-            e_pos, e_th = drift_bound(spec.odometry, sim.odometry.distance, sim.odometry.turned)
+            e_pos, e_th = drift_bound(spec.odometry, sim.wheel_distance, sim.wheel_turned)
             (tx, ty, tth), (ox, oy, oth) = sim.robot.pose, sim.odometry.pose
             pos_err, th_err = math.hypot(tx - ox, ty - oy), abs(wrap(tth - oth))
             if pos_err > e_pos + ODOM_TOL or th_err > e_th + ODOM_TOL:
                 sim._fail(f"odometry error ({pos_err:.2e} m, {th_err:.2e} rad) beyond the "
                           f"drift bound ({e_pos:.2e} m, {e_th:.2e} rad) without contact, "
-                          f"after {sim.odometry.distance:.2f} m")
+                          f"after {sim.wheel_distance:.2f} m, {sim.wheel_turned:.3f} rad")
     assert sim.steps_checked == sim.ticks * sim.substeps, "the physics check did not run"
     return sim
 
@@ -225,7 +233,7 @@ def sim_world(draw: st.DrawFn, noise: bool | None = None) -> WorldSpec:
         "sonar": {"noise": noisy},
         "odometry": {"noise": noisy},
         "sim": {"time_limit": draw(st.floats(3.0, 25.0)),
-                "physics_hz": draw(st.sampled_from([100.0, 100.0, 50.0, 200.0]))},
+                "physics_hz": draw(st.sampled_from([100.0, 100.0, 50.0, 200.0, 20.0]))},
         "obstacle": obstacles,
     }
     if draw(st.booleans()):
