@@ -45,7 +45,7 @@ class Odometry:
         self._bias = math.radians(spec.heading_bias_deg_per_m)
         self._s_h = math.radians(spec.sigma_heading_deg)
         self._s_hm = math.radians(spec.sigma_heading_per_m_deg)
-        self._n = np.empty((0, 3))
+        self._n: list[list[float]] = []
         self._i = 0
 
     def update(self, ds: float, dth: float) -> None:
@@ -63,7 +63,7 @@ class Odometry:
 
     def _corrupt(self, ds: float, dth: float) -> tuple[float, float]:
         if self._i >= len(self._n):
-            self._n = self.rng.standard_normal((_BLOCK, 3))
+            self._n = self.rng.standard_normal((_BLOCK, 3)).tolist()  # floats, not views
             self._i = 0
         n1, n2, n3 = self._n[self._i]
         self._i += 1
