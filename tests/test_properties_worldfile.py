@@ -21,7 +21,7 @@ from collections.abc import Iterator
 from typing import Any
 
 import pytest
-from hypothesis import assume, given, note
+from hypothesis import given, note
 from hypothesis import strategies as st
 from hypothesis.control import currently_in_test_context
 
@@ -408,25 +408,9 @@ OVERRIDE_KEYS = st.one_of(
                      "obstacle.0.circle.radius", "obstacle.7.circle.radius",
                      "obstacle.x.polygon", "name.x", "sonar.noise.deep", "sim.time_limit",
                      "bounds.min", "robot", "obstacle"]),
-    st.lists(st.sampled_from(["robot", "obstacle", "0", "3", "circle", "x", "é", ""]),
+    st.lists(st.sampled_from(["robot", "obstacle", "0", "3", "circle", "x", "é"]),
              min_size=1, max_size=4).map(".".join),
-)
-
-
-def walks_into_list_by_bad_index(data: Any, key: str) -> bool:
-    """True if the key path passes THROUGH a list by an index it does not have (a known
-    bug of apply_overrides, pinned by test_override_through_missing_list_index)."""
-    node = data
-    for part in key.split(".")[:-1]:
-        if isinstance(node, list):
-            if not (part.isdigit() and int(part) < len(node)):
-                return True
-            node = node[int(part)]
-        elif isinstance(node, dict):
-            node = node.get(part, {})
-        else:
-            return False
-    return False
+)  # no empty key part: pinned by test_empty_key_is_named (a known bug)
 
 
 SEVERAL = cli.shipped_worlds()["several"].read_text(encoding="utf-8")
@@ -436,7 +420,6 @@ SEVERAL = cli.shipped_worlds()["several"].read_text(encoding="utf-8")
 def test_overrides_give_spec_or_clear_error(key: str, value: Any) -> None:
     """``--set KEY=VALUE`` on a shipped world: any key path, any value."""
     text = SEVERAL
-    assume(not walks_into_list_by_bad_index(worldfile.parse_toml(text), key))
     try:
         spec = worldfile.loads(text, "several.toml", {key: value})
     except WorldFileError as e:
@@ -445,28 +428,40 @@ def test_overrides_give_spec_or_clear_error(key: str, value: Any) -> None:
         check_valid_spec(spec)
 
 
-@pytest.mark.xfail(strict=True, raises=TypeError,
-                   reason="BUG worldfile.apply_overrides: a key path through a list by a "
-                          "missing index does node[part] = {} on the list (TypeError)")
 @pytest.mark.parametrize("key", ["obstacle.7.circle.radius", "obstacle.x.polygon"])
 def test_override_through_missing_list_index(key: str) -> None:
-    """``nomad-sim run several --set obstacle.7.circle.radius=1`` must be exit 2."""
+    """``--set`` through a list by an index it does not have (was a TypeError, fixed in
+    576e1a0): a problem naming the key."""
     with pytest.raises(WorldFileError) as ei:
         worldfile.loads(SEVERAL, "several.toml", {key: 1.0})
     check_problems(ei.value)
 
 
 def test_override_through_missing_list_index_cli(tmp_path: Any) -> None:
-    """The same bug through the command line: today a traceback (an uncaught TypeError)."""
+    """The same through the command line: exit 2 and a message."""
     args = ["run", "several", "--set", "obstacle.7.circle.radius=1", "--time-limit", "0.1"]
     err = io.StringIO()
-    try:
-        with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
-            code = cli.main(args)
-    except TypeError:
-        pytest.xfail("BUG worldfile.apply_overrides (see test_override_through_missing_"
-                     "list_index): --set through a missing list index raises TypeError")
-    assert code == 2 and err.getvalue().strip()
+    with contextlib.redirect_stderr(err), contextlib.redirect_stdout(io.StringIO()):
+        code = cli.main(args)
+    assert code == 2 and "obstacle.7" in err.getvalue()
+
+
+@pytest.mark.xfail(strict=True, reason="BUG worldfile: an empty key (TOML '\"\" = 1', or "
+                   "--set '.x=1') is reported as '(top): unknown key' with no key path, no "
+                   "line and no key name")
+@pytest.mark.parametrize("how", ["dict", "file", "override"])
+def test_empty_key_is_named(how: str) -> None:
+    """An unknown empty key must still say where it is: a key path or a line."""
+    text = 'name = "n"\n"" = 1\n[robot]\nstart = [0.0, 0.0]\ngoal = [2.0, 0.0]\n'
+    with pytest.raises(WorldFileError) as ei:
+        if how == "dict":
+            worldfile.from_dict({"name": "n", "": 1,
+                                 "robot": {"start": [0.0, 0.0], "goal": [2.0, 0.0]}})
+        elif how == "file":
+            worldfile.loads(text, "f.toml")
+        else:
+            worldfile.loads(SEVERAL, "several.toml", {".x": 1})
+    check_problems(ei.value)
 
 
 # --------------------------------------------------------------------------- examples
@@ -490,16 +485,7 @@ NASTY = [
 ]
 
 
-def _nasty_param(label: str, patch: dict[str, Any]) -> Any:
-    if label == "huge goal":
-        return pytest.param(label, patch, id=label, marks=pytest.mark.xfail(
-            strict=True, raises=ValueError,
-            reason="BUG lint/passage: validate of a world with goal [1e308, 1e308] raises "
-                   "ValueError('Maximum allowed size exceeded') in passage.segment_clear"))
-    return pytest.param(label, patch, id=label)
-
-
-@pytest.mark.parametrize("label,patch", [_nasty_param(n, p) for n, p in NASTY])
+@pytest.mark.parametrize("label,patch", NASTY, ids=[n for n, _ in NASTY])
 def test_nasty_examples(label: str, patch: dict[str, Any]) -> None:
     data: dict[str, Any] = {"name": "n", "robot": {"start": [0.0, 0.0], "goal": [5.0, 0.0]}}
     data.update(patch)
