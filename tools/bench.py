@@ -152,14 +152,16 @@ def section_scaling() -> None:
 
 
 _MEM_SNIPPET = """
-import resource, sys
+import sys
 sys.path.insert(0, {root!r})
 from nomad_pymunk import worldfile
 from nomad_pymunk.sim import Simulation
 spec = worldfile.load({world!r}, {{"sim.time_limit": {limit}, "sim.stuck_time": 1e6,
                                    "robot.goal": [40.0, 0.0]}})
 Simulation(spec, 0, "go-to-goal").run({out!r})
-print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024)
+# VmHWM, not ru_maxrss: the latter keeps the forking parent's peak across exec.
+hwm = [ln for ln in open("/proc/self/status") if ln.startswith("VmHWM")][0]
+print(int(hwm.split()[1]) / 1024)
 """
 
 
