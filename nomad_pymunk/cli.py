@@ -49,11 +49,10 @@ def resolve_world(arg: str) -> Path:
                      "(`nomad-sim worlds` lists them)")
 
 
-def load_world(arg: str, sets: Sequence[str] = ()) -> Any:
-    """Resolve, read, override and validate a world (WorldFileError on bad input)."""
+def parse_sets(sets: Sequence[str]) -> dict[str, Any]:
+    """``--set KEY=VALUE`` arguments -> ``{key path: value}`` (UsageError if malformed)."""
     from . import worldfile
 
-    path = resolve_world(arg)
     overrides = {}
     for s in sets:
         try:
@@ -61,7 +60,14 @@ def load_world(arg: str, sets: Sequence[str] = ()) -> Any:
         except ValueError as e:
             raise UsageError(f"--set: {e}") from None
         overrides[key] = value
-    return worldfile.load(path, overrides)
+    return overrides
+
+
+def load_world(arg: str, sets: Sequence[str] = ()) -> Any:
+    """Resolve, read, override and validate a world (WorldFileError on bad input)."""
+    from . import worldfile
+
+    return worldfile.load(resolve_world(arg), parse_sets(sets))
 
 
 # --------------------------------------------------------------------------- commands

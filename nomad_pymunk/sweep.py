@@ -280,13 +280,7 @@ def plan_sweep(
     keys = [a.key for a in axes]
     if len(set(keys)) != len(keys):
         raise UsageError("--grid: the same key is swept twice")
-    fixed: dict[str, Any] = {}
-    for s in sets:
-        try:
-            k, v = worldfile.parse_override(s)
-        except ValueError as e:
-            raise UsageError(f"--set: {e}") from None
-        fixed[k] = v
+    fixed = cli.parse_sets(sets)
     clash = sorted(set(fixed) & set(keys))
     if clash:
         raise UsageError(f"{', '.join(clash)}: both --set and --grid")
