@@ -142,7 +142,10 @@ def iter_records(path: Path) -> Iterator[TickRecord]:
                     yield parse_row(header, row)
                 except ValueError as e:
                     raise RunDirError(f"{path}:{lineno}: corrupt row: {e}") from None
-    except OSError as e:
+    except UnicodeDecodeError as e:
+        raise RunDirError(f"{path}: corrupt: not UTF-8 text ({e.reason} at byte "
+                          f"{e.start})") from None
+    except (OSError, csv.Error) as e:
         raise RunDirError(f"{path}: cannot read: {e}") from None
 
 
@@ -151,6 +154,9 @@ def read_events(path: Path) -> list[dict[str, Any]]:
     out = []
     try:
         lines = path.read_text(encoding="utf-8").splitlines()
+    except UnicodeDecodeError as e:
+        raise RunDirError(f"{path}: corrupt: not UTF-8 text ({e.reason} at byte "
+                          f"{e.start})") from None
     except OSError as e:
         raise RunDirError(f"{path}: cannot read: {e}") from None
     for lineno, line in enumerate(lines, start=1):

@@ -9,6 +9,7 @@ each names its key path: :class:`WorldFileError` carries them all.
 from __future__ import annotations
 
 import difflib
+import json
 import math
 import re
 import tomllib
@@ -21,7 +22,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_valida
 
 from . import geometry
 
-Vec2 = tuple[float, float]
+#: World coordinates, m: bounded so that every distance stays finite in float arithmetic
+#: (pymunk's clearance overflows beyond about 1e154 m); 1000 km is room enough.
+Coord = Annotated[float, Field(ge=-1e6, le=1e6)]
+Vec2 = tuple[Coord, Coord]
 _M = TypeVar("_M", bound=BaseModel)
 PositiveM = Annotated[float, Field(gt=0.0)]
 
@@ -147,13 +151,22 @@ class OdometrySpec(_Spec):
 class SimSpec(_Spec):
     """Loop rates and end conditions."""
 
-    physics_hz: PositiveM = Field(100.0, description="Physics steps per second, Hz.")
+    physics_hz: float = Field(100.0, ge=10.0, le=10000.0,
+                              description="Physics steps per second, Hz (10 to 10000).")
     control_hz: PositiveM = Field(10.0, description="Sense-and-control rate, Hz.")
     time_limit: PositiveM = Field(120.0, description="Run ends after this simulated time, s.")
     stuck_time: PositiveM = Field(
         15.0, description="Run ends as stuck if the robot moved < 5 cm in this long, s."
     )
 
+
+    @model_validator(mode="after")
+    def _rates(self) -> SimSpec:
+        ratio = self.physics_hz / self.control_hz
+        if ratio < 1.0 - 1e-9 or abs(ratio - round(ratio)) > 1e-6:
+            raise ValueError(f"physics_hz / control_hz must be a whole number >= 1 (each "
+                             f"control tick holds whole physics steps); got {ratio:.4g}")
+        return self
 
 class CircleSpec(_Spec):
     """A disc obstacle."""
@@ -252,11 +265,21 @@ def _submodel(annotation: Any) -> type[BaseModel] | None:
     return None
 
 
+def key_path(loc: tuple[Any, ...]) -> str:
+    """A location as a TOML-style dotted key path; parts that are empty or hold dots,
+    spaces or quotes are quoted (``robot."" ``, ``"a.b"``)."""
+    parts = []
+    for p in loc:
+        q = str(p)
+        parts.append(q if q and re.fullmatch(r"[A-Za-z0-9_-]+", q) else json.dumps(q))
+    return ".".join(parts)
+
+
 def _pydantic_problems(err: ValidationError) -> list[Problem]:
     out = []
     for e in err.errors():
         loc = tuple(e["loc"])
-        path = ".".join(str(p) for p in loc)
+        path = key_path(loc)
         if e["type"] == "extra_forbidden":
             parent = _model_at(loc[:-1])
             names = list(parent.model_fields) if parent else []
@@ -480,6 +503,9 @@ def apply_overrides(
     out: dict[str, Any] = _deepcopy(data)
     for key, value in overrides.items():
         parts = key.split(".")
+        if not all(parts):
+            _raise(file, [Problem(key_path(tuple(parts)), f"override key {key!r} has an empty "
+                                  "part; write a dotted key path such as controller.C_OA")])
         node: Any = out
         for i, part in enumerate(parts[:-1]):
             nxt = _index(node, part)

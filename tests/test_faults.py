@@ -284,9 +284,6 @@ def _bad_utf8_stream(d: Path) -> bool:
     return False
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason="BUG runio.iter_records/read_events catch OSError only; a "
-                          "UnicodeDecodeError escapes read_run")
 @pytest.mark.parametrize("name", [TRAJECTORY, EVENTS])
 def test_invalid_utf8_in_a_stream_is_a_run_dir_error(good_run: Path, tmp_path: Path,
                                                      name: str) -> None:

@@ -446,9 +446,6 @@ def test_override_through_missing_list_index_cli(tmp_path: Any) -> None:
     assert code == 2 and "obstacle.7" in err.getvalue()
 
 
-@pytest.mark.xfail(strict=True, reason="BUG worldfile: an empty key (TOML '\"\" = 1', or "
-                   "--set '.x=1') is reported as '(top): unknown key' with no key path, no "
-                   "line and no key name")
 @pytest.mark.parametrize("how", ["dict", "file", "override"])
 def test_empty_key_is_named(how: str) -> None:
     """An unknown empty key must still say where it is: a key path or a line."""

@@ -250,7 +250,15 @@ def test_override_through_a_missing_list_index_is_a_problem():
 
 def test_validate_of_an_absurdly_large_world_warns_instead_of_crashing(tmp_path, capsys):
     code, lines, _ = validate(tmp_path, GOOD.replace("goal = [6.0, 0.0]",
-                                                     "goal = [1e308, 1e308]"), capsys)
+                                                     "goal = [5e5, 0.0]"), capsys)
     assert code == 0
-    assert lines == ["3: robot: warning: the world spans 1e+308 m, more than 100000 m: "
+    assert lines == ["3: robot: warning: the world spans 5e+05 m, more than 100000 m: "
                      "reachability and sonar-range checks skipped (units are metres)"]
+
+
+def test_coordinates_beyond_1000_km_are_an_error(tmp_path, capsys):
+    code, lines, _ = validate(tmp_path, GOOD.replace("goal = [6.0, 0.0]",
+                                                     "goal = [1e308, 1e308]"), capsys)
+    assert code == 2
+    assert any("robot.goal.0: Input should be less than or equal to 1000000" in ln
+               for ln in lines)
