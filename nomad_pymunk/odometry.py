@@ -40,8 +40,8 @@ class Odometry:
         self.rng = rng
         self.x, self.y, self.theta = start
         self._theta_lag = self.theta
-        self.distance = 0.0  # m travelled (encoder)
-        self.turned = 0.0  # rad turned (encoder)
+        self.distance = 0.0  # m the wheels travelled (the uncorrupted encoder motion)
+        self.turned = 0.0  # rad the steering turned (uncorrupted)
         self._bias = math.radians(spec.heading_bias_deg_per_m)
         self._s_h = math.radians(spec.sigma_heading_deg)
         self._s_hm = math.radians(spec.sigma_heading_per_m_deg)
@@ -50,6 +50,8 @@ class Odometry:
 
     def update(self, ds: float, dth: float) -> None:
         """Integrate one encoder increment: ds m along the heading, dth rad of steering."""
+        self.distance += abs(ds)  # the wheel motion itself, before its errors
+        self.turned += abs(dth)
         if self.spec.noise and (ds or dth):
             ds, dth = self._corrupt(ds, dth)
         # The body's velocity direction was set one step before the heading it now has
@@ -58,8 +60,6 @@ class Odometry:
         self.y += ds * math.sin(self._theta_lag)
         self._theta_lag = self.theta
         self.theta += dth
-        self.distance += abs(ds)
-        self.turned += abs(dth)
 
     def _corrupt(self, ds: float, dth: float) -> tuple[float, float]:
         if self._i >= len(self._n):
