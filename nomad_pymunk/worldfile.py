@@ -101,6 +101,19 @@ class ControllerSpec(_Spec):
         description="Lowest factor on v while facing away from the reference point "
         "(1: the paper's v = gamma rho unscaled).",
     )
+    speed_guard: float = Field(
+        0.5, ge=0.0, le=1.0,
+        description="Speed guard (a departure): share of max_accel of the braking curve that "
+        "caps v by the free distance ahead (0: off, the paper's v = gamma rho).",
+    )
+    guard_stop: PositiveM | None = Field(
+        None, description="Speed guard: no forward motion with an echo this close ahead, m "
+        "(robot centre; default C_s).",
+    )
+    guard_margin: float = Field(
+        0.1, ge=0.0, description="Speed guard: the swept strip is the robot radius plus this "
+        "on each side, m.",
+    )
 
 
 class SonarSpec(_Spec):

@@ -98,3 +98,47 @@ def ring_avoidance(
     om = brake_shape(omega_oa(c_oa, w_min, phi_tilde, phi), wrap_angle(phi_tilde - phi),
                      brake_accel)
     return Avoidance(om, phi_tilde, w_min, d_min)
+
+
+def forward_gap(
+    ranges: Sequence[float],
+    bearings: Sequence[float],
+    turret_radius: float,
+    max_range: float,
+    fov: float,
+    half_width: float,
+) -> float:
+    """Free distance ahead along the heading, m from the robot centre (inf if none).
+
+    The robot driving straight sweeps a strip of half-width ``half_width`` (m; its radius
+    plus a lateral margin). A reading is the nearest echo somewhere in the beam's cone
+    (bearing ``b_i +- fov/2``, rad, relative to the heading), so take the point of the cone
+    nearest the heading, ``b* = clamp(0, b_i - fov/2, b_i + fov/2)``, at ``d_i = range_i +
+    turret_radius``: if it lies in the strip (``d_i |sin b*| < half_width``, ``cos b* > 0``)
+    the robot can meet it after ``d_i cos b*``. The result is the smallest such distance
+    (a conservative bound: the echo may lie farther out in the cone).
+    """
+    half = 0.5 * fov
+    no_echo = max_range - 1e-6
+    best = math.inf
+    for r, b in zip(ranges, bearings, strict=True):
+        if r >= no_echo:
+            continue
+        bw = wrap_angle(b)
+        bs = min(max(0.0, bw - half), bw + half)  # the cone's angle nearest the heading
+        c = math.cos(bs)
+        if c <= 0.0:
+            continue
+        d = r + turret_radius
+        if d * abs(math.sin(bs)) < half_width:
+            best = min(best, d * c)
+    return best
+
+
+def guard_speed(gap: float, stop_distance: float, decel: float) -> float:
+    """The speed from which the body can still stop ``stop_distance`` (m) short of an echo
+    ``gap`` m ahead (:func:`forward_gap`) braking at ``decel`` (m/s^2):
+    ``sqrt(2 decel (gap - stop_distance))``, 0 inside ``stop_distance``, m/s."""
+    if math.isinf(gap):
+        return math.inf
+    return math.sqrt(2.0 * decel * max(0.0, gap - stop_distance))

@@ -23,6 +23,18 @@ with ``brake_fraction = 0`` and ``heading_floor = 1``:
 * ``heading_floor`` (default 0.25): v is multiplied by ``max(heading_floor, cos)`` of the
   angle between the heading and the direction to the reference point, so the robot does not
   race away while it turns, yet keeps creeping so the avoidance can still move it.
+
+A departure from the paper for cluttered worlds (``fused`` and ``switching``; off with
+``speed_guard = 0``): eq. (15)'s ``v = gamma * rho`` grows with the distance to the reference
+point and knows nothing of obstacles, so when the reference point has run ahead (the robot
+was pushed off the path, or a replan put it across an obstacle) the robot drove at the body's
+0.5 m/s into walls it was already turning away from, faster than its 30 deg/s^2 steering can
+turn it. The *speed guard* caps v at the braking curve ``sqrt(2 a (gap - guard_stop))``
+(:func:`~nomad_pymunk.control.avoidance.guard_speed`), ``a = speed_guard * max_accel``, where
+``gap`` is the free distance ahead in the strip the body sweeps
+(:func:`~nomad_pymunk.control.avoidance.forward_gap`); inside ``guard_stop`` (default C_s) the
+robot stops translating and the heading laws turn it on the spot. Heading rates (eq. (2)-(4),
+(15)) are untouched.
 """
 
 from __future__ import annotations
@@ -31,7 +43,7 @@ import math
 from typing import Any
 
 from ..geometry import wrap_angle
-from .avoidance import ring_avoidance
+from .avoidance import forward_gap, guard_speed, ring_avoidance
 from .base import Action, Limits, Observation, saturate
 from .fusion import fused, smooth_step, switching
 from .planner import Planner, PlanParams, warm_up
@@ -74,6 +86,10 @@ class HybridController:
             margin=_p(params, "plan_margin", 0.05),
             link=_p(params, "cluster_link", 2.0 * self.c_s),
         )
+        # speed guard (a departure, see the module docstring): braking share of max_accel
+        self.guard_decel = _p(params, "speed_guard", 0.5) * limits.max_accel
+        self.guard_stop = _p(params, "guard_stop", self.c_s)  # m, robot centre
+        self.guard_width = limits.radius + _p(params, "guard_margin", 0.1)  # m
         self.replan_tolerance = _p(params, "replan_tolerance", 0.1)
         self.map_range = _p(params, "map_range", 3.0)
         self.switch_ratio = _p(params, "switch_ratio", 0.7)
@@ -139,7 +155,12 @@ class HybridController:
             s_d = 1.0 if av.d < self.d_oa else 0.0
         else:
             omega = tr.omega
-        v, omega = saturate(tr.v, omega, self.limits)
+        v = tr.v
+        if self.uses_oa and self.guard_decel > 0.0:
+            gap = forward_gap(obs.ranges, obs.bearings, obs.turret_radius, obs.max_range,
+                              obs.fov, self.guard_width)
+            v = min(v, guard_speed(gap, self.guard_stop, self.guard_decel))
+        v, omega = saturate(v, omega, self.limits)
         return Action(v, omega, s_d=s_d, ref=tr.ref, d=av.d, events=tuple(events))
 
 
