@@ -101,6 +101,10 @@ class ControllerSpec(_Spec):
         description="Lowest factor on v while facing away from the reference point "
         "(1: the paper's v = gamma rho unscaled).",
     )
+    plan_clear_slack: float = Field(
+        0.1, ge=0.0, description="Planner (a departure): a side keeping C_s - this wins over "
+        "a cheaper side that does not, m (a large value: the paper's choice by cost alone).",
+    )
     speed_guard: float = Field(
         0.5, ge=0.0, le=1.0,
         description="Speed guard (a departure): share of max_accel of the braking curve that "

@@ -256,3 +256,27 @@ def test_replans_are_rate_limited_but_not_lost():
     assert path is None and not ev  # too soon: pending
     path, ev = pl.update(_obs(0.6, pose, _ranges()), 0.1)
     assert path is not None and ev[0]["type"] == "replan"
+
+
+def _disc(cx: float, cy: float, r: float, n: int = 12) -> list[tuple[float, float]]:
+    return [(round(cx + r * math.cos(a), 2), round(cy + r * math.sin(a), 2))
+            for a in np.linspace(0.0, 2.0 * math.pi, n, endpoint=False)]
+
+
+def test_a_side_that_keeps_the_clearance_wins_over_a_cheaper_one_that_does_not():
+    """clear_slack (a departure): "above" threads between a pole and a disc at 0.28 m
+    (feasible: above 0.5 C_s) for a cost of 0.24; "below" keeps 0.49 m for 3.3. The paper's
+    rule (cost alone, clear_slack = inf) takes above; the default takes below."""
+    from dataclasses import replace
+
+    pts = np.array(_disc(2.215, 0.985, 0.065) + _disc(3.47, -0.2, 0.34))
+    prm = PlanParams(link=1.0)
+    p = plan(pts, (0.0, 0.0), (5.0, 0.0), prm)
+    assert p is not None
+    above = next(c for c in p.candidates if c.side == "above")
+    below = next(c for c in p.candidates if c.side == "below")
+    assert above.feasible and below.feasible
+    assert above.cost < below.cost and above.clearance < prm.c_s - prm.clear_slack
+    assert below.clearance >= prm.c_s - prm.clear_slack
+    assert p.chosen == "below"
+    assert plan(pts, (0.0, 0.0), (5.0, 0.0), replace(prm, clear_slack=math.inf)).chosen == "above"

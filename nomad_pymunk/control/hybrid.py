@@ -85,6 +85,7 @@ class HybridController:
             c_s=self.c_s,
             margin=_p(params, "plan_margin", 0.05),
             link=_p(params, "cluster_link", 2.0 * self.c_s),
+            clear_slack=_p(params, "plan_clear_slack", 0.1),
         )
         # speed guard (a departure, see the module docstring): braking share of max_accel
         self.guard_decel = _p(params, "speed_guard", 0.5) * limits.max_accel

@@ -25,6 +25,10 @@ axis toward the goal; a candidate path is ``y = f(x)`` there, for ``0 <= x <= L`
   the resulting spline comes within ``C_s + margin`` of gets the cheaper of its two sides, and
   so on (greedy, at most ``max_obstacles``); one natural spline passes through all the via
   points. The event reports the two candidates for the first obstacle.
+* **Choice** (a departure): the paper keeps the cheaper side. Here a feasible side whose
+  clearance is at least ``C_s - clear_slack`` wins over one that is not, whatever the costs
+  (``clear_slack = inf`` restores the cost-only rule): in cluttered worlds the cheaper side
+  often threads a gap at 0.25-0.4 m, inside the safety region the avoidance must then repair.
 * **Replanning** (Fig. 3b): when echoes in cells that were empty before come within
   ``C_s - replan_tolerance`` of the path ahead, or when re-evaluation with new echoes finds
   the other side cheaper by ``switch_ratio``, the planner replans from the robot's current
@@ -356,6 +360,9 @@ class PlanParams:
     feasible_frac: float = 0.5  # a path nearer than this * C_s to an echo is infeasible
     skip: float = 0.3  # the first metres of a path are not scored for clearance
     n_samples: int = 80  # path samples for clearance checks
+    # a departure: of two feasible sides, one keeping C_s - clear_slack wins over one that
+    # does not, whatever their costs (inf: the paper's choice by cost alone)
+    clear_slack: float = 0.1
 
 
 def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, float],
@@ -437,7 +444,9 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
                          spline_path(spl, start, theta, length))
 
     cands = [candidate(s) for s in SIDES]
-    best = min(cands, key=lambda c: (not c.feasible, c.cost if c.feasible else -c.clearance))
+    clear = prm.c_s - prm.clear_slack  # a departure: prefer the side that keeps the clearance
+    best = min(cands, key=lambda c: (not c.feasible, c.clearance < clear,
+                                     c.cost if c.feasible else -c.clearance))
     return Plan(cands, best.side, len(np.unique(labels)))
 
 
