@@ -327,6 +327,16 @@ def rgb_surface(width: int, height: int) -> pygame.Surface:
     return pygame.Surface((width, height), 0, 24, RGB_MASKS)
 
 
+def array_surface(pixels: np.ndarray) -> pygame.Surface:
+    """A 24-bit R, G, B Surface drawing straight into ``pixels``, a C-contiguous
+    (H, W, 3) uint8 array (which must outlive the Surface): reading it needs no lock and
+    no copy."""
+    if pixels.dtype != np.uint8 or pixels.ndim != 3 or pixels.shape[2] != 3 \
+            or not pixels.flags.c_contiguous:
+        raise ValueError("pixels must be a C-contiguous (H, W, 3) uint8 array")
+    return pygame.image.frombuffer(pixels, (pixels.shape[1], pixels.shape[0]), "RGB")
+
+
 def font(size: int) -> Any:
     """pygame's bundled default font at ``size`` px (initialises only pygame.font)."""
     if size not in _FONTS:
@@ -342,7 +352,8 @@ class Renderer:
 
     Feed every tick to :meth:`update` (the trail is drawn incrementally) even when only
     every N-th is drawn. ``draw()`` returns the internal Surface (reused: copy it to keep
-    it); ``frame()`` returns an (H, W, 3) uint8 RGB array, Gymnasium's ``rgb_array``.
+    it); ``frame()`` returns an (H, W, 3) uint8 RGB array, Gymnasium's ``rgb_array``;
+    ``frame_view()`` the same pixels without the copy, valid until the next draw.
     """
 
     def __init__(self, spec: WorldSpec, options: RenderOptions | None = None):
@@ -367,8 +378,13 @@ class Renderer:
         self.camera = self.canvas_cam if o.camera == "fit" else replace(
             self.canvas_cam, width=o.width, height=o.height)
         self.background = self._draw_background()
-        self._trail = self.background.copy()
-        self._frame = rgb_surface(o.width, o.height)
+        # the trail canvas is a Surface over a numpy array, so that a frame starts with a
+        # memcpy of its pixels (0.04 ms for 800x800) instead of a 24-bit blit (0.3-0.6 ms)
+        self._trail_pixels = surface_to_array(self.background)
+        self._trail = array_surface(self._trail_pixels)
+        # the frame Surface draws straight into this array (no lock, no copy to read it)
+        self._pixels = np.zeros((o.height, o.width, 3), np.uint8)
+        self._frame = array_surface(self._pixels)
         self._state = _State()
         self._plan_runs: list[tuple[list[np.ndarray], bool]] = []
         self._overlay = self._draw_scale_bar() if o.scale_bar else None
@@ -377,7 +393,7 @@ class Renderer:
 
     def reset(self) -> None:
         """Forget the run so far (trail, plan), keep the cached background."""
-        self._trail = self.background.copy()
+        self._trail_pixels[...] = surface_to_array(self.background)
         self._state = _State()
         self._plan_runs = []
 
@@ -425,12 +441,18 @@ class Renderer:
         cam = self.camera
         ox = round((cam.x0 - self.canvas_cam.x0) * cam.scale)
         oy = round((self.canvas_cam.y1 - cam.y1) * cam.scale)
-        surf.blit(self._trail, (0, 0), pygame.Rect(ox, oy, o.width, o.height))
+        ch, cw = self._trail_pixels.shape[:2]
+        if 0 <= ox <= cw - o.width and 0 <= oy <= ch - o.height:
+            self._pixels[...] = self._trail_pixels[oy:oy + o.height, ox:ox + o.width]
+        else:  # off the canvas: a clipped blit, as before (pixels it misses stay as they were)
+            surf.blit(self._trail, (0, 0), pygame.Rect(ox, oy, o.width, o.height))
         if rec is not None:
             if o.plans:
+                shift = ox != 0 or oy != 0  # a fit camera needs no shift (saves an array a run)
                 for runs, chosen in self._plan_runs:
                     for run in runs:
-                        pygame.draw.lines(surf, PATH, False, run - (ox, oy), 2 if chosen else 1)
+                        pygame.draw.lines(surf, PATH, False, run - (ox, oy) if shift else run,
+                                          2 if chosen else 1)
             self._draw_robot_view(surf, rec)
         if self._overlay is not None:
             surf.blit(self._overlay, (o.width - self._overlay.get_width() - 8,
@@ -441,7 +463,17 @@ class Renderer:
 
     def frame(self) -> np.ndarray:
         """The current frame as an (H, W, 3) uint8 RGB array (a fresh, writable copy)."""
-        return surface_to_array(self.draw())
+        self.draw()
+        return self._pixels.copy()
+
+    def frame_view(self) -> np.ndarray:
+        """The current frame as a read-only (H, W, 3) uint8 RGB view of the Surface's own
+        pixels: no copy, but overwritten by the next :meth:`draw`; for consumers that are
+        done with it before then (a video encoder converting it at once)."""
+        self.draw()
+        view = self._pixels.view()
+        view.flags.writeable = False
+        return view
 
     def _draw_robot_view(self, surf: pygame.Surface, rec: TickRecord) -> None:
         o, cam, spec = self.opt, self.camera, self.spec
