@@ -37,6 +37,14 @@ VIDEO_SUFFIXES = (".mp4", ".gif")
 #: time (about 4 ms per 800x800 frame here, with colour conversion); "veryfast" makes files
 #: about 3x smaller for about 1.5x the time. Flat drawings compress well either way.
 DEFAULT_PRESET = "ultrafast"
+#: swscale threads for the rgb24 -> yuv420p conversion in VideoWriter.write (0: one per
+#: core). 1, because x264's frame threads already use the other core of a 2-core machine:
+#: measured 8.8x a headless run with 1, 9.3x with 2 (best of 5, 800x800, fig3 world).
+SWS_THREADS = 1
+#: x264 threads (0: x264's choice, 1.5 per core). They run frame-parallel (PyAV's default
+#: is slice threads, which return only when the frame is encoded: encode() then cost
+#: 1.3 ms a frame on the drawing thread, with frame threads 0.4 ms).
+X264_THREADS = 0
 
 
 class MediaError(ValueError):
@@ -44,7 +52,12 @@ class MediaError(ValueError):
 
 
 class FrameSink(Protocol):
-    """Something that takes (H, W, 3) uint8 frames."""
+    """Something that takes (H, W, 3) uint8 frames.
+
+    A sink with a true ``borrows`` attribute is done with a frame when :meth:`write`
+    returns, so it may be handed a read-only view of the renderer's pixels (no copy);
+    any other sink gets a fresh copy it may keep.
+    """
 
     def write(self, frame: np.ndarray) -> None: ...
 
@@ -136,9 +149,15 @@ class VideoWriter:
     lower is better). GIF: a fixed 6x7x6 colour cube palette, no dithering, so flat
     drawings stay crisp. The file appears under its name only when closed.
 
-    With ``background`` (default) colour conversion and encoding run on a worker thread
-    (PyAV releases the GIL in both), overlapping the drawing of the next frame; at most
-    ``queue`` frames wait. An encoder error is raised from the next write or from close.
+    MP4 frames are converted to yuv420p by swscale in :meth:`write` itself, reading the
+    caller's array in place (no copy; so the writer ``borrows`` frames), and handed to
+    x264, whose own frame threads encode them while the caller draws the next one; with
+    ``background`` (default) swscale and x264 use worker threads in C, without the GIL.
+    A Python worker thread for the MP4 path was measured slower: it contends with the
+    drawing thread for the GIL at every call into PyAV.
+
+    GIF: with ``background`` quantising and encoding run on a Python worker thread; at
+    most ``queue`` frames wait. An encoder error is raised from the next write or close.
     """
 
     def __init__(self, path: str | Path, fps: float, preset: str = DEFAULT_PRESET, crf: int = 23,
@@ -160,7 +179,11 @@ class VideoWriter:
         self._container = av.open(str(self._tmp), mode="w")
         self._stream: Any = None
         self._closed = False
-        self._pool = ThreadPoolExecutor(1, thread_name_prefix="encode") if background else None
+        self.background = background
+        #: MP4 converts and hands over each frame inside write(): views are safe to pass
+        self.borrows = self.kind == "mp4"
+        self._pool = (ThreadPoolExecutor(1, thread_name_prefix="encode")
+                      if background and self.kind == "gif" else None)
         self._pending: deque[Future[None]] = deque()
         self._queue = max(1, queue)
 
@@ -172,6 +195,11 @@ class VideoWriter:
             s = self._container.add_stream("libx264", rate=rate)
             s.pix_fmt = "yuv420p"
             s.options = {"preset": self.preset, "crf": str(self.crf)}
+            if self.background:
+                s.codec_context.thread_type = "FRAME"
+                s.codec_context.thread_count = X264_THREADS
+            else:
+                s.codec_context.thread_count = 1
         else:
             s = self._container.add_stream("gif", rate=rate)
             s.pix_fmt = "pal8"
@@ -197,8 +225,9 @@ class VideoWriter:
 
     def _encode(self, frame: np.ndarray, index: int) -> None:
         if self.kind == "mp4":
-            vf = self._av.VideoFrame.from_ndarray(np.ascontiguousarray(frame), format="rgb24")
-            vf = vf.reformat(format="yuv420p")
+            # from_numpy_buffer wraps the array (from_ndarray copied it: 0.33 ms a frame)
+            vf = self._av.VideoFrame.from_numpy_buffer(np.ascontiguousarray(frame), "rgb24")
+            vf = vf.reformat(format="yuv420p", threads=SWS_THREADS if self.background else 1)
         else:
             indices = quantize(frame)
             vf = self._av.VideoFrame.from_ndarray((indices, _PALETTE["argb"]), format="pal8")
@@ -305,6 +334,8 @@ class FrameExporter:
 
         self.renderer = render.Renderer(spec, replace(opts, width=size[0], height=size[1]))
         self.sinks = list(sinks)
+        # every sink done with a frame inside write(): pass the renderer's pixels, no copy
+        self._borrow = all(getattr(s, "borrows", False) for s in self.sinks)
         self.every = every
         self.ticks = 0
         self.frames = 0
@@ -325,7 +356,7 @@ class FrameExporter:
 
     def emit(self) -> None:
         """Draw the current state and hand the frame to every sink."""
-        frame = self.renderer.frame()
+        frame = self.renderer.frame_view() if self._borrow else self.renderer.frame()
         for s in self.sinks:
             s.write(frame)
         self.frames += 1
