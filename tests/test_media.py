@@ -168,3 +168,55 @@ def test_cli_render_world(tmp_path):
     assert mask(img, render.OBSTACLE_FILL).sum() > 500
     assert cli.main(["render", "fig3-hidden-extent", "-o", str(tmp_path / "w.jpg")]) == 2
     assert cli.main(["render", "no-such-world", "-o", str(out)]) == 2
+
+
+class _Keep:
+    """A sink that keeps every frame it is given (so must be given copies)."""
+
+    def __init__(self) -> None:
+        self.frames: list[np.ndarray] = []
+
+    def write(self, frame: np.ndarray) -> None:
+        self.frames.append(frame)
+
+    def close(self) -> None:
+        pass
+
+
+def test_mp4_from_borrowed_views_equals_mp4_from_copies(tmp_path):
+    """The exporter hands a borrowing VideoWriter the renderer's own pixels, which the next
+    frame overwrites: the video must be the one written from copies, frame for frame."""
+    sp, recs = spec(), synthetic_records(12)
+    exp = media.FrameExporter(sp, [media.VideoWriter(tmp_path / "view.mp4", fps=10)],
+                              size=(160, 120))
+    assert exp._borrow
+    keep = _Keep()
+    ref = media.FrameExporter(sp, [keep], size=(160, 120))
+    assert not ref._borrow
+    for i, r in enumerate(recs):
+        evs = [plan_event(r.t)] if i == 2 else ()
+        exp.on_record(r, evs)
+        ref.on_record(r, evs)
+    exp.close()
+    ref.close()
+    assert len({f.tobytes() for f in keep.frames}) > 1  # the kept copies were not overwritten
+    w = media.VideoWriter(tmp_path / "copy.mp4", fps=10)
+    for f in keep.frames:
+        w.write(f)
+    w.close()
+    a, b = decode(tmp_path / "view.mp4"), decode(tmp_path / "copy.mp4")
+    assert len(a) == len(b) == 12 and a[0].shape == (120, 160, 3)
+    assert all(np.array_equal(x, y) for x, y in zip(a, b, strict=True))
+    assert not list(tmp_path.glob(".*tmp*"))
+
+
+def test_mp4_uses_frame_threads_unless_in_the_foreground(tmp_path):
+    w = media.VideoWriter(tmp_path / "a.mp4", fps=5)
+    w.write(frames(1)[0])
+    assert w._stream.codec_context.thread_type == av.codec.context.ThreadType.FRAME
+    w.close()
+    w = media.VideoWriter(tmp_path / "b.mp4", fps=5, background=False)
+    w.write(frames(1)[0])
+    assert w._stream.codec_context.thread_count == 1
+    w.close()
+    assert len(decode(tmp_path / "a.mp4")) == len(decode(tmp_path / "b.mp4")) == 1

@@ -292,6 +292,44 @@ def test_surface_to_array_matches_tobytes():
     assert np.array_equal(a, b)
 
 
+def test_array_surface_draws_into_the_array():
+    px = np.zeros((11, 37, 3), np.uint8)
+    s = render.array_surface(px)
+    s.fill((1, 2, 3))
+    s.set_at((5, 7), (200, 100, 50))
+    assert tuple(px[7, 5]) == (200, 100, 50) and tuple(px[0, 0]) == (1, 2, 3)
+    assert np.array_equal(render.surface_to_array(s), px)
+    with pytest.raises(ValueError, match="C-contiguous"):
+        render.array_surface(np.zeros((11, 37, 3), np.uint8)[:, ::2])
+
+
+def test_frame_view_is_the_frame_without_a_copy():
+    r = render.Renderer(spec(), render.RenderOptions(width=160, height=120))
+    recs = synthetic_records(12)
+    for rc in recs[:6]:
+        r.update(rc)
+    view = r.frame_view()
+    assert not view.flags.writeable and view.shape == (120, 160, 3)
+    copy = r.frame()
+    assert copy.flags.writeable and np.array_equal(view, copy)
+    for rc in recs[6:]:
+        r.update(rc)
+    r.draw()  # the view shows the new frame; the copy keeps the old one
+    assert np.array_equal(view, r.frame()) and not np.array_equal(view, copy)
+
+
+def test_reset_clears_the_trail_back_to_the_background():
+    opts = render.RenderOptions(width=160, height=120, cones=False, plans=False, hud=False,
+                                scale_bar=False)
+    r = render.Renderer(spec(), opts)
+    empty = r.frame()
+    assert np.array_equal(empty, render.surface_to_array(r.background))
+    for rc in synthetic_records(20):
+        r.update(rc)
+    r.reset()
+    assert np.array_equal(r.frame(), empty)
+
+
 def test_never_initialises_a_display():
     draw(spec(), synthetic_records(5))
     assert not pygame.display.get_init()
