@@ -34,17 +34,18 @@ def _best(fn: Any, reps: int = 5, number: int = 50) -> float:
 
 
 def bench_render(world: str = WORLD, size: tuple[int, int] = (800, 800),
-                 verbose: bool = True) -> dict[str, float]:
+                 verbose: bool = True, mp4_reps: int = 3) -> dict[str, float]:
     """Measure and return (and print, if ``verbose``):
 
     draw_ms: one frame drawn (cached background, trail, plans, cones, robot, HUD).
     frame_ms: drawn and copied out as an (H, W, 3) array.
     png_ms: one PNG written by Pillow (compress level 1), one thread.
     png_seq_ms: per frame, through the threaded PngSequence.
-    mp4_ms: per frame of a whole MP4 replay of the run (draw + convert + encode).
+    mp4_ms: per frame of a whole MP4 replay of the run (draw + convert + encode), best of
+    ``mp4_reps`` replays (the headless run is best of 3 too).
     tick_ms: a headless tick (the run's wall time / ticks, without writing files).
     Ratios: *_per_tick = each cost / tick_ms; mp4_export_vs_run = mp4 replay wall time /
-    headless run wall time (target <= 10).
+    headless run wall time (target <= 10); mp4_export_vs_run_worst: the slowest replay's.
     """
     from nomad_pymunk import media, render, runio
     from nomad_pymunk.cli import load_world
@@ -82,15 +83,19 @@ def bench_render(world: str = WORLD, size: tuple[int, int] = (800, 800),
         seq.close()
         png_seq_ms = (time.perf_counter() - t0) / 40 * 1e3
 
-        t0 = time.perf_counter()
-        media.replay(run, video=Path(tmp) / "v.mp4", size=size)
-        mp4_s = time.perf_counter() - t0
+        mp4_runs = []
+        for _ in range(mp4_reps):  # best of, like the headless run (the first one is cold)
+            t0 = time.perf_counter()
+            media.replay(run, video=Path(tmp) / "v.mp4", size=size)
+            mp4_runs.append(time.perf_counter() - t0)
+        mp4_s = min(mp4_runs)
     out = {
         "ticks": float(n), "tick_ms": tick_ms, "run_wall_s": run_s,
         "draw_ms": draw_ms, "frame_ms": frame_ms, "png_ms": png_ms, "png_seq_ms": png_seq_ms,
         "mp4_ms": mp4_s / n * 1e3, "mp4_export_s": mp4_s,
         "draw_per_tick": draw_ms / tick_ms, "png_per_tick": png_ms / tick_ms,
         "mp4_per_tick": mp4_s / n * 1e3 / tick_ms, "mp4_export_vs_run": mp4_s / run_s,
+        "mp4_export_vs_run_worst": max(mp4_runs) / run_s,
     }
     if verbose:
         print(f"== render: {world}, {size[0]}x{size[1]}, {n} ticks ==")
@@ -101,7 +106,8 @@ def bench_render(world: str = WORLD, size: tuple[int, int] = (800, 800),
         print(f"PNG written, 1 thread  {png_ms:7.3f} ms   {out['png_per_tick']:5.1f} ticks")
         print(f"PNG sequence, threads  {png_seq_ms:7.3f} ms per frame")
         print(f"MP4 frame (all in)     {out['mp4_ms']:7.3f} ms   {out['mp4_per_tick']:5.1f} ticks")
-        print(f"MP4 export / run       {out['mp4_export_vs_run']:7.1f} x   (target <= 10 x)")
+        print(f"MP4 export / run       {out['mp4_export_vs_run']:7.1f} x   (target <= 10 x; "
+              f"best of {mp4_reps}, worst {out['mp4_export_vs_run_worst']:.1f} x)")
     return out
 
 
