@@ -76,6 +76,7 @@ class SonarRing:
         self._dir = np.stack([np.cos(rel), np.sin(rel)], 1)
         self._cos_specular = math.cos(math.radians(spec.specular_deg))
         self._info = ffi.new("cpSegmentQueryInfo *")
+        self._pq_info = ffi.new("cpPointQueryInfo *")
         self.ranges = np.full(n, spec.max_range)
         self.fresh = np.ones(n, dtype=bool)
         self._group = 0
@@ -91,6 +92,7 @@ class SonarRing:
         dirs = self._dir @ rot
         ends = mount[self._beam_of_ray] + dirs * spec.max_range
         hits = self._cast(mount.tolist(), dirs.tolist(), ends.tolist(), beams)
+        self._touching(hits, mount, x, y, beams)
         if spec.noise:
             hits = self._noisy(hits, beams)
         r = np.clip(hits, spec.min_range, spec.max_range)
@@ -141,6 +143,23 @@ class SonarRing:
                     best = r
             out[b] = best
         return out
+
+    def _touching(self, hits: np.ndarray, mount: np.ndarray, x: float, y: float,
+                  beams: np.ndarray) -> None:
+        """A thick sub-ray that starts within its sweep radius of a surface finds nothing
+        (Chipmunk reports no hit from inside the swept radius), so a transducer that
+        touches a wall would read max range. Point queries catch it: such a beam reads the
+        distance to the surface (then clamped to ``min_range``). One query per scan when
+        nothing is that close to the robot."""
+        r = self.spec.ray_radius
+        space, pq = self.space._space, self._pq_info
+        if r <= 0.0 or lib.cpSpacePointQueryNearest(
+                space, (x, y), self.turret_radius + r, SENSE_FILTER, pq) == ffi.NULL:
+            return
+        for b in beams.tolist():
+            if lib.cpSpacePointQueryNearest(space, (float(mount[b, 0]), float(mount[b, 1])), r,
+                                            SENSE_FILTER, pq) != ffi.NULL:
+                hits[b] = min(hits[b], max(pq.distance, 0.0))
 
     def _noisy(self, r: np.ndarray, beams: np.ndarray) -> np.ndarray:
         spec = self.spec

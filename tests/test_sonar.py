@@ -32,6 +32,14 @@ def test_box_ranges_match_geometry():
     assert obs.ranges[8] == 6.5  # nothing behind
 
 
+@pytest.mark.parametrize("gap", [0.0005, 0.03, 0.049, 0.06, 0.1])
+def test_a_transducer_touching_a_wall_reads_the_blanking_range(gap):
+    # Closer than the blanking distance reads min_range, even inside the sub-rays'
+    # sweep radius (5 cm), where a thick ray query from inside finds nothing.
+    obs = scan(world([box(R + gap, -1.0, R + gap + 0.3, 1.0)]))
+    assert obs.ranges[0] == 0.15
+
+
 def test_max_range_past_6_5_m():
     near = scan(world([box(6.5, -1.0, 7.0, 1.0)]))  # face 6.5 - 0.225 = 6.275 m away
     far = scan(world([box(6.8, -1.0, 7.5, 1.0)]))  # face 6.575 m away: beyond the sonar
