@@ -627,8 +627,15 @@ def draw_obstacle(surf: pygame.Surface, cam: Camera, ob: ObstacleSpec) -> None:
 def border_lines(spec: WorldSpec, cam: Camera, level: float, step_px: float = 2.0
                  ) -> list[np.ndarray]:
     """Pixel polylines of the set {distance to the nearest obstacle surface = level m}."""
+    return border_lines_at(spec, cam, (level,), step_px)[0]
+
+
+def border_lines_at(spec: WorldSpec, cam: Camera, levels: Sequence[float],
+                    step_px: float = 2.0) -> list[list[np.ndarray]]:
+    """:func:`border_lines` for several levels (m) from one distance field (the field is
+    most of the cost: 20 ms at 800x800 for the fig3 world)."""
     if not spec.obstacle:
-        return []
+        return [[] for _ in levels]
     import contourpy
 
     nx = int(cam.width / step_px) + 2
@@ -639,14 +646,17 @@ def border_lines(spec: WorldSpec, cam: Camera, level: float, step_px: float = 2.
     ys = cam.y1 - vs / cam.scale
     field_m = obstacle_distance_field(spec.obstacle, xs, ys)
     gen = contourpy.contour_generator(us, vs, field_m)
-    return [np.asarray(line, float) for line in gen.lines(level) if len(line) >= 2]
+    return [[np.asarray(line, float) for line in gen.lines(level) if len(line) >= 2]
+            for level in levels]
 
 
 def draw_borders(surf: pygame.Surface, cam: Camera, spec: WorldSpec) -> None:
     """The C_s and d_OA borders around the true obstacles, dotted."""
-    for level, col in ((spec.controller.safety_distance, SAFETY),
-                       (spec.controller.activation_distance, ACTIVATION)):
-        for line in border_lines(spec, cam, level):
+    styles = ((spec.controller.safety_distance, SAFETY),
+              (spec.controller.activation_distance, ACTIVATION))
+    lines = border_lines_at(spec, cam, [level for level, _ in styles])
+    for (_, col), level_lines in zip(styles, lines, strict=True):
+        for line in level_lines:
             for run in dash_runs(line, DOTTED):
                 pygame.draw.lines(surf, col, False, run, 1)
 
