@@ -7,8 +7,9 @@ and never hold a whole video in memory:
 * :class:`PngSequence` writes ``frame_000000.png``, ... with Pillow on worker threads
   (zlib releases the GIL), each via a temp name and a rename, so a killed export leaves
   no half-written PNG.
-* :class:`VideoWriter` writes MP4 (libx264, yuv420p, ``preset`` fast by default; odd
-  sizes are padded to even) or GIF (PyAV's gif encoder on a fixed 256-colour palette),
+* :class:`VideoWriter` writes MP4 (libx264, yuv420p, ``preset`` ultrafast by default; odd
+  sizes are padded to even; colour conversion of only the rows that changed, see
+  :class:`Yuv420Converter`) or GIF (PyAV's gif encoder on a fixed 256-colour palette),
   to a temp name renamed into place on :meth:`close`.
 
 Also here: :func:`live_output` (what ``nomad-sim run --frames/--video`` calls), and the
@@ -33,9 +34,11 @@ from .records import TickRecord
 from .worldfile import WorldSpec
 
 VIDEO_SUFFIXES = (".mp4", ".gif")
-#: x264 preset. "ultrafast" keeps MP4 export of every tick near 10x a headless run's wall
-#: time (about 4 ms per 800x800 frame here, with colour conversion); "veryfast" makes files
-#: about 3x smaller for about 1.5x the time. Flat drawings compress well either way.
+#: x264 preset. "ultrafast" keeps MP4 export of every tick under 10x a headless run's wall
+#: time (about 2-2.5 ms per 800x800 frame all in on 2 cores: draw 0.4, conversion 0.8,
+#: handing the frame to x264 0.4); "veryfast" makes files about 3x smaller for about 1.5x
+#: the time. Flat drawings compress well either way. tune=zerolatency/animation/stillimage
+#: were measured no faster (1.39-1.46 ms vs 1.42 ms a frame of x264 alone).
 DEFAULT_PRESET = "ultrafast"
 #: swscale threads for the rgb24 -> yuv420p conversion in VideoWriter.write (0: one per
 #: core). 1, because x264's frame threads already use the other core of a 2-core machine:
@@ -142,6 +145,86 @@ class PngSequence:
 # --------------------------------------------------------------------------- video
 
 
+class Yuv420Converter:
+    """rgb24 frames -> one reused yuv420p VideoFrame, reconverting only what changed.
+
+    Consecutive frames of a run differ in a few bands of rows (the robot, its cones, the
+    HUD: about 18% of the rows of the fig3 replay), so each frame is compared with the
+    last one in 16-row blocks and only the changed blocks go through swscale, each band
+    with ``MARGIN`` rows of context either side that are then dropped (the chroma filter
+    reads the neighbouring rows). The result is the whole-frame conversion, byte for byte
+    (tests check it); for 800x800 it cost 0.5-0.7 ms a frame instead of 1.1-1.3 ms.
+    Frames must have even sizes (see :func:`even_frame`).
+    """
+
+    BLOCK = 16  #: rows per compared block
+    MARGIN = 4  #: rows of context converted around a band (2 were measured enough)
+    FULL_ABOVE = 0.6  #: changed fraction of the blocks above which the whole frame goes
+
+    def __init__(self, threads: int = SWS_THREADS):
+        import av
+
+        self._av = av
+        self.threads = threads
+        self._prev: np.ndarray | None = None
+        self.frame: Any = None
+        self._planes: list[np.ndarray] = []
+
+    def _full(self, rgb: np.ndarray) -> Any:
+        return self._av.VideoFrame.from_numpy_buffer(rgb, "rgb24").reformat(
+            format="yuv420p", threads=self.threads)
+
+    @staticmethod
+    def _views(vf: Any) -> list[np.ndarray]:
+        return [np.frombuffer(p, np.uint8).reshape(p.height, p.line_size)[:, :p.width]
+                for p in vf.planes]
+
+    def convert(self, rgb: np.ndarray) -> Any:
+        """The yuv420p VideoFrame of ``rgb`` ((H, W, 3) uint8, even H and W). The same
+        VideoFrame object is returned every time, updated in place: encode it before the
+        next call."""
+        rgb = np.ascontiguousarray(rgb)
+        h, w = rgb.shape[:2]
+        prev = self._prev
+        if prev is None or prev.shape != rgb.shape:
+            self.frame = self._full(rgb)
+            self._planes = self._views(self.frame)
+            self._prev = rgb.copy()
+            return self.frame
+        self.frame.make_writable()  # a no-op unless FFmpeg still holds the last frame
+        b = self.BLOCK
+        cur, last = rgb.reshape(h, -1), prev.reshape(h, -1)
+        if cur.shape[1] % 8 == 0:  # compare 8 bytes at a time
+            cur, last = cur.view(np.uint64), last.view(np.uint64)
+        rows = (cur != last).any(axis=1)
+        if not rows.any():
+            return self.frame
+        # a changed row also changes the chroma of rows up to MARGIN away: widen by that
+        m = self.MARGIN
+        rows = np.convolve(rows, np.ones(2 * m + 1, bool), mode="same")
+        nb = -(-h // b)
+        blocks = np.zeros(nb * b, bool)
+        blocks[:h] = rows
+        dirty = blocks.reshape(nb, b).any(axis=1)
+        if dirty.mean() > self.FULL_ABOVE:  # a moving camera: convert it all at once
+            prev[...] = rgb
+            self.frame = self._full(rgb)
+            self._planes = self._views(self.frame)
+            return self.frame
+        edges = np.flatnonzero(np.diff(np.concatenate(([0], dirty.view(np.int8), [0]))))
+        ys, us, vs = self._planes
+        for b0, b1 in zip(edges[::2], edges[1::2], strict=True):
+            y0, y1 = int(b0) * b, min(h, int(b1) * b)
+            a0, a1 = max(0, y0 - self.MARGIN), min(h, y1 + self.MARGIN)
+            by, bu, bv = self._views(self._full(rgb[a0:a1]))
+            ys[y0:y1] = by[y0 - a0:y1 - a0]
+            c0, c1, d = y0 // 2, y1 // 2, (y0 - a0) // 2
+            us[c0:c1] = bu[d:d + c1 - c0]
+            vs[c0:c1] = bv[d:d + c1 - c0]
+            prev[y0:y1] = rgb[y0:y1]
+        return self.frame
+
+
 class VideoWriter:
     """MP4 (H.264) or GIF, chosen by the suffix of ``path``; ``fps`` frames per second.
 
@@ -150,7 +233,8 @@ class VideoWriter:
     drawings stay crisp. The file appears under its name only when closed.
 
     MP4 frames are converted to yuv420p by swscale in :meth:`write` itself, reading the
-    caller's array in place (no copy; so the writer ``borrows`` frames), and handed to
+    caller's array in place (no copy; so the writer ``borrows`` frames; only the rows that
+    changed since the last frame, by :class:`Yuv420Converter`), and handed to
     x264, whose own frame threads encode them while the caller draws the next one; with
     ``background`` (default) swscale and x264 use worker threads in C, without the GIL.
     A Python worker thread for the MP4 path was measured slower: it contends with the
@@ -186,6 +270,7 @@ class VideoWriter:
                       if background and self.kind == "gif" else None)
         self._pending: deque[Future[None]] = deque()
         self._queue = max(1, queue)
+        self._yuv = Yuv420Converter(SWS_THREADS if background else 1)
 
     def _open_stream(self, w: int, h: int) -> None:
         from fractions import Fraction
@@ -225,9 +310,7 @@ class VideoWriter:
 
     def _encode(self, frame: np.ndarray, index: int) -> None:
         if self.kind == "mp4":
-            # from_numpy_buffer wraps the array (from_ndarray copied it: 0.33 ms a frame)
-            vf = self._av.VideoFrame.from_numpy_buffer(np.ascontiguousarray(frame), "rgb24")
-            vf = vf.reformat(format="yuv420p", threads=SWS_THREADS if self.background else 1)
+            vf = self._yuv.convert(frame)
         else:
             indices = quantize(frame)
             vf = self._av.VideoFrame.from_ndarray((indices, _PALETTE["argb"]), format="pal8")

@@ -220,3 +220,38 @@ def test_mp4_uses_frame_threads_unless_in_the_foreground(tmp_path):
     assert w._stream.codec_context.thread_count == 1
     w.close()
     assert len(decode(tmp_path / "a.mp4")) == len(decode(tmp_path / "b.mp4")) == 1
+
+
+def _planes(vf) -> list[np.ndarray]:
+    return [np.frombuffer(p, np.uint8).reshape(p.height, p.line_size)[:, :p.width].copy()
+            for p in vf.planes]
+
+
+def test_incremental_yuv_equals_whole_frame_conversion():
+    """Only changed row blocks are reconverted; the planes must still be exactly those of
+    converting each whole frame: changes on block edges, one row, none, everything."""
+    rng = np.random.default_rng(3)
+    h, w = 96, 80
+    f = rng.integers(0, 256, (h, w, 3), dtype=np.uint8)
+    conv = media.Yuv420Converter(threads=1)
+    edits = [None, (15, 17), (0, 1), (95, 96), (31, 33), (40, 41), (0, 96), (47, 80), None]
+    for i, edit in enumerate(edits):
+        if edit is not None:
+            f = f.copy()
+            f[edit[0]:edit[1], 3 + i:40 + i] = rng.integers(0, 256, 3, dtype=np.uint8)
+        got = _planes(conv.convert(f))
+        want = _planes(av.VideoFrame.from_numpy_buffer(f, "rgb24").reformat(
+            format="yuv420p", threads=1))
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True)), i
+
+
+def test_incremental_yuv_over_a_rendered_run_equals_whole_frames():
+    r = render.Renderer(spec(), render.RenderOptions(width=200, height=160))
+    conv = media.Yuv420Converter(threads=1)
+    for i, rc in enumerate(synthetic_records(20)):
+        r.update(rc, [plan_event(rc.t)] if i == 4 else ())
+        f = r.frame_view()
+        got = _planes(conv.convert(f))
+        want = _planes(av.VideoFrame.from_numpy_buffer(f, "rgb24").reformat(
+            format="yuv420p", threads=1))
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True)), i
