@@ -235,10 +235,11 @@ class VideoWriter:
     MP4 frames are converted to yuv420p by swscale in :meth:`write` itself, reading the
     caller's array in place (no copy; so the writer ``borrows`` frames; only the rows that
     changed since the last frame, by :class:`Yuv420Converter`), and handed to
-    x264, whose own frame threads encode them while the caller draws the next one; with
-    ``background`` (default) swscale and x264 use worker threads in C, without the GIL.
-    A Python worker thread for the MP4 path was measured slower: it contends with the
-    drawing thread for the GIL at every call into PyAV.
+    x264, whose own frame threads (C, no GIL) encode them while the caller draws the next
+    one; with ``background=False`` x264 runs on one thread and returns each frame encoded.
+    A Python worker thread for the MP4 path was measured slower (8.1x a headless run vs
+    7.2x, same load): it contends with the drawing thread for the GIL at every call into
+    PyAV.
 
     GIF: with ``background`` quantising and encoding run on a Python worker thread; at
     most ``queue`` frames wait. An encoder error is raised from the next write or close.
