@@ -27,6 +27,8 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 sys.path.insert(0, str(ROOT / "tools"))
 
+from timing import best_of  # noqa: E402
+
 from nomad_pymunk import worldfile  # noqa: E402
 from nomad_pymunk.sim import Simulation  # noqa: E402
 
@@ -54,15 +56,8 @@ def clutter(n: int, size: float = 20.0, seed: int = 1) -> worldfile.WorldSpec:
     })
 
 
-def _best(fn, reps: int = 5, number: int = 200) -> float:
-    """Best-of-reps mean seconds per call."""
-    best = math.inf
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
+def _best(fn: Any, reps: int = 5, number: int = 200) -> float:
+    return best_of(fn, reps, number)
 
 
 def tick_costs(spec: worldfile.WorldSpec, controller: str | None = None) -> dict[str, float]:

@@ -9,7 +9,6 @@ tick at most 10x a headless run's wall time.
 
 from __future__ import annotations
 
-import math
 import sys
 import tempfile
 import time
@@ -18,19 +17,14 @@ from typing import Any
 
 ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
+sys.path.insert(0, str(ROOT / "tools"))
+from timing import best_of  # noqa: E402
 
 WORLD = "fig3-hidden-extent"
 
 
 def _best(fn: Any, reps: int = 5, number: int = 50) -> float:
-    """Best-of-reps mean seconds per call."""
-    best = math.inf
-    for _ in range(reps):
-        t0 = time.perf_counter()
-        for _ in range(number):
-            fn()
-        best = min(best, (time.perf_counter() - t0) / number)
-    return best
+    return best_of(fn, reps, number)
 
 
 def bench_render(world: str = WORLD, size: tuple[int, int] = (800, 800),

@@ -1,0 +1,20 @@
+"""The one timing helper the benchmarks share."""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from typing import Any
+
+
+def best_of(fn: Callable[[], Any], reps: int = 5, number: int = 200) -> float:
+    """Best-of-``reps`` mean seconds per call over ``number`` calls: the least disturbed
+    measurement on a shared machine."""
+    best = math.inf
+    for _ in range(reps):
+        t0 = time.perf_counter()
+        for _ in range(number):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / number)
+    return best
