@@ -90,6 +90,8 @@ def test_fused_on_a_generated_corridor_keeps_clear(corridor, seed):
 
 
 def test_without_the_guard_the_same_run_collides(corridor):
-    """The failure the guard fixes, pinned so that the test above can fail."""
+    """The failure the guard fixes, pinned so that the test above can fail: without it the
+    same run cuts 0.1 m deeper than the test above allows (measured 0.32 m, guarded 0.46 m;
+    before the planner's near-tie and vague-echo rules it collided or kept < 0.3 m)."""
     s = _run(corridor, 2, speed_guard=0.0)
-    assert s["collisions"] > 0 or s["min_clearance_m"] < 0.3, s
+    assert s["collisions"] > 0 or s["min_clearance_m"] < 0.5 - 0.05 - 0.1, s

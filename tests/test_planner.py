@@ -280,3 +280,107 @@ def test_a_side_that_keeps_the_clearance_wins_over_a_cheaper_one_that_does_not()
     assert below.clearance >= prm.c_s - prm.clear_slack
     assert p.chosen == "below"
     assert plan(pts, (0.0, 0.0), (5.0, 0.0), replace(prm, clear_slack=math.inf)).chosen == "above"
+
+
+# --------------------------------------------------------------------------- vague echoes, ties
+
+
+def test_echo_spread_by_hand():
+    """Lateral uncertainty r tan(w): a lone beam keeps the 15 deg between its neighbours'
+    cones (w = 7.5 deg), an overlap the 7.5 deg overlap (w = 3.75 deg), a cone-edge guess
+    the whole cone (w = 15 deg)."""
+    _, _, sig = place_echoes(_ranges(b2=2.0), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV,
+                             spread=True)
+    assert sig.tolist() == pytest.approx([2.0 * math.tan(math.radians(7.5))])  # 0.263 m
+    _, _, sig = place_echoes(_ranges(b0=2.0, b1=2.0), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV,
+                             spread=True)
+    assert sig.tolist() == pytest.approx([2.0 * math.tan(math.radians(3.75))] * 2)  # 0.131
+    _, _, sig = place_echoes(_ranges(b0=1.0, b1=1.3), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV,
+                             spread=True)
+    assert sig[1] == pytest.approx(1.3 * math.tan(math.radians(15.0)))  # the edge guess
+
+
+def test_overlap_echo_replaces_the_vague_ones_it_explains():
+    m = EchoMap(map_range=3.0)
+    robot = (0.0, 0.0)
+    m.add(np.array([[2.9, 0.0]]), np.array([2.68]), robot, np.array([0.38]))  # lone beam
+    m.add(np.array([[2.88, -0.30]]), np.array([2.66]), robot, np.array([0.19]))  # overlap
+    assert m.replaced == 1 and m.points()[0].tolist() == pytest.approx([2.88, -0.30])
+    # the lone beam again, 0.42 m above the overlap echo (inside its 15 deg cone at 2.68 m,
+    # 2.68 tan 15 + 0.1 = 0.82 m): explained, not inserted, not new
+    new = m.add(np.array([[2.9, 0.12]]), np.array([2.68]), robot, np.array([0.38]))
+    assert len(new) == 0 and len(m) == 1
+    # an echo at another range is not explained by it
+    new = m.add(np.array([[2.0, 0.12]]), np.array([1.78]), robot, np.array([0.25]))
+    assert len(new) == 1 and len(m) == 2
+    # without the rule (vague_ratio = 0) all stay
+    m0 = EchoMap(map_range=3.0, vague_ratio=0.0)
+    m0.add(np.array([[2.9, 0.0]]), np.array([2.68]), robot, np.array([0.38]))
+    m0.add(np.array([[2.88, -0.30]]), np.array([2.66]), robot, np.array([0.19]))
+    assert len(m0) == 2
+
+
+def test_simplify_chain_by_hand():
+    from nomad_pymunk.control.planner import simplify_chain
+
+    # (1, 0.03) is 0.03 m off the chord (0,0)-(2,0): dropped at tol 0.04, kept at 0.02
+    chain = np.array([[0.0, 0.0], [1.0, 0.03], [2.0, 0.0]])
+    assert simplify_chain(chain, 0.04).tolist() == [[0.0, 0.0], [2.0, 0.0]]
+    assert len(simplify_chain(chain, 0.02)) == 3
+
+
+def test_arc_samples_do_not_become_knots():
+    """A tall obstacle 3 m ahead: one knot per side at its apex, and the side that must
+    deviate less costs less (before, three arc samples 0.19 m apart made both cost ~1.25)."""
+    pts = np.array([[2.9, y] for y in (-0.42, -0.34, 0.03, 0.12)])
+    p = plan(pts, (0.0, 0.0), (6.0, 0.0), PlanParams())
+    above = next(c for c in p.candidates if c.side == "above")
+    below = next(c for c in p.candidates if c.side == "below")
+    assert len(above.knots) == 3 and len(below.knots) == 3
+    assert above.knots[1].tolist() == pytest.approx([2.9, 0.62])
+    assert above.cost < 0.6 * below.cost < 0.2
+    assert p.chosen == "above"
+
+
+def test_lone_far_echo_on_the_line_does_not_fix_the_side():
+    pts, sig = np.array([[2.9, 0.0]]), np.array([2.68 * math.tan(math.radians(7.5))])
+    p = plan(pts, (0.0, 0.0), (6.0, 0.0), PlanParams(), sig)
+    assert p.tentative and p.cost("above") == pytest.approx(p.cost("below"))
+    assert plan(pts, (0.0, 0.0), (6.0, 0.0), PlanParams(), sig, prefer="below").chosen == "below"
+    # the same echo 0.3 m off the line, localised to 0.1 m: the side is known
+    p = plan(np.array([[2.9, -0.3]]), (0.0, 0.0), (6.0, 0.0), PlanParams(), np.array([0.1]),
+             prefer="below")
+    assert not p.tentative and p.chosen == "above"
+
+
+def _pose_for_overlap(robot, target, beam_a, beam_b):
+    """A pose at robot whose beams beam_a and beam_b (adjacent) bisect toward target."""
+    mid = 0.5 * (BEARINGS[beam_a] + BEARINGS[beam_b])
+    if beam_a == 15 and beam_b == 0:
+        mid = -math.radians(11.25)
+    th = math.atan2(target[1] - robot[1], target[0] - robot[0]) - mid
+    return (robot[0], robot[1], th)
+
+
+@pytest.mark.parametrize("y_pole, side", [(-0.15, "above"), (0.15, "below")])
+def test_overlap_echoes_decide_after_a_tentative_tie(y_pole, side):
+    """Fig. 2 with a far pole: beam 0 alone hears it 2.9 m ahead, 2.9 deg off the line, so
+    its echo goes on the axis, on the line: a tie, kept "above" tentatively. Then two beams
+    hear it in their overlap, on the pole's side of the line: the planner re-decides, and
+    ends on the side away from the pole, no longer tentative once the overlap's lateral
+    uncertainty (r tan 3.75 deg, 0.06 m at 0.9 m) is below the pole's 0.15 m offset."""
+    goal = (6.0, 0.0)
+    pl = Planner(PlanParams(), goal, Path.straight((0.0, 0.0), goal))
+    d = math.hypot(2.9, y_pole) - R
+    pl.update(_obs(0.0, (0.0, 0.0, 0.0), _ranges(b0=d), goal), 0.0)
+    assert pl.side == "above" and pl.tentative
+    pair = (15, 0) if y_pole < 0 else (0, 1)
+    t = 0.5
+    for k in range(4):  # a few scans of the overlap as the robot nears the pole
+        robot = (0.5 * (k + 1), 0.0)
+        pose = _pose_for_overlap(robot, (2.9, y_pole), *pair)
+        dk = math.hypot(2.9 - robot[0], y_pole) - R
+        pl.update(_obs(t, pose, _ranges(**{f"b{pair[0]}": dk, f"b{pair[1]}": dk}), goal),
+                  0.5 * k)
+        t += 0.5
+    assert pl.side == side and not pl.tentative

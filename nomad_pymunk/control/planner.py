@@ -12,6 +12,13 @@ axis toward the goal; a candidate path is ``y = f(x)`` there, for ``0 <= x <= L`
   echoes weighted by ``1/range^2`` (near echoes count more), and a cell is deleted when a
   later, nearer echo shows the beam passes through it (:meth:`EchoMap.carve`), which removes
   the false points far echoes leave around corners.
+* **Vague echoes** (a departure, the paper places echoes without saying how): each echo has
+  a lateral uncertainty ``r tan(w)`` (``w`` half the angular width the neighbours leave:
+  7.5 deg for a lone beam, 3.75 deg in an overlap). A well-localised echo (``vague_ratio``
+  times the uncertainty or better) deletes the vague cells whose cones it lies in, and a
+  vague reading it explains is not mapped: a thin pole 2.9 m ahead and 2.9 deg off the line
+  is heard by one beam and put on its axis, on the line; the overlap echoes heard when the
+  robot turns replace that guess instead of widening the obstacle across the line.
 * **Obstacles**: echoes within ``cluster_link`` (default ``2 C_s``: no gap narrower than that
   can be passed at the safety distance) are one obstacle (single-linkage clustering).
 * **Candidates**: an obstacle blocks when the path comes within ``C_s + margin`` of it. For
@@ -29,6 +36,11 @@ axis toward the goal; a candidate path is ``y = f(x)`` there, for ``0 <= x <= L`
   clearance is at least ``C_s - clear_slack`` wins over one that is not, whatever the costs
   (``clear_slack = inf`` restores the cost-only rule): in cluttered worlds the cheaper side
   often threads a gap at 0.25-0.4 m, inside the safety region the avoidance must then repair.
+  A *near-tie* (costs within ``tie`` = 15 % of each other, same class) keeps the side being
+  driven ("above" for the first plan) and makes the choice *tentative*, as does a first
+  blocking obstacle all of whose echoes near the line lie nearer it than their lateral
+  uncertainty. While tentative the other side is re-evaluated every ``min_interval`` and
+  taken as soon as it is cheaper at all (else only when cheaper by ``switch_ratio``).
 * **Replanning** (Fig. 3b): when echoes in cells that were empty before come within
   ``C_s - replan_tolerance`` of the path ahead, or when re-evaluation with new echoes finds
   the other side cheaper by ``switch_ratio``, the planner replans from the robot's current
@@ -56,8 +68,10 @@ def place_echoes(
     ranges: np.ndarray, bearings: np.ndarray, pose: tuple[float, float, float],
     turret_radius: float, max_range: float, fov: float, fresh: np.ndarray | None = None,
     map_range: float = 3.0, same_abs: float = 0.03, same_rel: float = 0.02,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Echo points (k, 2) in the odometry frame and their ranges (k,), m.
+    spread: bool = False,
+) -> tuple[np.ndarray, ...]:
+    """Echo points (k, 2) in the odometry frame and their ranges (k,), m; with ``spread``
+    also their lateral uncertainty (k,), m (see below).
 
     A reading is the nearest echo anywhere in the beam's cone (half-angle fov/2, rad); the
     neighbours' readings narrow down where in the cone it is. Start from the whole cone and,
@@ -73,6 +87,12 @@ def place_echoes(
     The echo goes at the middle of what is left (on the axis if the constraints conflict),
     at ``range_i`` from the transducer on the turret rim. Readings at max range, beyond
     ``map_range`` or not fresh are skipped.
+
+    The lateral uncertainty is ``range_i * tan(w)``, ``w`` half the angular width of what is
+    left: a lone beam whose neighbours read longer keeps the 15 deg between their cones
+    (``w`` = 7.5 deg, 0.38 m at 2.9 m), an echo in the overlap of two cones the 7.5 deg
+    overlap (``w`` = 3.75 deg); an echo put at a cone edge by a shorter neighbour, or on the
+    axis because the constraints conflict, is a guess and keeps the whole cone (``w = fov/2``).
     """
     r = [float(v) for v in ranges]
     b = [float(v) for v in bearings]
@@ -84,11 +104,13 @@ def place_echoes(
     half = 0.5 * fov
     out: list[tuple[float, float]] = []
     rng: list[float] = []
+    sig: list[float] = []
     for i in range(n):
         ri = r[i]
         if not (valid[i] and fr[i] and ri <= map_range):
             continue
         lo, hi = -half, half
+        guess = False
         if n >= 3:
             tol = same_abs + same_rel * ri
             for j in ((i - 1) % n, (i + 1) % n):
@@ -104,32 +126,50 @@ def place_echoes(
                     lo, hi = (lo, min(hi, edge)) if pos else (max(lo, edge), hi)
                 else:  # j's nearer surface runs on into our cone: our edge toward j
                     lo, hi = (max(lo, half), hi) if pos else (lo, min(hi, -half))
+                    guess = True
         off = 0.5 * (lo + hi) if lo <= hi else 0.0
+        w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
         a = th + b[i]
         out.append((x + turret_radius * math.cos(a) + ri * math.cos(a + off),
                     y + turret_radius * math.sin(a) + ri * math.sin(a + off)))
         rng.append(ri)
+        sig.append(ri * math.tan(w))
     if not out:
-        return np.zeros((0, 2)), np.zeros(0)
-    return np.array(out), np.array(rng)
+        return (np.zeros((0, 2)), np.zeros(0)) + ((np.zeros(0),) if spread else ())
+    return (np.array(out), np.array(rng)) + ((np.array(sig),) if spread else ())
 
 
 class EchoMap:
     """A bounded grid of echo points in the odometry frame (cells of ``cell`` m, at most
-    ``capacity`` of them; when full, the farthest quarter from the robot is dropped)."""
+    ``capacity`` of them; when full, the farthest quarter from the robot is dropped).
 
-    def __init__(self, cell: float = 0.1, capacity: int = 4000, map_range: float = 3.0):
+    Each cell keeps the smallest lateral uncertainty its echoes had (``sigma``, m, see
+    :func:`place_echoes`). A vague echo (a lone beam far away) is *explained* by a cell at
+    least ``1 / vague_ratio`` times better localised that lies in its cone at about its
+    range, and is then not inserted; inserting a well-localised echo deletes the vague cells
+    whose cones it lies in (:meth:`add`). So the overlap echoes of a pole replace the
+    on-axis guesses one beam left of it earlier (``vague_ratio = 0`` turns this off). The
+    whole cone (``half_cone``, rad), not only the part the neighbours leave, is used for
+    this: a neighbour that misses an echo (noise, a specular miss) makes the lone-beam
+    reasoning of :func:`place_echoes` put it up to a half-cone off."""
+
+    def __init__(self, cell: float = 0.1, capacity: int = 4000, map_range: float = 3.0,
+                 vague_ratio: float = 0.5, half_cone: float = math.radians(15.0)):
         self.cell = cell
         self.capacity = capacity
         self.map_range = map_range
+        self.vague_ratio = vague_ratio
+        self.tan_half = math.tan(half_cone)
         self._slot: dict[tuple[int, int], int] = {}
         self._keys: list[tuple[int, int]] = []
         self._w = np.zeros(capacity)
         self._wx = np.zeros(capacity)
         self._wy = np.zeros(capacity)
         self._best = np.zeros(capacity)  # smallest range the cell was seen from, m
+        self._sig = np.zeros(capacity)  # smallest lateral uncertainty of its echoes, m
         self._alive = np.zeros(capacity, dtype=bool)
         self._n = 0
+        self.replaced = 0  # vague cells deleted by better-localised echoes so far
 
     def __len__(self) -> int:
         return int(self._alive[: self._n].sum())
@@ -140,12 +180,55 @@ class EchoMap:
         w = self._w[: self._n][a]
         return np.column_stack([self._wx[: self._n][a] / w, self._wy[: self._n][a] / w])
 
-    def add(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float]) -> np.ndarray:
-        """Insert echo points seen from ranges ``rng`` (m); return those that opened a
-        cell that was empty (the newly seen echoes), (k, 2)."""
+    def sigmas(self) -> np.ndarray:
+        """(n,) lateral uncertainty of the points of :meth:`points`, m."""
+        return self._sig[: self._n][self._alive[: self._n]].copy()
+
+    def _explained(self, px: float, py: float, r: float, s: float,
+                   robot: tuple[float, float]) -> bool:
+        """Is a reading at (px, py), range r, lateral uncertainty s (m) explained by a cell
+        at least 1/vague_ratio times better localised in its cone (within
+        ``max(s, r tan(half_cone)) + cell`` of it, at about the same distance from the
+        robot)?"""
+        n = self._n
+        cand = self._alive[:n] & (self._sig[:n] <= self.vague_ratio * s)
+        if not cand.any():
+            return False
+        w = np.maximum(self._w[:n], 1e-12)
+        cx, cy = self._wx[:n] / w, self._wy[:n] / w
+        lat = np.hypot(cx - px, cy - py)
+        rad = np.abs(np.hypot(cx - robot[0], cy - robot[1]) - math.hypot(px - robot[0],
+                                                                          py - robot[1]))
+        arc = max(s, r * self.tan_half) + self.cell
+        return bool(np.any(cand & (lat <= arc) & (rad <= 0.05 + 0.03 * r)))
+
+    def _replace(self, px: float, py: float, s: float, keep: int) -> None:
+        """Delete the vague cells (uncertainty >= s / vague_ratio) whose cone holds (px, py):
+        within ``max(sigma, range tan(half_cone)) + 2 cell`` of the cell's point."""
+        n = self._n
+        vague = self._alive[:n] & (self.vague_ratio * self._sig[:n] >= s)
+        vague[keep] = False
+        if not vague.any():
+            return
+        w = np.maximum(self._w[:n], 1e-12)
+        d = np.hypot(self._wx[:n] / w - px, self._wy[:n] / w - py)
+        arc = np.maximum(self._sig[:n], self._best[:n] * self.tan_half) + 2.0 * self.cell
+        kill = np.flatnonzero(vague & (d <= arc))
+        self._alive[kill] = False
+        self.replaced += int(kill.size)
+
+    def add(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+            sig: np.ndarray | None = None) -> np.ndarray:
+        """Insert echo points seen from ranges ``rng`` (m) with lateral uncertainty ``sig``
+        (m; None: all exact, no replacement); return those that opened a cell that was
+        empty (the newly seen echoes), (k, 2)."""
         new = []
         inv = 1.0 / self.cell
-        for (px, py), r in zip(pts.tolist(), rng.tolist(), strict=True):
+        sg = np.zeros(len(rng)) if sig is None else np.asarray(sig, dtype=float)
+        use = self.vague_ratio > 0.0 and sig is not None
+        for (px, py), r, s in zip(pts.tolist(), rng.tolist(), sg.tolist(), strict=True):
+            if use and self._n and self._explained(px, py, r, s, robot):
+                continue
             key = (math.floor(px * inv), math.floor(py * inv))
             w = 1.0 / (r * r + 0.01)
             i = self._slot.get(key)
@@ -159,6 +242,7 @@ class EchoMap:
                     self._keys.append(key)
                 self._w[i], self._wx[i], self._wy[i] = w, w * px, w * py
                 self._best[i] = r
+                self._sig[i] = s
                 self._alive[i] = True
                 new.append((px, py))
             else:
@@ -166,6 +250,9 @@ class EchoMap:
                 self._wx[i] += w * px
                 self._wy[i] += w * py
                 self._best[i] = min(self._best[i], r)
+                self._sig[i] = min(self._sig[i], s)
+            if use:
+                self._replace(px, py, s, i)
         return np.array(new).reshape(-1, 2)
 
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
@@ -209,7 +296,7 @@ class EchoMap:
         keep = keep[self._alive[keep]]
         keys = [self._keys[i] for i in keep]
         m = keep.size
-        for arr in (self._w, self._wx, self._wy, self._best, self._alive):
+        for arr in (self._w, self._wx, self._wy, self._best, self._sig, self._alive):
             arr[:m] = arr[keep]
             arr[m:] = 0
         self._keys = keys
@@ -249,12 +336,37 @@ def upper_hull(pts: np.ndarray) -> np.ndarray:
     return np.array(hull)
 
 
+def simplify_chain(chain: np.ndarray, tol: float) -> np.ndarray:
+    """Drop interior vertices of a polyline (n, 2) that lie within ``tol`` (m) of the chord
+    of their neighbours, nearest first, until none does (the end points stay)."""
+    pts = [tuple(p) for p in chain.tolist()]
+    while len(pts) > 2:
+        best, k = tol, -1
+        for i in range(1, len(pts) - 1):
+            (ax, ay), (bx, by), (cx, cy) = pts[i - 1], pts[i], pts[i + 1]
+            den = math.hypot(cx - ax, cy - ay)
+            if den <= 0.0:
+                continue
+            dist = abs((cx - ax) * (by - ay) - (cy - ay) * (bx - ax)) / den
+            if dist < best:
+                best, k = dist, i
+        if k < 0:
+            break
+        del pts[k]
+    return np.array(pts).reshape(-1, 2)
+
+
 def via_points(cluster: np.ndarray, length: float, c_s: float, side: str,
-               n_arc: int = 9, x_min: float = 0.1) -> np.ndarray:
+               n_arc: int = 9, x_min: float = 0.1, simplify: float = 0.04) -> np.ndarray:
     """Via points (m, 2) in the local frame for passing a cluster of echoes (local, m) on
     ``side``: the interior vertices of the upper ("above") or lower ("below") convex hull of
     the start (0, 0), the goal (L, 0) and the echoes dilated by C_s (sampled with ``n_arc``
-    directions over a half circle). Vertices with x outside (x_min, L - x_min) are dropped.
+    directions over a half circle). Vertices with x outside (x_min, L - x_min) are dropped,
+    and so are vertices within ``simplify`` m of the chord of their neighbours
+    (:func:`simplify_chain`): sampled arc points 0.2 m apart beside the apex change the
+    taut string by millimetres but, as knots, force the spline through a bend of radius
+    C_s that costs about ``length of arc / C_s^2`` whatever the side, so that the cost would
+    measure the arc sampling rather than how far the path must deviate.
     """
     sign = 1.0 if side == "above" else -1.0
     c = cluster * np.array([1.0, sign])
@@ -265,6 +377,8 @@ def via_points(cluster: np.ndarray, length: float, c_s: float, side: str,
     dil = dil[(dil[:, 0] > x_min) & (dil[:, 0] < length - x_min)]
     allp = np.vstack([[[0.0, 0.0], [length, 0.0]], dil])
     hull = upper_hull(allp)
+    if simplify > 0.0:
+        hull = simplify_chain(hull, simplify)
     inner = hull[1:-1]
     return inner * np.array([1.0, sign])
 
@@ -339,6 +453,7 @@ class Plan:
     candidates: list[Candidate]
     chosen: str
     obstacles: int = 0
+    tentative: bool = False  # the evidence does not separate the sides (a near-tie)
 
     @property
     def path(self) -> Path:
@@ -346,6 +461,9 @@ class Plan:
 
     def cost(self, side: str) -> float:
         return next(c.cost for c in self.candidates if c.side == side)
+
+    def feasible(self, side: str) -> bool:
+        return next(c.feasible for c in self.candidates if c.side == side)
 
 
 @dataclass(frozen=True)
@@ -363,12 +481,23 @@ class PlanParams:
     # a departure: of two feasible sides, one keeping C_s - clear_slack wins over one that
     # does not, whatever their costs (inf: the paper's choice by cost alone)
     clear_slack: float = 0.1
+    # a departure: two sides of the same class whose costs differ by at most this fraction
+    # of the larger are a near-tie: the current side is kept and the choice is tentative
+    tie: float = 0.15
 
 
 def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, float],
-         prm: PlanParams) -> Plan | None:
+         prm: PlanParams, sigma: np.ndarray | None = None, prefer: str | None = None
+         ) -> Plan | None:
     """Plan from ``start`` to ``goal`` (odometry frame, m) around the echoes ``points``
-    (n, 2). Returns None when no obstacle blocks the straight segment."""
+    (n, 2) with lateral uncertainties ``sigma`` (n,), m (None: exact). Returns None when no
+    obstacle blocks the straight segment.
+
+    The choice is *tentative* when the sides are a near-tie (costs within ``prm.tie`` of
+    each other, same feasibility class), or when every echo of the first blocking obstacle
+    that lies within ``C_s + margin`` of the line is nearer the line than its lateral
+    uncertainty (the side of the line the obstacle is on is not known yet). On a near-tie
+    ``prefer`` (the side being driven) is kept, "above" when there is none."""
     theta = math.atan2(goal[1] - start[1], goal[0] - start[0])
     length = math.hypot(goal[0] - start[0], goal[1] - start[1])
     if length < 2.0 * prm.skip or len(points) == 0:
@@ -377,6 +506,7 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     keep = (loc[:, 0] > -prm.link) & (loc[:, 0] < length + prm.link)
     keep &= np.abs(loc[:, 1]) < prm.lateral
     loc = loc[keep]
+    sig = np.zeros(len(loc)) if sigma is None else np.asarray(sigma, dtype=float)[keep]
     if len(loc) == 0:
         return None
     labels, tree = cluster_labels(loc, prm.link)
@@ -445,9 +575,19 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
 
     cands = [candidate(s) for s in SIDES]
     clear = prm.c_s - prm.clear_slack  # a departure: prefer the side that keeps the clearance
-    best = min(cands, key=lambda c: (not c.feasible, c.clearance < clear,
-                                     c.cost if c.feasible else -c.clearance))
-    return Plan(cands, best.side, len(np.unique(labels)))
+
+    def klass(c: Candidate) -> tuple[bool, bool]:
+        return (not c.feasible, c.clearance < clear)
+
+    best = min(cands, key=lambda c: (*klass(c), c.cost if c.feasible else -c.clearance))
+    a, b = cands
+    tie = (klass(a) == klass(b) and a.feasible
+           and abs(a.cost - b.cost) <= prm.tie * max(a.cost, b.cost))
+    if tie:  # keep the side being driven; with none yet, "above" (a fixed convention)
+        best = next(c for c in cands if c.side == (prefer if prefer in SIDES else SIDES[0]))
+    on_line = (labels == first) & blocking
+    unknown = bool(np.all(np.abs(loc[on_line, 1]) <= sig[on_line]))
+    return Plan(cands, best.side, len(np.unique(labels)), tentative=tie or unknown)
 
 
 # --------------------------------------------------------------------------- the planner's state
@@ -469,8 +609,10 @@ class Planner:
     eval_interval: float = 1.0  # re-evaluate the other side at most this often, s
     switch_ratio: float = 0.7  # switch sides when the other costs less than this fraction
     map_range: float = 3.0  # echoes farther than this (sonar range, m) are not mapped
+    vague_ratio: float = 0.5  # an echo this much better localised replaces a vague one
     echo_map: EchoMap = field(init=False)
     side: str | None = None
+    tentative: bool = False  # the side was chosen on a near-tie: re-decide on new evidence
     last_plan_t: float = -math.inf
     last_eval_t: float = -math.inf
     pending: str | None = None
@@ -479,7 +621,7 @@ class Planner:
     _sample_s: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
-        self.echo_map = EchoMap(map_range=self.map_range)
+        self.echo_map = EchoMap(map_range=self.map_range, vague_ratio=self.vague_ratio)
         self._set_path(self.path)
 
     def _set_path(self, path: Path) -> None:
@@ -491,13 +633,14 @@ class Planner:
     def update(self, obs: Observation, s_ref: float) -> tuple[Path | None, list[dict[str, Any]]]:
         """Map this scan, and plan or replan if it calls for it."""
         x, y, _ = obs.pose
-        pts, rng = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
-                                obs.max_range, obs.fov, obs.fresh, self.map_range)
+        pts, rng, sig = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
+                                     obs.max_range, obs.fov, obs.fresh, self.map_range,
+                                     spread=True)
         if len(pts) == 0:
             new = pts
         else:
             self.echo_map.carve(obs)
-            new = self.echo_map.add(pts, rng, (x, y))
+            new = self.echo_map.add(pts, rng, (x, y), sig)
         events: list[dict[str, Any]] = []
         reason = self.pending
         if math.hypot(self.goal[0] - x, self.goal[1] - y) < 2.0 * self.prm.skip:
@@ -524,33 +667,48 @@ class Planner:
             return None, events
         if reason is not None:
             self.pending = None
-            p = plan(self.echo_map.points(), (x, y), self.goal, self.prm)
+            p = self._plan(x, y)
             self.last_plan_t = self.last_eval_t = obs.t
             if p is None:
                 return None, events
             return self._adopt(p, obs.t, reason, events)
-        if (self.side is not None and len(new)
-                and obs.t - self.last_eval_t >= self.eval_interval):
+        # re-evaluate the other side: after new echoes at most every eval_interval; while
+        # the choice is tentative every min_interval, new cells or not (the echoes of the
+        # cells already there move as the robot nears and the overlaps localise them)
+        every = self.min_interval if self.tentative else self.eval_interval
+        if (self.side is not None and (len(new) or self.tentative)
+                and obs.t - self.last_eval_t >= every):
             self.last_eval_t = obs.t
-            p = plan(self.echo_map.points(), (x, y), self.goal, self.prm)
-            if (p is not None and p.chosen != self.side
-                    and p.cost(p.chosen) < self.switch_ratio * p.cost(self.side)):
+            p = self._plan(x, y)
+            if p is None or p.chosen == self.side:
+                if p is not None:
+                    self.tentative = p.tentative
+                return None, events
+            ratio = 1.0 if self.tentative else self.switch_ratio
+            if p.cost(p.chosen) < ratio * p.cost(self.side) or not p.feasible(self.side):
                 self.last_plan_t = obs.t
-                return self._adopt(p, obs.t, f"other side cheaper ({p.cost(p.chosen):.3g} vs "
-                                   f"{p.cost(self.side):.3g})", events)
+                why = "the evidence separates the sides: " if self.tentative else ""
+                return self._adopt(p, obs.t, f"{why}other side cheaper "
+                                   f"({p.cost(p.chosen):.3g} vs {p.cost(self.side):.3g})",
+                                   events)
         return None, events
+
+    def _plan(self, x: float, y: float) -> Plan | None:
+        return plan(self.echo_map.points(), (x, y), self.goal, self.prm,
+                    self.echo_map.sigmas(), self.side)
 
     def _adopt(self, p: Plan, t: float, reason: str, events: list[dict[str, Any]]
                ) -> tuple[Path, list[dict[str, Any]]]:
         kind = "plan" if self.side is None else "replan"
         self.side = p.chosen
+        self.tentative = p.tentative
         self.plans += 1
         self._set_path(p.path)
         events.append({"type": kind, "t": round(t, 4), "reason": reason,
                        "start": [round(p.path.ox, 4), round(p.path.oy, 4)],
                        "obstacles": p.obstacles,
                        "candidates": [c.as_event() for c in p.candidates],
-                       "chosen": p.chosen})
+                       "chosen": p.chosen, "tentative": p.tentative})
         return p.path, events
 
 
