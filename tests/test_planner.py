@@ -365,7 +365,7 @@ def _pose_for_overlap(robot, target, beam_a, beam_b):
 @pytest.mark.parametrize("y_pole, side", [(-0.15, "above"), (0.15, "below")])
 def test_overlap_echoes_decide_after_a_tentative_tie(y_pole, side):
     """Fig. 2 with a far pole: beam 0 alone hears it 2.9 m ahead, 2.9 deg off the line, so
-    its echo goes on the axis, on the line: a tie, kept "above" tentatively. Then two beams
+    its echo goes on the axis, on the line: a tie, taken tentatively. Then two beams
     hear it in their overlap, on the pole's side of the line: the planner re-decides, and
     ends on the side away from the pole, no longer tentative once the overlap's lateral
     uncertainty (r tan 3.75 deg, 0.06 m at 0.9 m) is below the pole's 0.15 m offset."""
@@ -373,7 +373,8 @@ def test_overlap_echoes_decide_after_a_tentative_tie(y_pole, side):
     pl = Planner(PlanParams(), goal, Path.straight((0.0, 0.0), goal))
     d = math.hypot(2.9, y_pole) - R
     pl.update(_obs(0.0, (0.0, 0.0, 0.0), _ranges(b0=d), goal), 0.0)
-    assert pl.side == "above" and pl.tentative
+    assert pl.side in ("above", "below") and pl.tentative
+    pl.side = "below" if side == "above" else "above"  # the tie went the wrong way
     pair = (15, 0) if y_pole < 0 else (0, 1)
     t = 0.5
     for k in range(4):  # a few scans of the overlap as the robot nears the pole

@@ -37,7 +37,7 @@ axis toward the goal; a candidate path is ``y = f(x)`` there, for ``0 <= x <= L`
   (``clear_slack = inf`` restores the cost-only rule): in cluttered worlds the cheaper side
   often threads a gap at 0.25-0.4 m, inside the safety region the avoidance must then repair.
   A *near-tie* (costs within ``tie`` = 15 % of each other, same class) keeps the side being
-  driven ("above" for the first plan) and makes the choice *tentative*, as does a first
+  driven (the first plan takes the cheaper) and makes the choice *tentative*, as does a first
   blocking obstacle all of whose echoes near the line lie nearer it than their lateral
   uncertainty. While tentative the other side is re-evaluated every ``min_interval`` and
   taken as soon as it is cheaper at all (else only when cheaper by ``switch_ratio``).
@@ -497,7 +497,7 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     each other, same feasibility class), or when every echo of the first blocking obstacle
     that lies within ``C_s + margin`` of the line is nearer the line than its lateral
     uncertainty (the side of the line the obstacle is on is not known yet). On a near-tie
-    ``prefer`` (the side being driven) is kept, "above" when there is none."""
+    ``prefer`` (the side being driven) is kept; with none, the cheaper side is taken."""
     theta = math.atan2(goal[1] - start[1], goal[0] - start[0])
     length = math.hypot(goal[0] - start[0], goal[1] - start[1])
     if length < 2.0 * prm.skip or len(points) == 0:
@@ -583,8 +583,8 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     a, b = cands
     tie = (klass(a) == klass(b) and a.feasible
            and abs(a.cost - b.cost) <= prm.tie * max(a.cost, b.cost))
-    if tie:  # keep the side being driven; with none yet, "above" (a fixed convention)
-        best = next(c for c in cands if c.side == (prefer if prefer in SIDES else SIDES[0]))
+    if tie and prefer in SIDES:  # keep the side being driven (none yet: the cheaper)
+        best = next(c for c in cands if c.side == prefer)
     on_line = (labels == first) & blocking
     unknown = bool(np.all(np.abs(loc[on_line, 1]) <= sig[on_line]))
     return Plan(cands, best.side, len(np.unique(labels)), tentative=tie or unknown)
