@@ -11,13 +11,17 @@ inside the avoidance zone). The reading is the nearest echo over the cone, measu
 the transducer to the surface point hit.
 
 A round obstacle (a pole) echoes from its point nearest the transducer, where the surface
-faces the transducer squarely, whichever part of it a sub-ray met: a cylinder in the cone
-is always heard, as on the real robot. With ``noise = true`` a reading also has: specular
-loss on flat faces (a sub-ray meeting a face more than ``specular_deg`` from its normal
-returns no echo, so a beam whose every sub-ray grazes a wall reads max range), Gaussian
-range error (sigma = ``range_noise`` x range), random dropouts (read max range) and the
-Nomad's whole-inch resolution. With ``noise = false`` the reading is the exact nearest
-hit in the cone and no random number is drawn.
+faces the transducer squarely, whichever part of it a sub-ray met; and beyond the range
+where the sub-rays' corridors close the gaps for its radius, a pole whose centre lies in
+the cone is found by exact geometry (one line-of-sight query), so a cylinder in the cone
+is always heard at every range, as on the real robot.
+
+With ``noise = true`` a reading also has: specular loss on flat faces (a sub-ray meeting
+a face more than ``specular_deg`` from its normal returns no echo, so a beam whose every
+sub-ray grazes a wall reads max range), Gaussian range error (sigma = ``range_noise`` x
+range), random dropouts (read max range) and the Nomad's whole-inch resolution. With
+``noise = false`` the reading is the exact nearest hit in the cone and no random number
+is drawn.
 
 Ranges below the blanking distance read ``min_range``; no echo reads ``max_range``.
 """
@@ -75,12 +79,22 @@ class SonarRing:
         self._mount = np.stack([np.cos(self.bearings), np.sin(self.bearings)], 1) * turret_radius
         self._dir = np.stack([np.cos(rel), np.sin(rel)], 1)
         self._cos_specular = math.cos(math.radians(spec.specular_deg))
+        self._cos_half = math.cos(self.fov / 2.0)
         self._info = ffi.new("cpSegmentQueryInfo *")
         self._pq_info = ffi.new("cpPointQueryInfo *")
         self.ranges = np.full(n, spec.max_range)
         self.fresh = np.ones(n, dtype=bool)
         self._group = 0
         self._groups = max(1, n // 4) if spec.firing == "sequential" else 1
+        # Round obstacles for the exact cone geometry: (K, 3) centre x, y, radius (m).
+        self._pole_keys = list(self.circles)
+        self._poles = np.array([self.circles[k] for k in self._pole_keys]).reshape(-1, 3)
+        self._pole_xy = [(float(px), float(py)) for px, py, _ in self._poles]
+        # Inside this range (m from the robot centre) the thick sub-rays cannot miss a
+        # pole of that radius whose centre is in a cone: they pass within r + R of it.
+        spacing = self.fov / max(1, m - 1)
+        self._pole_covered = (2.0 * (spec.ray_radius + self._poles[:, 2]) / math.tan(spacing)
+                              if m > 1 else np.zeros(len(self._poles)))
 
     def scan(self, x: float, y: float, heading: float) -> tuple[np.ndarray, np.ndarray]:
         """Fire from the true pose; return (ranges m, fresh mask). Arrays are reused."""
@@ -93,6 +107,8 @@ class SonarRing:
         ends = mount[self._beam_of_ray] + dirs * spec.max_range
         hits = self._cast(mount.tolist(), dirs.tolist(), ends.tolist(), beams)
         self._touching(hits, mount, x, y, beams)
+        if len(self._poles):
+            self._poles_in_cones(hits, mount, x, y, heading, beams)
         if spec.noise:
             hits = self._noisy(hits, beams)
         r = np.clip(hits, spec.min_range, spec.max_range)
@@ -160,6 +176,44 @@ class SonarRing:
             if lib.cpSpacePointQueryNearest(space, (float(mount[b, 0]), float(mount[b, 1])), r,
                                             SENSE_FILTER, pq) != ffi.NULL:
                 hits[b] = min(hits[b], max(pq.distance, 0.0))
+    def _poles_in_cones(self, hits: np.ndarray, mount: np.ndarray, x: float, y: float,
+                        heading: float, beams: np.ndarray) -> None:
+        """Exact nearest echo of round obstacles: a pole whose centre lies inside a beam's
+        cone echoes from its nearest point (range = centre distance - radius) if nothing
+        stands between, however thin it is and wherever it falls between sub-rays. Updates
+        ``hits`` (m) in place; one line-of-sight query per pole the sub-rays missed."""
+        spec, P = self.spec, self._poles
+        reach = spec.max_range + self.turret_radius
+        d0 = np.hypot(P[:, 0] - x, P[:, 1] - y) - P[:, 2]
+        near = np.flatnonzero((d0 < reach) & (d0 > self._pole_covered))
+        if len(near) == 0:
+            return
+        Q = P[near]
+        vx = Q[None, :, 0] - mount[beams, 0:1]
+        vy = Q[None, :, 1] - mount[beams, 1:2]
+        dist = np.hypot(vx, vy)
+        r_echo = dist - Q[None, :, 2]
+        ax = self.bearings[beams] + heading  # beam axes, world frame
+        along = vx * np.cos(ax)[:, None] + vy * np.sin(ax)[:, None]
+        cand = (along >= dist * self._cos_half) & (r_echo < hits[beams][:, None] - 1e-6)
+        if not cand.any():
+            return
+        space, info, null = self.space._space, self._info, ffi.NULL
+        mount_l, poles_l = mount.tolist(), self._pole_xy
+        ii, jj = np.nonzero(cand)
+        rr = r_echo[ii, jj]
+        order = np.lexsort((rr, ii))  # by beam, nearest pole first: the first seen wins
+        done = -1
+        for i, j, r in zip(ii[order].tolist(), jj[order].tolist(), rr[order].tolist(),
+                           strict=True):
+            if i == done:
+                continue
+            b, k = int(beams[i]), int(near[j])
+            shape = lib.cpSpaceSegmentQueryFirst(space, mount_l[b], poles_l[k], 0.0,
+                                                 SENSE_FILTER, info)
+            if shape != null and shape_key(shape) == self._pole_keys[k]:
+                hits[b] = r
+                done = i
 
     def _noisy(self, r: np.ndarray, beams: np.ndarray) -> np.ndarray:
         spec = self.spec

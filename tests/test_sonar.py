@@ -83,6 +83,22 @@ def test_pole_is_not_lost_to_the_specular_rule(offset_deg):
     assert max(reads) < 1.3 and min(reads) > 1.1
 
 
+@pytest.mark.parametrize("rng, offset_deg", [(2.0, 11.0), (3.0, -6.0), (4.5, 3.5),
+                                             (6.0, -12.0)])
+def test_thin_pole_between_sub_rays_is_seen_at_every_range(rng, offset_deg):
+    # Beyond 1.15 m the sub-rays' corridors leave gaps for a 5 cm pole (at 3 m they are
+    # 0.39 m apart); the cone geometry still finds it at its true range.
+    a = math.radians(offset_deg)
+    obs = scan(world([circle(R + rng * math.cos(a), rng * math.sin(a), 0.025)]))
+    assert obs.ranges[0] == pytest.approx(rng - 0.025, abs=1e-6)
+
+
+def test_a_pole_behind_a_wall_is_not_heard():
+    wall = box(2.0, -1.0, 2.1, 1.0)
+    obs = scan(world([wall, circle(R + 3.0, 0.12, 0.025)]))
+    assert obs.ranges[0] == pytest.approx(2.0 - R, abs=0.01)
+
+
 def test_pole_outside_the_cone_is_not_seen_by_that_beam():
     a = math.radians(-30.0)  # 30 deg off beam 0's axis, 15 deg outside its cone
     obs = scan(world([circle(R + 1.0 * math.cos(a), math.sin(a), 0.025)]))
