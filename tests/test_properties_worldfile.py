@@ -321,6 +321,18 @@ def check_validate(text: str) -> None:
 # --------------------------------------------------------------------------- properties
 
 
+
+def check_text(text: str) -> None:
+    """World-file text gives a valid spec or a clear error, in-process and through
+    ``validate``."""
+    try:
+        spec = worldfile.loads(text, "f.toml")
+    except WorldFileError as e:
+        check_problems(e)
+    else:
+        check_valid_spec(spec)
+    check_validate(text)
+
 @given(world_dict())
 def test_plausible_world_dict_gives_spec_or_clear_error(data: dict[str, Any]) -> None:
     load_dict(data)
@@ -340,13 +352,7 @@ def test_arbitrary_dict_gives_spec_or_clear_error(data: dict[str, Any]) -> None:
 def test_mutated_world_file_through_validate(data: dict[str, Any], headers: bool) -> None:
     text = to_toml_text(data, headers)
     note(text)
-    try:
-        spec = worldfile.loads(text, "f.toml")
-    except WorldFileError as e:
-        check_problems(e)
-    else:
-        check_valid_spec(spec)
-    check_validate(text)
+    check_text(text)
 
 
 @given(world_dict(), st.data())
@@ -365,24 +371,12 @@ def test_character_mutations_of_world_text(data: dict[str, Any], d: st.DataObjec
         else:
             text = text[:i] + ch + text[i + 1:]
     note(repr(text))
-    try:
-        spec = worldfile.loads(text, "f.toml")
-    except WorldFileError as e:
-        check_problems(e)
-    else:
-        check_valid_spec(spec)
-    check_validate(text)
+    check_text(text)
 
 
 @given(st.text(max_size=200))
 def test_random_text_gives_clear_error(text: str) -> None:
-    try:
-        spec = worldfile.loads(text, "f.toml")
-    except WorldFileError as e:
-        check_problems(e)
-    else:
-        check_valid_spec(spec)
-    check_validate(text)
+    check_text(text)
 
 
 @given(st.binary(max_size=64))
