@@ -42,12 +42,20 @@ FIGURES: list[tuple[str, str, str, str]] = [
 ]
 
 
+def choices(events: list[dict[str, Any]]) -> list[str]:
+    """The side chosen by every plan and replan, in order."""
+    return [e.get("chosen") for e in events if e.get("type") in ("plan", "replan")]
+
+
 def first_choice(events: list[dict[str, Any]]) -> str | None:
     """The side chosen by the first plan event, or None."""
-    for e in events:
-        if e.get("type") in ("plan", "replan"):
-            return e.get("chosen")
-    return None
+    return (choices(events) or [None])[0]
+
+
+def final_choice(events: list[dict[str, Any]]) -> str | None:
+    """The side the robot ended up taking (the last plan or replan), or None: the planner
+    may revise a tentative first choice as the sonar localises the obstacle."""
+    return (choices(events) or [None])[-1]
 
 
 def verdict(check: str, s: dict[str, Any], events: list[dict[str, Any]]) -> str:
@@ -55,7 +63,7 @@ def verdict(check: str, s: dict[str, Any], events: list[dict[str, Any]]) -> str:
     if check == "no_collision":
         ok, why = s["collisions"] == 0, f"{s['collisions']} collisions"
     elif check.startswith("chose:"):
-        side = first_choice(events)
+        side = final_choice(events)
         ok, why = side == check.split(":")[1], f"chose {side}"
     elif check == "replanned":
         ok, why = s["replans"] >= 1, f"{s['replans']} replans"
@@ -79,7 +87,7 @@ def measured(s: dict[str, Any], events: list[dict[str, Any]]) -> str:
     return (f"reached goal {'yes' if s['reached_goal'] else 'no'} ({s.get('end_reason')}) in "
             f"{s['time_s']:.1f} s; min clearance {s['min_clearance_m']:.3f} m (C_s "
             f"{s['safety_distance_m']} m); collisions {s['collisions']}; plans {len(plans)}, "
-            f"replans {s['replans']}, first choice {first_choice(events) or '-'}{costs}; path "
+            f"replans {s['replans']}, choices {' > '.join(choices(events)) or '-'}{costs}; path "
             f"{s['path_length_m']:.2f} m, curvature cost {s['curvature_cost']:.3f}; goal error "
             f"true {s['final_goal_error_true_m']:.3f} m, odometry "
             f"{s['final_goal_error_odom_m']:.3f} m")
