@@ -177,7 +177,7 @@ def run_figure(run: Any, spec: WorldSpec | None = None, echoes: bool = True,
     mc = s.get("min_clearance_m")
     ax.set_title(f"{head}: min clearance {mc:.3f} m" if isinstance(mc, int | float) else head,
                  fontsize=10)
-    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.12), ncol=4, fontsize=7)
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.16), ncol=4, fontsize=7)
     return fig
 
 
