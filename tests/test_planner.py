@@ -13,6 +13,7 @@ from nomad_pymunk.control.planner import (
     Planner,
     PlanParams,
     bending_cost,
+    component_labels,
     natural_spline,
     place_echoes,
     plan,
@@ -54,8 +55,56 @@ def test_bending_cost_equals_quadrature():
     xs = np.array([0.0, 0.8, 1.5, 2.9, 4.0, 6.5])
     ys = np.array([0.0, 0.3, -0.2, 0.7, 0.6, 0.0])
     spl = natural_spline(xs, ys)
-    num = sum(quad(lambda x: float(spl(x, 2)) ** 2, xs[i], xs[i + 1])[0] for i in range(5))
+
+    def f2(x: float, i: int) -> float:  # f'' on piece i
+        return 6.0 * spl.c[0, i] * (x - xs[i]) + 2.0 * spl.c[1, i]
+
+    num = sum(quad(lambda x, i=i: f2(x, i) ** 2, xs[i], xs[i + 1])[0] for i in range(5))
     assert bending_cost(spl) == pytest.approx(num, rel=1e-9)
+
+
+def test_natural_spline_by_hand():
+    # knots (0,0), (1,1), (2,0), natural ends: by symmetry s1 = 0, and 2 s0 + s1 = 3 gives
+    # s0 = 1.5; piece 0 is -0.5 t^3 + 1.5 t, piece 1 is 0.5 t^3 - 1.5 t^2 + 1
+    spl = natural_spline(np.array([0.0, 1.0, 2.0]), np.array([0.0, 1.0, 0.0]))
+    assert spl.c.tolist() == [[-0.5, 0.5], [0.0, -1.5], [1.5, 0.0], [0.0, 1.0]]
+    assert spl(np.array([0.0, 0.5, 1.0, 2.0])).tolist() == [0.0, 0.6875, 1.0, 0.0]
+    two = natural_spline(np.array([0.0, 2.0]), np.array([0.0, 1.0]))  # the chord
+    assert two(np.array([1.0])).tolist() == [0.5]
+
+
+def test_natural_spline_is_scipys_to_the_bit():
+    # same coefficients and values, bit for bit, as CubicSpline(bc_type="natural"),
+    # including knot spacings uneven enough to make LAPACK's dgtsv interchange rows
+    from scipy.interpolate import CubicSpline
+
+    rng = np.random.default_rng(3)
+    for trial in range(500):
+        n = int(rng.integers(2, 20))
+        dx = np.exp(rng.uniform(-3.0, 3.0, n - 1)) if trial % 2 else rng.uniform(0.1, 2, n - 1)
+        xs = np.concatenate([[0.0], np.cumsum(dx)])
+        ys = rng.normal(size=n)
+        ref, ours = CubicSpline(xs, ys, bc_type="natural"), natural_spline(xs, ys)
+        at = np.linspace(-0.2, xs[-1] + 0.2, 61)
+        assert np.array_equal(ours.c, ref.c) and np.array_equal(ours.x, ref.x)
+        assert np.array_equal(ours(at), ref(at))
+
+
+def test_component_labels_are_scipys():
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+    from scipy.spatial import cKDTree
+
+    assert component_labels(4, np.array([[1, 3]])).tolist() == [0, 1, 2, 1]
+    assert component_labels(3, np.zeros((0, 2), dtype=int)).tolist() == [0, 1, 2]
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        n = int(rng.integers(1, 200))
+        pts = rng.uniform(0.0, rng.uniform(1.0, 12.0), size=(n, 2))
+        pairs = cKDTree(pts).query_pairs(1.0, output_type="ndarray")
+        g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
+        _, ref = connected_components(g, directed=False)
+        assert np.array_equal(component_labels(n, pairs), ref)
 
 
 def test_upper_hull():

@@ -383,12 +383,90 @@ def via_points(cluster: np.ndarray, length: float, c_s: float, side: str,
     return inner * np.array([1.0, sign])
 
 
-def natural_spline(xs: np.ndarray, ys: np.ndarray) -> Any:
-    """The natural cubic spline through the knots (scipy ``CubicSpline``, f'' = 0 at both
-    ends), the minimiser of ``integral f''^2 dx`` among interpolants."""
-    from scipy.interpolate import CubicSpline
+class NaturalSpline:
+    """A natural cubic spline as scipy's ``PPoly`` holds it: knots ``x`` (n,) and
+    coefficients ``c`` (4, n - 1), piece i being ``c[0] t^3 + c[1] t^2 + c[2] t + c[3]``
+    with ``t = x - x[i]``. Evaluating it gives the same floats as ``PPoly.__call__``."""
 
-    return CubicSpline(xs, ys, bc_type="natural")
+    __slots__ = ("x", "c")
+
+    def __init__(self, x: np.ndarray, c: np.ndarray):
+        self.x = x
+        self.c = c
+
+    def __call__(self, xs: np.ndarray) -> np.ndarray:
+        """f at the abscissae ``xs`` (m), extrapolating the end pieces like ``PPoly``."""
+        i = np.clip(np.searchsorted(self.x, xs, side="right") - 1, 0, self.c.shape[1] - 1)
+        t = xs - self.x[i]
+        t2 = t * t
+        # scipy's evaluate_poly1 sums the powers of t in this order, not by Horner's rule
+        return ((0.0 + self.c[3, i]) + self.c[2, i] * t) + self.c[1, i] * t2 + self.c[0, i] * (
+            t2 * t)
+
+
+def _tridiagonal_solve(dl: list[float], d: list[float], du: list[float], b: list[float]
+                       ) -> list[float]:
+    """Solve a tridiagonal system (sub-, main and super-diagonal, right-hand side; n >= 2)
+    by Gaussian elimination with partial pivoting, operation for operation as LAPACK's
+    ``dgtsv`` (which scipy's ``solve_banded`` calls), so the result is the same to the bit.
+    The lists are overwritten."""
+    n = len(d)
+    for i in range(n - 1):
+        if abs(d[i]) >= abs(dl[i]):  # no row interchange
+            fact = dl[i] / d[i]
+            d[i + 1] -= fact * du[i]
+            b[i + 1] -= fact * b[i]
+            dl[i] = 0.0
+        else:  # interchange rows i and i + 1
+            fact = d[i] / dl[i]
+            d[i] = dl[i]
+            temp = d[i + 1]
+            d[i + 1] = du[i] - fact * temp
+            if i < n - 2:
+                dl[i] = du[i + 1]
+                du[i + 1] = -fact * dl[i]
+            du[i] = temp
+            temp = b[i]
+            b[i] = b[i + 1]
+            b[i + 1] = temp - fact * b[i + 1]
+    b[n - 1] /= d[n - 1]
+    b[n - 2] = (b[n - 2] - du[n - 2] * b[n - 1]) / d[n - 2]
+    for i in range(n - 3, -1, -1):
+        b[i] = (b[i] - du[i] * b[i + 1] - dl[i] * b[i + 2]) / d[i]
+    return b
+
+
+def natural_spline(xs: np.ndarray, ys: np.ndarray) -> NaturalSpline:
+    """The natural cubic spline through the knots (f'' = 0 at both ends), the minimiser of
+    ``integral f''^2 dx`` among interpolants.
+
+    The same floats as scipy's ``CubicSpline(xs, ys, bc_type="natural")``, by the same
+    operations: the knot slopes ``s`` solve the tridiagonal system
+    ``dx[i] s[i-1] + 2 (dx[i-1] + dx[i]) s[i] + dx[i-1] s[i+1]
+    = 3 (dx[i] m[i-1] + dx[i-1] m[i])`` (``m`` the chord slopes) with the natural end rows
+    ``2 dx s[0] + dx s[1] = 3 dy`` (:func:`_tridiagonal_solve`), then the Hermite pieces
+    follow from them. Plain floats: for the 2 to 20 knots of a plan scipy's set-up costs
+    ten times the arithmetic."""
+    x = [float(v) for v in xs]
+    y = [float(v) for v in ys]
+    n = len(x)
+    dx = [x[i + 1] - x[i] for i in range(n - 1)]
+    dy = [y[i + 1] - y[i] for i in range(n - 1)]
+    m = [dy[i] / dx[i] for i in range(n - 1)]
+    d = [2.0 * dx[0]] + [2.0 * (dx[i - 1] + dx[i]) for i in range(1, n - 1)] + [2.0 * dx[-1]]
+    du = [dx[0]] + [dx[i - 1] for i in range(1, n - 1)]
+    dl = [dx[i] for i in range(1, n - 1)] + [dx[-1]]
+    b = ([3.0 * dy[0]] + [3.0 * (dx[i] * m[i - 1] + dx[i - 1] * m[i]) for i in range(1, n - 1)]
+         + [3.0 * dy[-1]])
+    s = _tridiagonal_solve(dl, d, du, b)
+    c = np.empty((4, n - 1))
+    for i in range(n - 1):
+        t = (s[i] + s[i + 1] - 2.0 * m[i]) / dx[i]
+        c[0, i] = t / dx[i]
+        c[1, i] = (m[i] - s[i]) / dx[i] - t
+        c[2, i] = s[i]
+        c[3, i] = y[i]
+    return NaturalSpline(np.array(x), c)
 
 
 def bending_cost(spline: Any) -> float:
@@ -407,19 +485,40 @@ def spline_path(spline: Any, origin: tuple[float, float], theta: float, length: 
                 tuple(float(v) for v in spline.x[:-1]), coeffs)  # type: ignore[arg-type]
 
 
+def component_labels(n: int, pairs: np.ndarray) -> np.ndarray:
+    """Connected components of the graph on n nodes with edges ``pairs`` (k, 2): labels (n,)
+    numbered by each component's lowest node, as scipy's ``connected_components`` numbers
+    them. Min-label hooking with pointer jumping, vectorised (a few rounds for the
+    thousands of edges of a cluttered map, where building a sparse matrix costs 4x more)."""
+    lab = np.arange(n)
+    if len(pairs) == 0:
+        return lab
+    a, b = pairs[:, 0], pairs[:, 1]
+    while True:
+        la, lb = lab[a], lab[b]
+        lo = np.minimum(la, lb)
+        new = lab.copy()
+        np.minimum.at(new, la, lo)  # hook each root to the lowest label it touches
+        np.minimum.at(new, lb, lo)
+        while True:  # jump pointers until every node points at a root
+            nxt = new[new]
+            if np.array_equal(nxt, new):
+                break
+            new = nxt
+        if np.array_equal(new, lab):
+            break
+        lab = new
+    return np.unique(lab, return_inverse=True)[1]
+
+
 def cluster_labels(pts: np.ndarray, link: float) -> tuple[np.ndarray, Any]:
     """Single-linkage clusters of (n, 2) points with link distance ``link`` (m): labels (n,)
     and the KD tree of the points."""
-    from scipy.sparse import coo_matrix
-    from scipy.sparse.csgraph import connected_components
     from scipy.spatial import cKDTree
 
     tree = cKDTree(pts)
     pairs = tree.query_pairs(link, output_type="ndarray")
-    n = len(pts)
-    g = coo_matrix((np.ones(len(pairs)), (pairs[:, 0], pairs[:, 1])), shape=(n, n))
-    _, labels = connected_components(g, directed=False)
-    return labels, tree
+    return component_labels(len(pts), pairs), tree
 
 
 # --------------------------------------------------------------------------- one plan
