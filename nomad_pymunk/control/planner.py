@@ -168,6 +168,12 @@ class EchoMap:
         self._best = np.zeros(capacity)  # smallest range the cell was seen from, m
         self._sig = np.zeros(capacity)  # smallest lateral uncertainty of its echoes, m
         self._alive = np.zeros(capacity, dtype=bool)
+        # caches, refreshed when a cell changes: point, replacement reach, distance from
+        # the robot of the current add() (m)
+        self._cx = np.zeros(capacity)
+        self._cy = np.zeros(capacity)
+        self._reach = np.zeros(capacity)
+        self._dr = np.zeros(capacity)
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
 
@@ -177,43 +183,58 @@ class EchoMap:
     def points(self) -> np.ndarray:
         """(n, 2) echo points, m."""
         a = self._alive[: self._n]
-        w = self._w[: self._n][a]
-        return np.column_stack([self._wx[: self._n][a] / w, self._wy[: self._n][a] / w])
+        return np.column_stack([self._cx[: self._n][a], self._cy[: self._n][a]])
 
     def sigmas(self) -> np.ndarray:
         """(n,) lateral uncertainty of the points of :meth:`points`, m."""
         return self._sig[: self._n][self._alive[: self._n]].copy()
 
+    def _refresh(self, i: int, robot: tuple[float, float]) -> None:
+        """Recompute the cached values of cell i after it changed: its point (the weighted
+        mean ``wx / w``, ``wy / w``), its replacement reach ``max(sigma, range
+        tan(half_cone)) + 2 cell`` (:meth:`_replace`) and its distance from ``robot``."""
+        cx = self._wx[i] / self._w[i]
+        cy = self._wy[i] / self._w[i]
+        self._cx[i], self._cy[i] = cx, cy
+        self._reach[i] = max(self._sig[i], self._best[i] * self.tan_half) + 2.0 * self.cell
+        self._dr[i] = np.hypot(cx - robot[0], cy - robot[1])
+
+    def _lateral(self, px: float, py: float) -> np.ndarray:
+        """(n,) distances from (px, py) to every cell's point, m."""
+        n = self._n
+        return np.hypot(self._cx[:n] - px, self._cy[:n] - py)
+
     def _explained(self, px: float, py: float, r: float, s: float,
-                   robot: tuple[float, float]) -> bool:
+                   robot: tuple[float, float]) -> tuple[bool, np.ndarray | None]:
         """Is a reading at (px, py), range r, lateral uncertainty s (m) explained by a cell
         at least 1/vague_ratio times better localised in its cone (within
         ``max(s, r tan(half_cone)) + cell`` of it, at about the same distance from the
-        robot)?"""
+        robot)? Also returns :meth:`_lateral` of (px, py) if it was needed (else None). The
+        cells' distances from ``robot`` are the cached ones of this :meth:`add`."""
         n = self._n
         cand = self._alive[:n] & (self._sig[:n] <= self.vague_ratio * s)
         if not cand.any():
-            return False
-        w = np.maximum(self._w[:n], 1e-12)
-        cx, cy = self._wx[:n] / w, self._wy[:n] / w
-        lat = np.hypot(cx - px, cy - py)
-        rad = np.abs(np.hypot(cx - robot[0], cy - robot[1]) - math.hypot(px - robot[0],
-                                                                          py - robot[1]))
+            return False, None
+        lat = self._lateral(px, py)
+        rad = np.abs(self._dr[:n] - math.hypot(px - robot[0], py - robot[1]))
         arc = max(s, r * self.tan_half) + self.cell
-        return bool(np.any(cand & (lat <= arc) & (rad <= 0.05 + 0.03 * r)))
+        return bool(np.any(cand & (lat <= arc) & (rad <= 0.05 + 0.03 * r))), lat
 
-    def _replace(self, px: float, py: float, s: float, keep: int) -> None:
+    def _replace(self, px: float, py: float, s: float, keep: int,
+                 lat: np.ndarray | None) -> None:
         """Delete the vague cells (uncertainty >= s / vague_ratio) whose cone holds (px, py):
-        within ``max(sigma, range tan(half_cone)) + 2 cell`` of the cell's point."""
-        n = self._n
-        vague = self._alive[:n] & (self.vague_ratio * self._sig[:n] >= s)
-        vague[keep] = False
+        within ``max(sigma, range tan(half_cone)) + 2 cell`` of the cell's point. ``lat``:
+        :meth:`_lateral` of (px, py) for the first ``len(lat)`` cells, the others being
+        ``keep`` alone (just opened, never deleted); None: compute it here."""
+        m = self._n if lat is None else len(lat)
+        vague = self._alive[:m] & (self.vague_ratio * self._sig[:m] >= s)
+        if keep < m:
+            vague[keep] = False
         if not vague.any():
             return
-        w = np.maximum(self._w[:n], 1e-12)
-        d = np.hypot(self._wx[:n] / w - px, self._wy[:n] / w - py)
-        arc = np.maximum(self._sig[:n], self._best[:n] * self.tan_half) + 2.0 * self.cell
-        kill = np.flatnonzero(vague & (d <= arc))
+        if lat is None:
+            lat = self._lateral(px, py)
+        kill = np.flatnonzero(vague & (lat <= self._reach[:m]))
         self._alive[kill] = False
         self.replaced += int(kill.size)
 
@@ -226,9 +247,14 @@ class EchoMap:
         inv = 1.0 / self.cell
         sg = np.zeros(len(rng)) if sig is None else np.asarray(sig, dtype=float)
         use = self.vague_ratio > 0.0 and sig is not None
+        n = self._n
+        self._dr[:n] = np.hypot(self._cx[:n] - robot[0], self._cy[:n] - robot[1])
         for (px, py), r, s in zip(pts.tolist(), rng.tolist(), sg.tolist(), strict=True):
-            if use and self._n and self._explained(px, py, r, s, robot):
-                continue
+            lat = None
+            if use and self._n:
+                explained, lat = self._explained(px, py, r, s, robot)
+                if explained:
+                    continue
             key = (math.floor(px * inv), math.floor(py * inv))
             w = 1.0 / (r * r + 0.01)
             i = self._slot.get(key)
@@ -236,6 +262,7 @@ class EchoMap:
                 if i is None:
                     if self._n >= self.capacity:
                         self._evict(robot)
+                        lat = None  # the cells moved
                     i = self._n
                     self._n += 1
                     self._slot[key] = i
@@ -251,8 +278,9 @@ class EchoMap:
                 self._wy[i] += w * py
                 self._best[i] = min(self._best[i], r)
                 self._sig[i] = min(self._sig[i], s)
+            self._refresh(i, robot)
             if use:
-                self._replace(px, py, s, i)
+                self._replace(px, py, s, i, lat)
         return np.array(new).reshape(-1, 2)
 
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
@@ -267,8 +295,7 @@ class EchoMap:
         x, y, th = obs.pose
         n = self._n
         alive = self._alive[:n]
-        w = np.where(alive, self._w[:n], 1.0)
-        cx, cy = self._wx[:n] / w - x, self._wy[:n] / w - y
+        cx, cy = self._cx[:n] - x, self._cy[:n] - y  # dead cells' values are never used
         dc = np.hypot(cx, cy)
         near = np.flatnonzero(alive & (dc < self.map_range + obs.turret_radius)
                               & (self._best[:n] + obs.turret_radius > dc))
@@ -296,7 +323,8 @@ class EchoMap:
         keep = keep[self._alive[keep]]
         keys = [self._keys[i] for i in keep]
         m = keep.size
-        for arr in (self._w, self._wx, self._wy, self._best, self._sig, self._alive):
+        for arr in (self._w, self._wx, self._wy, self._best, self._sig, self._alive,
+                    self._cx, self._cy, self._reach, self._dr):
             arr[:m] = arr[keep]
             arr[m:] = 0
         self._keys = keys
