@@ -53,11 +53,13 @@ def bench_controller(seeds: int = 2) -> dict[str, float]:
                 sim.tick()
                 ticks.append(time.perf_counter() - t0)
     a, p, t = np.array(acts), np.array(plans), np.array(ticks)
-    out = {"act_median_ms": 1e3 * np.median(a), "act_p99_ms": 1e3 * np.percentile(a, 99),
+    out = {"act_median_ms": 1e3 * np.median(a), "act_mean_ms": 1e3 * a.mean(),
+           "act_p99_ms": 1e3 * np.percentile(a, 99),
            "share_of_tick": a.sum() / t.sum(), "plans": len(p),
            "plan_median_ms": 1e3 * np.median(p), "plan_max_ms": 1e3 * p.max()}
     print("== controller (fused, full noise, paper worlds) ==")
-    print(f"  act() median {out['act_median_ms']:.3f} ms, p99 {out['act_p99_ms']:.3f} ms; "
+    print(f"  act() median {out['act_median_ms']:.3f} ms, mean {out['act_mean_ms']:.3f} ms "
+          f"(the planning ticks included), p99 {out['act_p99_ms']:.3f} ms; "
           f"{out['share_of_tick']:.0%} of the tick")
     print(f"  {out['plans']} plans: median {out['plan_median_ms']:.2f} ms, "
           f"worst {out['plan_max_ms']:.2f} ms   (target < 5 ms)")

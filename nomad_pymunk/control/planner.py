@@ -49,6 +49,7 @@ axis toward the goal; a candidate path is ``y = f(x)`` there, for ``0 <= x <= L`
 
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 from typing import Any
@@ -94,9 +95,10 @@ def place_echoes(
     overlap (``w`` = 3.75 deg); an echo put at a cone edge by a shorter neighbour, or on the
     axis because the constraints conflict, is a guess and keeps the whole cone (``w = fov/2``).
     """
-    r = [float(v) for v in ranges]
-    b = [float(v) for v in bearings]
+    r: list[float] = np.asarray(ranges, dtype=float).tolist()
+    b: tuple[float, ...] = tuple(np.asarray(bearings, dtype=float).tolist())
     n = len(r)
+    neighbours = _overlapping_neighbours(b, fov) if n >= 3 else ()
     no_echo = max_range - 1e-6
     valid = [v < no_echo for v in r]
     fr = [True] * n if fresh is None else [bool(v) for v in fresh]
@@ -113,13 +115,8 @@ def place_echoes(
         guess = False
         if n >= 3:
             tol = same_abs + same_rel * ri
-            for j in ((i - 1) % n, (i + 1) % n):
-                gap = (b[j] - b[i] + math.pi) % (2.0 * math.pi) - math.pi  # to j's axis
-                if abs(gap) >= fov:
-                    continue  # the cones do not overlap
-                edge = gap - math.copysign(half, gap)  # j's cone edge nearest our axis
+            for j, edge, pos in neighbours[i]:
                 diff = r[j] - ri if valid[j] else math.inf
-                pos = gap > 0.0
                 if abs(diff) <= tol:  # the same echo: in the overlap
                     lo, hi = (max(lo, edge), hi) if pos else (lo, min(hi, edge))
                 elif diff > tol:  # j would have seen it: not in the overlap
@@ -137,6 +134,25 @@ def place_echoes(
     if not out:
         return (np.zeros((0, 2)), np.zeros(0)) + ((np.zeros(0),) if spread else ())
     return (np.array(out), np.array(rng)) + ((np.array(sig),) if spread else ())
+
+
+@functools.lru_cache(maxsize=8)
+def _overlapping_neighbours(bearings: tuple[float, ...], fov: float
+                            ) -> tuple[tuple[tuple[int, float, bool], ...], ...]:
+    """For each beam of the ring, its neighbours j whose cones overlap it (the angle
+    ``gap`` to j's axis below ``fov``, rad) as ``(j, edge, gap > 0)``, ``edge`` being j's cone
+    edge nearest our axis, rad: the fixed geometry of :func:`place_echoes`, computed once
+    per ring."""
+    n, half = len(bearings), 0.5 * fov
+    out = []
+    for i in range(n):
+        row = []
+        for j in ((i - 1) % n, (i + 1) % n):
+            gap = (bearings[j] - bearings[i] + math.pi) % (2.0 * math.pi) - math.pi
+            if abs(gap) < fov:
+                row.append((j, gap - math.copysign(half, gap), gap > 0.0))
+        out.append(tuple(row))
+    return tuple(out)
 
 
 class EchoMap:
