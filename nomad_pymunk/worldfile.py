@@ -118,6 +118,19 @@ class ControllerSpec(_Spec):
         0.1, ge=0.0, description="Speed guard: the swept strip is the robot radius plus this "
         "on each side, m.",
     )
+    guard_near_speed: float = Field(
+        0.0, ge=0.0, description="Speed guard: v is capped at this while the nearest echo is "
+        "inside C_s, m/s (0: off).",
+    )
+    oa_tangent: float = Field(
+        0.0, ge=0.0, le=180.0,
+        description="Tangential bound (a departure): the avoidance heading may turn up to this "
+        "far from eq. (3)'s away direction toward the reference point, deg (0: eq. (3)).",
+    )
+    oa_tangent_band: float = Field(
+        0.1, ge=0.0, description="Tangential bound: it fades to 0 as d falls from C_s to "
+        "C_s - this, m.",
+    )
 
 
 class SonarSpec(_Spec):

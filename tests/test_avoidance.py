@@ -4,7 +4,14 @@ import math
 
 import pytest
 
-from nomad_pymunk.control.avoidance import omega_oa, point_heading, ring_avoidance, w_oa
+from nomad_pymunk.control.avoidance import (
+    omega_oa,
+    point_heading,
+    ring_avoidance,
+    tangent_bound,
+    tangential_heading,
+    w_oa,
+)
 
 D_OA, EPS, C_OA = 1.0, 0.05, 0.9
 BEARINGS = [math.radians(22.5 * i) for i in range(16)]
@@ -79,3 +86,54 @@ def test_ring_braking_curve_limits_the_rate():
     av = ring_avoidance(_ranges(b4=0.275), BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA,
                         brake_accel=0.25)
     assert av.omega == pytest.approx(-math.sqrt(2 * 0.25 * math.pi / 2))
+
+
+# --------------------------------------------------------------------------- tangential bound
+# (a departure, see control/avoidance.py; tangent = 0 is eq. (3))
+
+def test_tangent_bound_fades_inside_the_safety_distance():
+    beta = math.radians(90.0)
+    assert tangent_bound(0.7, beta, 0.5, 0.1) == pytest.approx(beta)
+    assert tangent_bound(0.5, beta, 0.5, 0.1) == pytest.approx(beta)
+    assert tangent_bound(0.45, beta, 0.5, 0.1) == pytest.approx(beta / 2)  # halfway down
+    assert tangent_bound(0.4, beta, 0.5, 0.1) == 0.0
+    assert tangent_bound(0.2, beta, 0.5, 0.1) == 0.0
+    assert tangent_bound(0.7, 0.0, 0.5, 0.1) == 0.0
+
+
+def test_tangential_heading_by_hand():
+    b90 = math.radians(90.0)
+    # reference point within the bound of the away direction: head for it
+    assert tangential_heading(math.radians(-90), math.radians(-30), b90) == pytest.approx(
+        math.radians(-30))
+    # away = -126 deg (a bump corner ahead-left), reference point straight ahead (0 deg):
+    # 126 deg apart, clamped to -126 + 90 = -36 deg (the tangent), not the paper's -126 deg
+    assert tangential_heading(math.radians(-126), 0.0, b90) == pytest.approx(math.radians(-36))
+    # the other way round, across the +-pi cut: away 170 deg, reference -100 deg (90 deg
+    # the short way) -> -100 deg; with a 45 deg bound -> 170 + 45 = 215 = -145 deg
+    assert tangential_heading(math.radians(170), math.radians(-100), b90) == pytest.approx(
+        math.radians(-100))
+    assert tangential_heading(math.radians(170), math.radians(-100),
+                              math.radians(45)) == pytest.approx(math.radians(-145))
+    # neutral: eq. (3)
+    assert tangential_heading(1.0, 0.0, 0.0) == 1.0
+    assert tangential_heading(1.0, math.nan, b90) == 1.0
+
+
+def test_ring_with_tangent_zero_is_the_paper_and_with_a_bound_slides_past():
+    # one echo at bearing 45 deg (ahead-left), 0.475 m from the rim: d = 0.7 m
+    r = _ranges(b2=0.475)
+    paper = ring_avoidance(r, BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA)
+    same = ring_avoidance(r, BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA, 0.0, 0.0, 0.0)
+    assert same == paper
+    assert paper.phi_tilde == pytest.approx(math.radians(-135))
+    bound = ring_avoidance(r, BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA, 0.0, 0.0,
+                           math.radians(90), 0.5, 0.1)
+    assert bound.phi_tilde == pytest.approx(math.radians(-45))  # the tangent, -135 + 90
+    w = (1.0 - 0.7) / 0.75**3
+    assert bound.omega == pytest.approx(C_OA * w * math.radians(-45))
+    # inside C_s - band the paper's repulsion is untouched: d = 0.35 m
+    r = _ranges(b2=0.125)
+    near = ring_avoidance(r, BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA, 0.0, 0.0,
+                          math.radians(90), 0.5, 0.1)
+    assert near.phi_tilde == pytest.approx(math.radians(-135))

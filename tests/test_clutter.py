@@ -92,6 +92,27 @@ def test_fused_on_a_generated_corridor_keeps_clear(corridor, seed):
 def test_without_the_guard_the_same_run_collides(corridor):
     """The failure the guard fixes, pinned so that the test above can fail: without it the
     same run cuts 0.1 m deeper than the test above allows (measured 0.32 m, guarded 0.46 m;
-    before the planner's near-tie and vague-echo rules it collided or kept < 0.3 m)."""
+    before the planner's near-tie and vague-echo rules it collided or kept < 0.3 m). With the
+tangential bound on, the robot no longer circles there and the unguarded run keeps 0.497 m.)"""
     s = _run(corridor, 2, speed_guard=0.0)
     assert s["collisions"] > 0 or s["min_clearance_m"] < 0.5 - 0.05 - 0.1, s
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_fused_on_a_generated_corridor_reaches_the_goal(corridor, seed):
+    """The tangential bound (a departure, control/avoidance.py) lets the robot slide past
+    the bumps it must pass at C_s < d_OA instead of circling in front of them."""
+    s = _run(corridor, seed, oa_tangent=90.0, guard_near_speed=0.15)
+    assert s["collisions"] == 0, s
+    assert s["reached_goal"], s
+
+
+@pytest.mark.parametrize("kind", ["fused", "switching"])
+def test_without_the_tangential_bound_the_robot_circles_in_front_of_a_bump(corridor, kind):
+    """The failure the bound fixes, pinned: with eq. (3) as the paper has it (``oa_tangent =
+    0``) the same run turns round in front of the first bump (heading error to the away
+    direction -135 deg for a bump ahead-left), is pulled back by its stalled reference point,
+    and never reaches the goal (measured: time limit or stuck for both controllers)."""
+    over = {"sonar.noise": True, "odometry.noise": True, "controller.oa_tangent": 0.0}
+    s = run_world(worldfile.load(corridor, over), 2, kind)
+    assert not s["reached_goal"], s

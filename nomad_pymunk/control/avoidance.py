@@ -7,6 +7,21 @@ and takes ``phi_tilde`` as the direction of that sum. The magnitude uses the nea
 ``W_OA(d_min)``, so that one echo gives exactly eq. (2), and ``d_min`` is also the ``d`` of the
 smooth step s(d) of eq. (4).
 
+An optional departure for cluttered worlds (``fused`` and ``switching``; off by default,
+``oa_tangent = 0``, the paper's law; ``oa_tangent = 90`` deg turns it on): the *tangential
+bound*. Eq. (3) steers straight away from the echoes, so a
+robot passing an obstacle at C_s < d_OA (a corridor bump, the passage beside it 1.4 m wide) is
+turned round, away from its reference point, then pulled back by the path following, and
+circles in front of the bump. With a bound ``beta`` the away direction is replaced by the
+direction toward the reference point ``phi_ref`` when that is within ``beta`` of it, and
+otherwise by the direction ``beta`` from it toward ``phi_ref``
+(:func:`tangential_heading`): with ``beta`` = 90 deg the avoidance never steers toward an
+echo but lets the robot slide past it along the tangent. ``beta`` shrinks linearly to 0
+(eq. (3) again) as d falls from C_s to ``C_s - band``, so inside the safety region the paper's
+repulsion is untouched; the controller fades it likewise as the reference point comes within
+C_s of an echo (:func:`ring_clearance`), so a path through the safety region (Fig. 5) meets
+eq. (3) in full.
+
 Distances are from the robot centre (a sonar range plus the turret radius), m; angles rad,
 in the odometry frame.
 """
@@ -41,6 +56,51 @@ def point_heading(x: float, y: float, x_ob: float, y_ob: float) -> float:
     return wrap_angle(math.pi + math.atan2(y_ob - y, x_ob - x))  # eq. (3)
 
 
+def tangent_bound(d: float, beta: float, c_s: float, band: float) -> float:
+    """The tangential bound at distance d (m): ``beta`` (rad) at ``d >= C_s``, falling
+    linearly to 0 at ``d <= C_s - band`` (band > 0, m); 0 if ``beta <= 0``."""
+    if beta <= 0.0:
+        return 0.0
+    if band <= 0.0:
+        return beta if d >= c_s else 0.0
+    return beta * min(1.0, max(0.0, (d - (c_s - band)) / band))
+
+
+def ring_clearance(
+    ranges: Sequence[float],
+    bearings: Sequence[float],
+    pose: tuple[float, float, float],
+    turret_radius: float,
+    max_range: float,
+    point: tuple[float, float],
+) -> float:
+    """Distance (m) from ``point`` (odometry frame, m) to the nearest echo of this scan, each
+    echo put on its beam axis at ``range + turret_radius`` from the robot centre at ``pose``
+    (x, y m, heading rad); inf if no beam has an echo."""
+    x, y, th = pose
+    no_echo = max_range - 1e-6
+    best = math.inf
+    for r, b in zip(ranges, bearings, strict=True):
+        if r >= no_echo:
+            continue
+        d = r + turret_radius
+        a = th + b
+        best = min(best, math.hypot(x + d * math.cos(a) - point[0],
+                                    y + d * math.sin(a) - point[1]))
+    return best
+
+
+def tangential_heading(phi_tilde: float, phi_ref: float, bound: float) -> float:
+    """The avoidance direction with the tangential bound (a departure, module docstring):
+    ``phi_ref`` (rad, toward the reference point) if it is within ``bound`` (rad) of the away
+    direction ``phi_tilde`` of eq. (3), else ``phi_tilde +- bound`` on the side of ``phi_ref``;
+    ``bound = 0`` gives ``phi_tilde`` (eq. (3)). Wrapped, rad."""
+    if bound <= 0.0 or math.isnan(phi_ref):
+        return phi_tilde
+    dev = wrap_angle(phi_ref - phi_tilde)
+    return wrap_angle(phi_tilde + max(-bound, min(bound, dev)))
+
+
 @dataclass(frozen=True, slots=True)
 class Avoidance:
     """What the ring says this tick.
@@ -67,6 +127,10 @@ def ring_avoidance(
     eps: float,
     c_oa: float,
     brake_accel: float = 0.0,
+    phi_ref: float = math.nan,
+    tangent: float = 0.0,
+    c_s: float = 0.5,
+    band: float = 0.1,
 ) -> Avoidance:
     """Eq. (2)-(3) for the sonar ring.
 
@@ -94,7 +158,10 @@ def ring_avoidance(
     w_min = w_oa(d_min, d_oa, eps) if d_min < math.inf else 0.0
     if w_min <= 0.0 or (sx == 0.0 and sy == 0.0):
         return Avoidance(0.0, math.nan, 0.0, d_min)
-    phi_tilde = math.atan2(sy, sx)
+    phi_tilde = math.atan2(sy, sx)  # eq. (3), summed over the ring
+    if tangent > 0.0:
+        phi_tilde = tangential_heading(phi_tilde, phi_ref,
+                                       tangent_bound(d_min, tangent, c_s, band))
     om = brake_shape(omega_oa(c_oa, w_min, phi_tilde, phi), wrap_angle(phi_tilde - phi),
                      brake_accel)
     return Avoidance(om, phi_tilde, w_min, d_min)

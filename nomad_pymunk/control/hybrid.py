@@ -33,8 +33,22 @@ turn it. The *speed guard* caps v at the braking curve ``sqrt(2 a (gap - guard_s
 (:func:`~nomad_pymunk.control.avoidance.guard_speed`), ``a = speed_guard * max_accel``, where
 ``gap`` is the free distance ahead in the strip the body sweeps
 (:func:`~nomad_pymunk.control.avoidance.forward_gap`); inside ``guard_stop`` (default C_s) the
-robot stops translating and the heading laws turn it on the spot. Heading rates (eq. (2)-(4),
+robot stops translating and the heading laws turn it on the spot. While the nearest echo is
+inside C_s, v is also capped at ``guard_near_speed`` (default 0: off; 0.15 m/s with
+``oa_tangent``): after turning
+on the spot the run-ahead reference point otherwise sent the robot off at 0.5 m/s past the
+obstacle beside it, cutting 0.05-0.07 m into the safety region. Heading rates (eq. (2)-(4),
 (15)) are untouched.
+
+A second, optional departure (``fused`` and ``switching``; off by default, ``oa_tangent = 0``):
+the avoidance heading of eq. (3) is bounded toward the reference point by up to ``oa_tangent``
+(90 deg: the tangent of the obstacle), fading back to eq. (3) between C_s and
+``C_s - oa_tangent_band`` (:func:`~nomad_pymunk.control.avoidance.tangential_heading`), and
+likewise as the reference point comes within C_s of this scan's echoes (a path through the
+safety region, Fig. 5, keeps eq. (3) in full). Without
+it the robot circled in front of corridor bumps it had to pass at C_s < d_OA. Not on by default:
+with it the Fig. 5 worst case keeps only 0.483 m instead of 0.685 m (eq. (3)'s early repulsion
+at C_s < d < d_OA is what keeps that path's robot out of the safety region).
 """
 
 from __future__ import annotations
@@ -43,7 +57,7 @@ import math
 from typing import Any
 
 from ..geometry import wrap_angle
-from .avoidance import forward_gap, guard_speed, ring_avoidance
+from .avoidance import forward_gap, guard_speed, ring_avoidance, ring_clearance, tangent_bound
 from .base import Action, Limits, Observation, saturate
 from .fusion import fused, smooth_step, switching
 from .planner import Planner, PlanParams, warm_up
@@ -91,6 +105,10 @@ class HybridController:
         self.guard_decel = _p(params, "speed_guard", 0.5) * limits.max_accel
         self.guard_stop = _p(params, "guard_stop", self.c_s)  # m, robot centre
         self.guard_width = limits.radius + _p(params, "guard_margin", 0.1)  # m
+        self.near_speed = _p(params, "guard_near_speed", 0.0)  # m/s inside C_s (0: off)
+        # tangential bound (a departure, see avoidance.py): rad, and its fade band, m
+        self.oa_tangent = math.radians(_p(params, "oa_tangent", 0.0))
+        self.oa_band = _p(params, "oa_tangent_band", 0.1)
         self.replan_tolerance = _p(params, "replan_tolerance", 0.1)
         self.map_range = _p(params, "map_range", 3.0)
         self.switch_ratio = _p(params, "switch_ratio", 0.7)
@@ -130,9 +148,9 @@ class HybridController:
         if self._done or dist_goal <= obs.goal_tolerance:
             self._done = True
             return Action(0.0, 0.0, done=True)
-        av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius, obs.max_range,
-                            self.d_oa, self.eps, self.c_oa, self.brake_accel)
         if not self.uses_planner:  # oa-only, Fig. 1
+            av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius,
+                                obs.max_range, self.d_oa, self.eps, self.c_oa, self.brake_accel)
             if av.d < self.d_oa:
                 omega = av.omega  # eq. (2)
             else:
@@ -147,6 +165,16 @@ class HybridController:
             self._tracker.reset(new_path, min(self._rho, self._lag))
         tr = self._tracker.step(obs.t, x, y, phi)
         self._rho = tr.rho
+        rx, ry = tr.ref
+        phi_ref = math.atan2(ry - y, rx - x) if math.hypot(rx - x, ry - y) > 1e-6 else phi
+        tangent = self.oa_tangent
+        if tangent > 0.0:  # the bound fades as the reference point nears an echo too
+            ref_clear = ring_clearance(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
+                                       obs.max_range, (rx, ry))
+            tangent = tangent_bound(ref_clear, tangent, self.c_s, self.oa_band)
+        av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius, obs.max_range,
+                            self.d_oa, self.eps, self.c_oa, self.brake_accel, phi_ref,
+                            tangent, self.c_s, self.oa_band)
         s_d = math.nan
         if self.name == "fused":
             s_d = smooth_step(av.d, self.d_oa, self.step_k)
@@ -161,6 +189,8 @@ class HybridController:
             gap = forward_gap(obs.ranges, obs.bearings, obs.turret_radius, obs.max_range,
                               obs.fov, self.guard_width)
             v = min(v, guard_speed(gap, self.guard_stop, self.guard_decel))
+            if self.near_speed > 0.0 and av.d < self.c_s:  # inside the safety region
+                v = min(v, self.near_speed)
         v, omega = saturate(v, omega, self.limits)
         return Action(v, omega, s_d=s_d, ref=tr.ref, d=av.d, events=tuple(events))
 
