@@ -18,6 +18,8 @@ from importlib import resources
 from pathlib import Path
 from typing import Any
 
+from . import argtypes
+
 EXIT_USAGE = 2
 
 
@@ -76,10 +78,10 @@ def load_world(arg: str, sets: Sequence[str] = ()) -> Any:
 def cmd_run(args: argparse.Namespace) -> int:
     from . import sim
 
-    spec = load_world(args.world, args.set)
-    if args.time_limit is not None:
-        spec = spec.model_copy(update={"sim": spec.sim.model_copy(
-            update={"time_limit": args.time_limit})})
+    sets = list(args.set)
+    if args.time_limit is not None:  # validated like any other override
+        sets.append(f"sim.time_limit={args.time_limit!r}")
+    spec = load_world(args.world, sets)
     simulation = sim.Simulation(spec, seed=args.seed, controller=args.controller)
     on_record, close = None, None
     if args.frames or args.video:
@@ -180,14 +182,16 @@ def build_parser() -> argparse.ArgumentParser:
     r = sub.add_parser("run", help="run one world headless and print the summary")
     r.add_argument("world", help="world file, or the name of a shipped world")
     r.add_argument("--out", metavar="DIR", help="write summary.json, trajectory.csv, events.jsonl")
-    r.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
+    r.add_argument("--seed", type=argtypes.seed, default=0, help="random seed (default 0)")
     r.add_argument("--controller", choices=CONTROLLERS, help="override [controller] kind")
     r.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="override a world-file key, e.g. --set controller.C_OA=0.5")
-    r.add_argument("--time-limit", type=float, metavar="S", help="override sim.time_limit, s")
+    r.add_argument("--time-limit", type=argtypes.positive_float, metavar="S",
+                   help="override sim.time_limit, s")
     r.add_argument("--frames", metavar="DIR", help="write a numbered PNG frame sequence")
     r.add_argument("--video", metavar="FILE", help="write FILE.mp4 or FILE.gif")
-    r.add_argument("--every", type=int, default=1, metavar="N", help="one frame per N ticks")
+    r.add_argument("--every", type=argtypes.positive_int, default=1, metavar="N",
+                   help="one frame per N ticks")
     r.add_argument("--size", default="800x800", metavar="WxH", help="frame size in pixels")
     r.add_argument("--progress", action="store_true", help="progress bar while writing frames")
     r.add_argument("--json", action="store_true", help="print the whole summary as JSON")
@@ -217,7 +221,10 @@ COMMAND_MODULES = ("cli_media", "cli_sweep", "cli_authoring", "cli_tuning")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    args = build_parser().parse_args(argv)
+    try:
+        args = build_parser().parse_args(argv)
+    except SystemExit as e:  # argparse: --help (0) or a usage error (2), already printed
+        return int(e.code or 0)
     from .worldfile import WorldFileError
 
     try:
@@ -230,6 +237,10 @@ def main(argv: Sequence[str] | None = None) -> int:
         return EXIT_USAGE
     except KeyboardInterrupt:
         return 130
+    except OSError as e:  # a path the user gave: unwritable --out, a directory for a file...
+        where = f"{e.filename}: " if e.filename else ""
+        print(f"nomad-sim {args.command}: {where}{e.strerror or e}", file=sys.stderr)
+        return EXIT_USAGE
     except BrokenPipeError:  # `nomad-sim ... | head`: the reader left; say nothing
         import os
 

@@ -10,6 +10,8 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
+from . import argtypes
+
 #: Names of ``nomad-sim new --template`` (the texts are in templates.py).
 TEMPLATE_NAMES = ("empty", "box", "corridor", "cluttered")
 #: Names of ``nomad-sim generate --kind`` (the generators are in generate.py).
@@ -31,10 +33,11 @@ def add_commands(sub: Any, lazy: Lazy) -> None:
     g = sub.add_parser("generate", help="write procedural worlds (Monte Carlo studies)")
     g.add_argument("--kind", choices=GENERATOR_KINDS, default="scattered",
                    help="layout family (default scattered)")
-    g.add_argument("--count", type=int, default=10, metavar="N", help="worlds (default 10)")
-    g.add_argument("--seed", type=int, default=0, metavar="S", help="seed (default 0)")
+    g.add_argument("--count", type=argtypes.positive_int, default=10, metavar="N",
+                   help="worlds (default 10)")
+    g.add_argument("--seed", type=argtypes.seed, default=0, metavar="S", help="seed (default 0)")
     g.add_argument("--out", required=True, metavar="DIR", help="directory for the .toml files")
-    g.add_argument("--clearance", type=float, default=None, metavar="M",
+    g.add_argument("--clearance", type=argtypes.nonnegative_float, default=None, metavar="M",
                    help="guarantee a path with this clearance, m (default the robot radius)")
     g.add_argument("--force", action="store_true", help="overwrite existing files")
     g.set_defaults(func=lazy("generate", "cmd_generate"))
@@ -42,7 +45,8 @@ def add_commands(sub: Any, lazy: Lazy) -> None:
     e = sub.add_parser("edit", help="interactive editor for a world file (pygame window)")
     e.add_argument("world", help="world file (created from the empty template if missing)")
     e.add_argument("--size", default="1000x700", metavar="WxH", help="window size, pixels")
-    e.add_argument("--grid", type=float, default=0.1, metavar="M", help="snap grid, m")
+    e.add_argument("--grid", type=argtypes.positive_float, default=0.1, metavar="M",
+                   help="snap grid, m")
     e.set_defaults(func=lazy("editor", "cmd_edit"))
 
     s = sub.add_parser("import-svg", help="obstacles from an SVG drawing -> world TOML on stdout")

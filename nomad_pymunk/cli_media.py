@@ -10,6 +10,8 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
+from . import argtypes
+
 Lazy = Callable[[str, str], Callable[[argparse.Namespace], int]]
 
 CIRCLES = ("obstacle", "echo", "both", "none")
@@ -22,7 +24,7 @@ def _look(p: argparse.ArgumentParser, follow: bool = True) -> None:
                         "echo, both, or none")
     p.add_argument("--no-hud", action="store_true", help="leave out the text box")
     if follow:
-        p.add_argument("--follow", type=float, metavar="M",
+        p.add_argument("--follow", type=argtypes.positive_float, metavar="M",
                        help="camera follows the robot, showing M metres (default: fit world)")
 
 
@@ -44,9 +46,11 @@ def add_commands(subparsers: Any, lazy: Lazy) -> None:
     p.add_argument("run_dir", metavar="RUN_DIR")
     p.add_argument("--video", metavar="FILE", help="write FILE.mp4 (H.264) or FILE.gif")
     p.add_argument("--frames", metavar="DIR", help="write DIR/frame_000000.png, ...")
-    p.add_argument("--every", type=int, default=1, metavar="N", help="one frame per N ticks")
-    p.add_argument("--fps", type=float, help="frames per second (default: real time)")
-    p.add_argument("--preset", default="ultrafast",
+    p.add_argument("--every", type=argtypes.positive_int, default=1, metavar="N",
+                   help="one frame per N ticks")
+    p.add_argument("--fps", type=argtypes.positive_float,
+                   help="frames per second (default: real time)")
+    p.add_argument("--preset", default="ultrafast", choices=argtypes.X264_PRESETS,
                    help="x264 preset for MP4 (ultrafast: quickest; veryfast, fast: smaller)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     _look(p)
@@ -59,7 +63,7 @@ def add_commands(subparsers: Any, lazy: Lazy) -> None:
     f.add_argument("source", metavar="RUN_DIR|TUNING.csv")
     f.add_argument("-o", "--output", required=True, metavar="FILE",
                    help="figure file; the suffix picks the format (.png, .pdf, .svg)")
-    f.add_argument("--dpi", type=int, default=150)
-    f.add_argument("--safety-distance", type=float, metavar="M",
+    f.add_argument("--dpi", type=argtypes.positive_int, default=150)
+    f.add_argument("--safety-distance", type=argtypes.positive_float, metavar="M",
                    help="tuning plot: draw the C_s line at M metres")
     f.set_defaults(func=lazy("plots", "cmd_plot"))

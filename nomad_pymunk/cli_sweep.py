@@ -6,6 +6,8 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
+from . import argtypes
+
 SWEEP_EPILOG = """\
 order: worlds x seeds x grid points (axes in the order given) x controllers; the `index`
 column counts that product from 0. Ranges start:stop:step include stop (within 1e-9 of a
@@ -22,9 +24,9 @@ def add_commands(subparsers: Any, lazy: Callable[[str, str], Any]) -> None:
         "sweep", help="many runs: worlds x seeds x grid x controllers, local or on Dask",
         epilog=SWEEP_EPILOG, formatter_class=argparse.RawDescriptionHelpFormatter)
     s.add_argument("worlds", nargs="+", metavar="WORLD", help="world files or shipped names")
-    s.add_argument("--seeds", type=int, default=1, metavar="N",
+    s.add_argument("--seeds", type=argtypes.positive_int, default=1, metavar="N",
                    help="seed replicates per world (default 1)")
-    s.add_argument("--master-seed", type=int, default=0, metavar="S",
+    s.add_argument("--master-seed", type=argtypes.seed, default=0, metavar="S",
                    help="root of every run's seed (default 0)")
     s.add_argument("--grid", action="append", default=[], metavar="KEY=SPEC",
                    help="sweep a key: KEY=start:stop:step or KEY=v1,v2,...; repeatable")
@@ -34,7 +36,7 @@ def add_commands(subparsers: Any, lazy: Callable[[str, str], Any]) -> None:
                    help="comma-separated controllers (default: each world's own)")
     s.add_argument("--out", default="results", metavar="DIR",
                    help="results directory (default results/)")
-    s.add_argument("--workers", type=int, metavar="N",
+    s.add_argument("--workers", type=argtypes.positive_int, metavar="N",
                    help="local processes (default: all cores)")
     s.add_argument("--scheduler", metavar="ADDR",
                    help="Dask scheduler, e.g. tcp://HOST:8786 (default $DASK_SCHEDULER_ADDRESS; "

@@ -6,6 +6,8 @@ import argparse
 from collections.abc import Callable
 from typing import Any
 
+from . import argtypes
+
 TUNE_EPILOG = """\
 The worst case (section 5): the robot cruises toward a pole its planner first maps at the
 minimal detection distance --detect. Every C_OA of the grid is run against every lateral
@@ -27,15 +29,17 @@ def add_commands(subparsers: Any, lazy: Callable[[str, str], Any]) -> None:
                    help="C_OA values: start:stop:step or v1,v2,... (default 0:1.5:0.1)")
     t.add_argument("--offsets", default="0:0.4:0.05", metavar="SPEC",
                    help="lateral offsets of the pole from the line, m (default 0:0.4:0.05)")
-    t.add_argument("--detect", type=float, default=None, metavar="M",
+    t.add_argument("--detect", type=argtypes.positive_float, default=None, metavar="M",
                    help="minimal detection distance from the robot centre, m "
                         "(default: the world's controller.map_range + robot radius)")
-    t.add_argument("--seeds", type=int, default=1, metavar="N", help="seeds per case")
+    t.add_argument("--seeds", type=argtypes.positive_int, default=1, metavar="N",
+                   help="seeds per case")
     t.add_argument("--noise", action="store_true", help="sonar and odometry noise on")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="fix a world-file key, e.g. --set controller.d_OA=1.2")
     t.add_argument("--out", default="tuning", metavar="DIR", help="output folder (tuning/)")
-    t.add_argument("--workers", type=int, metavar="N", help="local processes (all cores)")
+    t.add_argument("--workers", type=argtypes.positive_int, metavar="N",
+                   help="local processes (all cores)")
     t.add_argument("--scheduler", metavar="ADDR", help="Dask scheduler, tcp://HOST:PORT")
     t.add_argument("--quiet", action="store_true", help="no progress bar")
     t.set_defaults(func=lazy("tuning", "cmd_tune"))

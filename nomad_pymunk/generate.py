@@ -31,6 +31,7 @@ from typing import Any
 import numpy as np
 
 from . import lint, passage, worldfile
+from .cli import UsageError
 from .cli_authoring import GENERATOR_KINDS
 from .worldfile import WorldSpec
 
@@ -279,8 +280,8 @@ def generate(kind: str, seed: int, index: int = 0, clearance: float | None = Non
         why = accept(spec, clearance) or ""
         if not why:
             return spec
-    raise RuntimeError(f"{kind} seed {seed} world {index}: no acceptable world in {MAX_TRIES} "
-                       f"draws (last: {why})")
+    raise UsageError(f"{kind} seed {seed} world {index}: no acceptable world in {MAX_TRIES} "
+                     f"draws (last: {why}); ask for less (a smaller --clearance?)")
 
 
 def write_worlds(kind: str, count: int, seed: int, out: Path, clearance: float | None = None,

@@ -261,6 +261,7 @@ class VideoWriter:
         self.preset, self.crf = preset, crf
         self.count = 0
         self._av = av
+        open(self._tmp, "wb").close()  # fails here, naming the file, if it cannot be written
         self._container = av.open(str(self._tmp), mode="w")
         self._stream: Any = None
         self._closed = False

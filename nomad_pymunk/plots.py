@@ -237,10 +237,25 @@ def tuning_figure(rows: Sequence[dict[str, Any]], safety_distance: float | None 
 def save(fig: Any, path: str | Path, dpi: int = 150) -> None:
     """Write a figure; the suffix picks the format. Fixed metadata, so equal figures give
     equal PNG bytes."""
+    import os
+
+    from .cli import UsageError
+
     path = Path(path)
+    fmt = path.suffix.lower().lstrip(".")
+    supported = fig.canvas.get_supported_filetypes()
+    if fmt not in supported:
+        raise UsageError(f"{path}: unknown figure format {path.suffix!r}; use one of "
+                         f"{', '.join('.' + k for k in sorted(supported))}")
     path.parent.mkdir(parents=True, exist_ok=True)
-    meta = {"Software": None} if path.suffix.lower() == ".png" else None
-    fig.savefig(path, dpi=dpi, metadata=meta)
+    meta = {"Software": None} if fmt == "png" else None
+    tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # never a half file
+    try:
+        fig.savefig(tmp, dpi=dpi, metadata=meta, format=fmt)
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
 
 
 def cmd_plot(args: argparse.Namespace) -> int:

@@ -227,8 +227,7 @@ def test_generate_honours_a_larger_clearance():
 
 
 def test_commands_are_registered():
-    with pytest.raises(SystemExit):
-        cli.main(["new", "--help"])
+    assert cli.main(["new", "--help"]) == 0
     parser = cli.build_parser()
     for cmd in ("new", "generate", "edit", "import-svg"):
         assert cmd in parser._subparsers._group_actions[0].choices  # type: ignore[union-attr]

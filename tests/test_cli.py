@@ -68,3 +68,37 @@ def test_schema_is_json_schema_of_world_files():
     assert schema["title"] == "nomad_pymunk world file"
     assert {"name", "robot"} <= set(schema["required"])
     assert "C_OA" in schema["$defs"]["ControllerSpec"]["properties"]
+
+
+@pytest.mark.parametrize("args, needle", [
+    (["run", "box", "--seed", "-3"], "a seed must be >= 0"),
+    (["run", "box", "--every", "0", "--frames", "F"], "must be at least 1"),
+    (["run", "box", "--time-limit", "nan"], "not a finite number"),
+    (["run", "box", "--time-limit", "-5"], "must be > 0"),
+    (["run", "box", "--out", "/proc/nomad-x"], "/proc/nomad-x"),
+    (["run", "box", "--size", "abc", "--video", "V.mp4"], "WIDTHxHEIGHT"),
+    (["replay", "RUN", "--every", "0"], "must be at least 1"),
+    (["replay", "RUN", "--fps", "nan"], "not a finite number"),
+    (["replay", "RUN", "--follow", "-1"], "must be > 0"),
+    (["replay", "RUN", "--preset", "bogus"], "invalid choice"),
+    (["replay", "RUN", "--video", "/proc/nomad-x.mp4"], "/proc/"),
+    (["replay", "NOT_A_RUN", "--video", "V.mp4"], "not a finished run directory"),
+    (["plot", "RUN", "-o", "p.xyz"], "unknown figure format"),
+    (["plot", "RUN", "-o", "p.png", "--dpi", "0"], "must be at least 1"),
+    (["render", "box", "-o", "/proc/nomad-w.png"], "/proc/"),
+    (["generate", "--seed", "-1", "--out", "G"], "a seed must be >= 0"),
+    (["generate", "--count", "1", "--clearance", "100", "--out", "G"], "no acceptable world"),
+    (["sweep", "box", "--seeds", "0"], "must be at least 1"),
+    (["tune", "--workers", "0"], "must be at least 1"),
+])
+def test_bad_arguments_exit_2_with_a_message(args, needle, tmp_path, capsys):
+    run = tmp_path / "run"
+    assert main(["run", "box", "--out", str(run), "--time-limit", "1"]) == 0
+    (tmp_path / "not-a-run").mkdir()
+    subs = {"RUN": str(run), "NOT_A_RUN": str(tmp_path / "not-a-run"),
+            "F": str(tmp_path / "f"), "G": str(tmp_path / "g"), "V.mp4": str(tmp_path / "v.mp4")}
+    capsys.readouterr()
+    assert main([subs.get(a, a) for a in args]) == 2
+    err = capsys.readouterr().err
+    assert needle in err and "Traceback" not in err
+    assert not list(tmp_path.glob("**/*.tmp*"))  # nothing half-written left behind

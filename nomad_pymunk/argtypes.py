@@ -1,0 +1,53 @@
+"""argparse types for the nomad-sim command: a bad number is a usage error (exit 2 with
+the option named), never a traceback from deep inside a run."""
+
+from __future__ import annotations
+
+import argparse
+import math
+
+#: x264's speed/size presets, fastest first.
+X264_PRESETS = ("ultrafast", "superfast", "veryfast", "faster", "fast", "medium", "slow",
+                "slower", "veryslow")
+
+
+def _number(text: str, kind: type) -> float:
+    try:
+        v = kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a {kind.__name__}") from None
+    if not math.isfinite(v):
+        raise argparse.ArgumentTypeError(f"{text!r} is not a finite number")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An int >= 1 (counts, --every, --workers)."""
+    v = int(_number(text, int))
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {v}")
+    return v
+
+
+def seed(text: str) -> int:
+    """A seed: an int >= 0 (numpy's SeedSequence takes no negative entropy)."""
+    v = int(_number(text, int))
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"a seed must be >= 0, got {v}")
+    return v
+
+
+def positive_float(text: str) -> float:
+    """A finite float > 0 (seconds, metres, frames per second)."""
+    v = _number(text, float)
+    if v <= 0:
+        raise argparse.ArgumentTypeError(f"must be > 0, got {v}")
+    return v
+
+
+def nonnegative_float(text: str) -> float:
+    """A finite float >= 0 (metres)."""
+    v = _number(text, float)
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
