@@ -98,6 +98,9 @@ def cmd_run(args: argparse.Namespace) -> int:
         print(json.dumps(summary, indent=2, sort_keys=True, default=str))
     else:
         print(format_summary(summary, args.out))
+    if summary.get("error"):
+        print(f"nomad-sim run: {summary['error']}", file=sys.stderr)
+        return 1
     return 0 if summary["complete"] else 130
 
 

@@ -7,8 +7,9 @@ of which ramps the motors, steps pymunk, integrates the encoders into the odomet
 tracks the true clearance for scoring. A run ends when the controller says it is at the
 goal, at the time limit, or when the stuck detector fires.
 
-Randomness: one ``SeedSequence(seed)`` per run, spawned into child streams for the sonar,
-the odometry and the controller, so the same world and seed give the same bytes.
+Randomness: one ``SeedSequence(seed)`` per run, spawned into child streams for the sonar
+and the odometry (the controllers are deterministic), so the same world and seed give the
+same bytes.
 """
 
 from __future__ import annotations
@@ -34,6 +35,11 @@ from .sonar import SonarRing
 from .world import OBSTACLE_TYPE, ROBOT_TYPE, World
 from .worldfile import WorldSpec
 
+
+class ControllerError(Exception):
+    """A controller returned something the body cannot execute (NaN or inf)."""
+
+
 STUCK_DISTANCE = 0.05  # m moved within stuck_time below which the run is stuck
 END_REASONS = ("goal", "time_limit", "stuck", "interrupted", "error")
 
@@ -45,7 +51,7 @@ class Simulation:
                  controller: str | Controller | None = None):
         self.spec = spec
         self.seed = int(seed)
-        sonar_ss, odom_ss, self.controller_seed = np.random.SeedSequence(self.seed).spawn(3)
+        sonar_ss, odom_ss = np.random.SeedSequence(self.seed).spawn(2)
         self.world = World(spec)
         self.robot = Nomad200(self.world.space, spec.robot)
         self.sonar = SonarRing(self.world.space, spec.sonar, spec.robot.radius,
@@ -74,6 +80,7 @@ class Simulation:
         self.plans: list[dict[str, Any]] = []
         self.replans = 0
         self.end_reason: str | None = None
+        self.error: str | None = None
 
     # ------------------------------------------------------------------ the tick
 
@@ -93,6 +100,9 @@ class Simulation:
         """Sense, act, and advance physics by one control period; return the record."""
         obs = self.observe()
         action = self.controller.act(obs)
+        if not (math.isfinite(action.v) and math.isfinite(action.omega)):
+            raise ControllerError(f"controller {self.controller_name!r} returned a non-finite "
+                                  f"command v={action.v}, omega={action.omega} at t={self.t:g} s")
         x, y, th = self.robot.pose
         clearance = self.world.clearance(x, y)
         rec = TickRecord(
@@ -123,7 +133,7 @@ class Simulation:
             step(dt)
             odo.update(robot.ds, robot.dth)
             p = lib.cpBodyGetPosition(cp_body)
-            c = world.clearance(p.x, p.y, 1.0 + self.min_clearance)
+            c = world.clearance_within(p.x, p.y, self.min_clearance)
             if c < self.min_clearance:
                 self.min_clearance = c
         p = lib.cpBodyGetPosition(cp_body)
@@ -184,6 +194,8 @@ class Simulation:
             "final_goal_error_true_m": self.goal_error(),
             "final_goal_error_odom_m": self.goal_error(odometry=True),
             "odometry_distance_m": self.odometry.distance,
+            "odometry_turned_rad": self.odometry.turned,
+            "error": self.error,
             "params": spec.model_dump(mode="json", exclude={"name", "description"}),
             "version": __version__,
         }
@@ -214,6 +226,14 @@ class Simulation:
                 self.events.clear()
         except KeyboardInterrupt:
             self.end_reason, complete = "interrupted", False
+        except ControllerError as e:  # a controller bug ends the run, said so, files whole
+            self.end_reason, complete = "error", False
+            self.error = str(e)
+            self.events.append({"type": "error", "t": self.t, "message": self.error})
+            if writer is not None:
+                for ev in self.events:
+                    writer.event(ev)
+            self.events.clear()
         except BaseException:
             self.end_reason, complete = "error", False
             if writer is not None:

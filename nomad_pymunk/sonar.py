@@ -71,6 +71,7 @@ class SonarRing:
         self.turret_radius = turret_radius
         n, m = spec.count, spec.rays_per_beam
         self.bearings = np.arange(n) * (2.0 * math.pi / n)
+        self.bearings.setflags(write=False)  # handed to controllers: they must not bend it
         self.fov = math.radians(spec.fov_deg)
         half = self.fov / 2.0
         offsets = np.linspace(-half, half, m) if m > 1 else np.zeros(1)

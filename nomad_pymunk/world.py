@@ -73,6 +73,15 @@ class World:
             return info.distance
         return math.inf
 
+    def clearance_within(self, x: float, y: float, radius: float) -> float:
+        """Like :meth:`clearance`, but looking only ``radius`` m around: ``inf`` when no
+        surface is that close (the per-step minimum needs nothing farther)."""
+        info = self._pq_info
+        if lib.cpSpacePointQueryNearest(self.space._space, (x, y), radius, SENSE_FILTER,
+                                        info) != ffi.NULL:
+            return info.distance
+        return math.inf
+
     def inside(self, x: float, y: float) -> bool:
         """True if (x, y) lies inside an obstacle."""
         return self.clearance(x, y, 0.0) < 0.0

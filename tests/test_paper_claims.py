@@ -10,7 +10,8 @@ from functools import cache
 import pytest
 
 from nomad_pymunk.cli import resolve_world
-from nomad_pymunk.sim import run_world
+from nomad_pymunk.odometry import drift_bound
+from nomad_pymunk.sim import Simulation
 from nomad_pymunk.worldfile import load
 
 NOISY_SEEDS = (0, 1, 2)
@@ -20,8 +21,19 @@ C_S = 0.5
 
 @cache
 def run(world: str, controller: str = "fused", noise: bool = False, seed: int = 0) -> dict:
+    """The summary, plus ``path``: the true (x, y) of every tick."""
     spec = load(resolve_world(world), {"sonar.noise": noise, "odometry.noise": noise})
-    return run_world(spec, seed, controller)
+    path: list[tuple[float, float]] = []
+    s = Simulation(spec, seed, controller).run(on_record=lambda r, ev: path.append((r.x, r.y)))
+    return {**s, "path": path, "spec": spec}
+
+
+def y_passing(s: dict, x_ob: float) -> float:
+    """The true path's y where it passes the obstacle's x (first crossing), m."""
+    for (x0, y0), (x1, y1) in zip(s["path"], s["path"][1:], strict=False):
+        if x0 <= x_ob <= x1:
+            return y0 + (y1 - y0) * (x_ob - x0) / (x1 - x0) if x1 > x0 else y0
+    raise AssertionError("the path never passed the obstacle")
 
 
 def final_side(summary: dict) -> str | None:
@@ -38,7 +50,10 @@ def test_fused_reaches_goal_keeping_the_safety_distance(world, noise, seed):
     assert s["reached_goal"], s["end_reason"]
     assert s["collisions"] == 0
     assert s["min_clearance_m"] >= C_S - 0.02
-    assert s["J_s"] == pytest.approx(s["min_clearance_m"] ** 2)  # eq. (5)
+    # It stopped at its own idea of the goal; the truth is off by no more than the drift.
+    spec = s["spec"]
+    drift, _ = drift_bound(spec.odometry, s["odometry_distance_m"], s["odometry_turned_rad"])
+    assert s["final_goal_error_true_m"] <= spec.robot.goal_tolerance + drift + 0.03
 
 
 @pytest.mark.parametrize("noise, seed", CASES)
@@ -49,6 +64,9 @@ def test_fig2_picks_the_side_that_bends_less(world, side, noise, seed):
     last = s["plans"][-1]["costs"]
     other = "below" if side == "above" else "above"
     assert last[side] < last[other]
+    # And the robot really went that way round the obstacle.
+    (cx, cy) = s["spec"].obstacle[0].circle.center
+    assert (y_passing(s, cx) > cy + C_S) if side == "above" else (y_passing(s, cx) < cy - C_S)
 
 
 @pytest.mark.parametrize("noise, seed", CASES)

@@ -59,7 +59,7 @@ def test_every_run_completed(shipped_study: tuple[Path, list]) -> None:
     assert not bad, "\n".join(f"{r.world} {r.seed} {r.controller}: {r.error}" for r in bad)
 
 
-def test_noise_was_on_and_tuned_c_oa_in_force(shipped_study: tuple[Path, list]) -> None:
+def test_noise_was_on_and_the_default_c_oa_in_force(shipped_study: tuple[Path, list]) -> None:
     """The study measures what it says: noise forced on, the default C_OA for fused."""
     out, _ = shipped_study
     import json

@@ -62,6 +62,10 @@ def test_run_directory_contents(tmp_path):
     assert len(run.records) == round(s["time_s"] * 10)
     clear = np.array([r.clearance for r in run.records])
     assert clear.min() >= s["min_clearance_m"] - 1e-9
+    # eq. (5): J_s is the minimum squared distance; the per-step minimum is no larger than
+    # the minimum over the tick records, and within one tick's travel (< 5.1 cm) of it.
+    assert s["J_s"] <= clear.min() ** 2
+    assert clear.min() - np.sqrt(s["J_s"]) < 0.051
     assert run.events[-1]["type"] == "end"
     assert not list(tmp_path.glob("*.partial"))
 
@@ -108,3 +112,43 @@ def test_killed_run_leaves_no_half_final_file(tmp_path):
         assert "killed" in str(e)
     else:
         raise AssertionError("a killed run must be reported")
+
+
+def test_a_non_finite_command_ends_the_run_as_an_error(tmp_path):
+    from nomad_pymunk.control.base import Action
+
+    class Broken(Scripted):
+        def act(self, obs):
+            return Action(float("nan"), 0.0) if obs.t >= 1.0 else super().act(obs)
+
+    s = Simulation(world(), 0, Broken(0.3)).run(tmp_path)
+    assert s["end_reason"] == "error" and s["complete"] is False
+    assert "non-finite command" in s["error"]
+    run = runio.read_run(tmp_path)
+    assert run.events[-2]["type"] == "error" and run.summary["error"] == s["error"]
+    assert len(run.records) == 10  # what came before is kept
+
+
+def test_the_controller_cannot_bend_the_sonar_geometry():
+    class Vandal(Scripted):
+        def act(self, obs):
+            obs.bearings[:] = 0.0
+            return super().act(obs)
+
+    sim = Simulation(world(), 0, Vandal(0.1))
+    try:
+        sim.tick()
+    except ValueError:
+        pass
+    assert sim.sonar.bearings[4] != 0.0
+
+
+def test_fused_runs_are_byte_identical_too(tmp_path):
+    from nomad_pymunk.cli import resolve_world
+    from nomad_pymunk.worldfile import load
+
+    spec = load(resolve_world("fig6-noisy"))
+    for d in ("a", "b"):
+        run_world(spec, 5, "fused", out_dir=tmp_path / d)
+    for name in ("trajectory.csv", "events.jsonl"):
+        assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()

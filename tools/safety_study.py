@@ -11,8 +11,9 @@ Steps:
 2. the sweep machinery (``nomad_pymunk.sweep.plan_sweep`` + ``run_sweep``, a local
    process pool, resumable) runs every world x ``--seeds`` seeds x controller with the
    sonar and the odometry noise forced on (``--set sonar.noise=true``,
-   ``odometry.noise=true``); ``fused`` runs with the C_OA in force in the world file,
-   i.e. the tuned default unless a world sets its own. Rows land in ``OUT/sweep/runs.csv``;
+   ``odometry.noise=true``); ``fused`` runs with the C_OA in force in the world file
+   (the default 0.9, the paper's tuned value) unless ``--c-oa`` sets one for all, e.g.
+   the smallest safe weight that ``nomad-sim tune`` finds. Rows land in ``OUT/sweep/runs.csv``;
 3. ``OUT/safety_report.md``: per controller (and per world family and per world) the
    success rate (Wilson 95% interval), collisions, the share of runs whose minimum
    clearance fell below ``C_s`` and below ``C_s - 0.05 m``, by how much (mean and
@@ -326,7 +327,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     p.add_argument("--master-seed", type=int, default=0)
     p.add_argument("--workers", type=int, default=2, help="processes (2)")
     p.add_argument("--worst", type=int, default=3, help="worst runs drawn per controller (3)")
+    p.add_argument("--c-oa", type=float, default=None, metavar="C",
+                   help="C_OA for every run, e.g. the smallest safe weight `nomad-sim tune` "
+                        "found (default: each world's, i.e. the default 0.9)")
     args = p.parse_args(argv)
+    sets = [*NOISE_SETS, *([f"controller.C_OA={args.c_oa!r}"] if args.c_oa is not None
+                           else [])]
     kinds = [k for k in args.kinds.split(",") if k]
     worlds: list[Path | str] = list(args.worlds)
     if kinds:
@@ -336,11 +342,12 @@ def main(argv: Sequence[str] | None = None) -> int:
     if not worlds:
         p.error("no worlds: give --kinds, --worlds or --shipped")
     controllers = [c for c in args.controllers.split(",") if c]
-    rows = run_study(worlds, args.seeds, controllers, args.out, args.workers, args.master_seed)
+    rows = run_study(worlds, args.seeds, controllers, args.out, args.workers, args.master_seed,
+                     sets)
     pictures: dict[int, Path | None] = {}
     for c in controllers:
         for r in worst_runs([x for x in rows if x.controller == c], args.worst):
-            pictures[r.index] = picture(r, args.out)
+            pictures[r.index] = picture(r, args.out, sets)
     report = write_report(rows, args.out, " ".join(["python tools/safety_study.py",
                                                     *(argv or sys.argv[1:])]), pictures,
                           args.worst)
