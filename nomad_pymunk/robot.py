@@ -18,7 +18,7 @@ import math
 import pymunk
 from pymunk._chipmunk_cffi import lib
 
-from .control.base import Limits
+from .control.base import Limits, saturate
 from .world import ROBOT_CATEGORY, ROBOT_TYPE
 from .worldfile import RobotSpec
 
@@ -71,9 +71,7 @@ class Nomad200:
 
     def command(self, v: float, omega: float) -> None:
         """Set the commanded speed (m/s) and steering rate (rad/s), clipped to the limits."""
-        lim = self.limits
-        self.v_cmd = max(-lim.max_speed, min(lim.max_speed, v))
-        self.omega_cmd = max(-lim.max_steer_rate, min(lim.max_steer_rate, omega))
+        self.v_cmd, self.omega_cmd = saturate(v, omega, self.limits)
 
     def drive(self, dt: float) -> None:
         """Before a physics step of ``dt`` s: ramp the motors toward the command within the

@@ -62,21 +62,28 @@ def _best(fn: Any, reps: int = 5, number: int = 200) -> float:
 
 def tick_costs(spec: worldfile.WorldSpec, controller: str | None = None) -> dict[str, float]:
     """Seconds per control tick: ours, the public-API floor and the C-level floor."""
+    import tempfile
+
     import pymunk
     from pymunk._chipmunk_cffi import ffi, lib
 
+    from nomad_pymunk.runio import RunWriter
     from nomad_pymunk.world import SENSE_FILTER
 
     sim = Simulation(spec, 0, controller)
     for _ in range(5):
         sim.tick()
+    logdir = tempfile.TemporaryDirectory()
+    writer = RunWriter(logdir.name, spec.sonar.count)  # the logging is part of the tick
 
     def ours() -> None:
         if sim.end_reason is not None:
             sim.end_reason = None
-        sim.tick()
+        writer.tick(sim.tick())
 
     t_tick = _best(ours, number=100)
+    writer.finish({})
+    logdir.cleanup()
 
     # The same work bare: substeps physics steps + every sub-ray of the ring, same geometry.
     ring, space, dt, n_steps = sim.sonar, sim.world.space, sim.dt, sim.substeps
