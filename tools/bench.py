@@ -210,11 +210,10 @@ def section_render() -> None:
 
 
 def section_sweep() -> None:
-    try:
-        from bench_sweep import bench_sweep
-    except ImportError:
-        print("== sweep: tools/bench_sweep.py not available ==")
-        return
+    from bench_cores import bench_cores
+    from bench_sweep import bench_sweep
+
+    bench_cores()
     bench_sweep()
 
 

@@ -41,7 +41,7 @@ def timed_run(spec: Any, seed: int, controller: str | None, out_dir: str | None)
     return summary
 
 
-def bench_sweep(worlds: tuple[str, ...] = ("box", "several"), seeds: int = 15,
+def bench_sweep(worlds: tuple[str, ...] = ("box", "several"), seeds: int = 40,
                 controller: str = "go-to-goal", time_limit: float = 60.0,
                 rounds: int = 2) -> dict[str, Any]:
     """Measure and print; return the figures as a dict.
