@@ -137,3 +137,29 @@ def test_ring_with_tangent_zero_is_the_paper_and_with_a_bound_slides_past():
     near = ring_avoidance(r, BEARINGS, 0.0, TURRET, MAX, D_OA, EPS, C_OA, 0.0, 0.0,
                           math.radians(90), 0.5, 0.1)
     assert near.phi_tilde == pytest.approx(math.radians(-135))
+
+
+def test_the_tangential_bound_engages_only_after_a_sustained_fight():
+    """The bound's trigger (a departure, control/hybrid.py): eq. (2)'s rate and the path
+    following's must have had opposite signs for ``oa_tangent_delay`` s while an echo is
+    inside d_OA; a quick pass (Fig. 5) never engages it; once engaged it holds until no echo
+    is inside d_OA."""
+    from nomad_pymunk.control.base import Limits
+    from nomad_pymunk.control.hybrid import HybridController
+    from nomad_pymunk.worldfile import ControllerSpec
+
+    lim = Limits(max_speed=0.508, max_steer_rate=math.radians(45), max_accel=0.762,
+                 max_steer_accel=math.radians(30), radius=0.225)
+    hc = HybridController("fused", ControllerSpec(), lim)
+    assert hc.oa_delay == 1.5 and hc.oa_tangent == pytest.approx(math.pi / 2)
+    dt = 0.1
+    # fighting for 1.4 s, then agreeing: the count resets, no engagement
+    assert not any(hc._fighting(0.7, -0.5, 0.5, dt) for _ in range(14))
+    assert not hc._fighting(0.7, 0.5, 0.5, dt) and hc._fight == 0.0
+    # fighting for 1.5 s engages it; it then holds while the two agree, inside d_OA
+    on = [hc._fighting(0.7, -0.5, 0.5, dt) for _ in range(16)]
+    assert not any(on[:14]) and all(on[15:])
+    assert hc._fighting(0.7, 0.5, 0.5, dt) and hc._fighting(0.9, 0.0, 0.0, dt)
+    # leaving d_OA releases it
+    assert not hc._fighting(1.0, 0.0, 0.5, dt) and hc._fight == 0.0
+    assert not hc._fighting(0.7, -0.5, 0.5, dt)

@@ -7,8 +7,9 @@ and takes ``phi_tilde`` as the direction of that sum. The magnitude uses the nea
 ``W_OA(d_min)``, so that one echo gives exactly eq. (2), and ``d_min`` is also the ``d`` of the
 smooth step s(d) of eq. (4).
 
-An optional departure for cluttered worlds (``fused`` and ``switching``; off by default,
-``oa_tangent = 0``, the paper's law; ``oa_tangent = 90`` deg turns it on): the *tangential
+A departure for cluttered worlds (``fused`` and ``switching``; ``oa_tangent = 0`` is the
+paper's law, the default 90 deg turns it on; the controller engages it only after eq. (2)
+has fought the path following for ``oa_tangent_delay`` s, see ``hybrid.py``): the *tangential
 bound*. Eq. (3) steers straight away from the echoes, so a
 robot passing an obstacle at C_s < d_OA (a corridor bump, the passage beside it 1.4 m wide) is
 turned round, away from its reference point, then pulled back by the path following, and

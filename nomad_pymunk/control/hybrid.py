@@ -34,21 +34,24 @@ turn it. The *speed guard* caps v at the braking curve ``sqrt(2 a (gap - guard_s
 ``gap`` is the free distance ahead in the strip the body sweeps
 (:func:`~nomad_pymunk.control.avoidance.forward_gap`); inside ``guard_stop`` (default C_s) the
 robot stops translating and the heading laws turn it on the spot. While the nearest echo is
-inside C_s, v is also capped at ``guard_near_speed`` (default 0: off; 0.15 m/s with
-``oa_tangent``): after turning
+inside C_s, v is also capped at ``guard_near_speed`` (default 0.15 m/s; 0: off): after turning
 on the spot the run-ahead reference point otherwise sent the robot off at 0.5 m/s past the
 obstacle beside it, cutting 0.05-0.07 m into the safety region. Heading rates (eq. (2)-(4),
 (15)) are untouched.
 
-A second, optional departure (``fused`` and ``switching``; off by default, ``oa_tangent = 0``):
+A second departure (``fused`` and ``switching``; ``oa_tangent = 0`` gives the paper's eq. (3)):
 the avoidance heading of eq. (3) is bounded toward the reference point by up to ``oa_tangent``
-(90 deg: the tangent of the obstacle), fading back to eq. (3) between C_s and
+(default 90 deg: the tangent of the obstacle), fading back to eq. (3) between C_s and
 ``C_s - oa_tangent_band`` (:func:`~nomad_pymunk.control.avoidance.tangential_heading`), and
-likewise as the reference point comes within C_s of this scan's echoes (a path through the
-safety region, Fig. 5, keeps eq. (3) in full). Without
-it the robot circled in front of corridor bumps it had to pass at C_s < d_OA. Not on by default:
-with it the Fig. 5 worst case keeps only 0.483 m instead of 0.685 m (eq. (3)'s early repulsion
-at C_s < d < d_OA is what keeps that path's robot out of the safety region).
+likewise as the reference point comes within C_s of this scan's echoes. Without it the robot
+circled in front of corridor bumps it had to pass at C_s < d_OA. The bound engages only once
+the avoidance has *fought* the path following: ``omega_OA`` of eq. (2) and ``u_PF`` of eq.
+(15) have had opposite signs for ``oa_tangent_delay`` s (default 1.5) in a row while an echo
+is inside d_OA; it then holds until no echo is inside d_OA (:meth:`HybridController._fighting`).
+Circling is a slow fight, a single pass a short one: in the Fig. 5 worst case the bound
+engages 0.7 s before the closest pass, by when eq. (3)'s early repulsion has already turned
+the robot out (min clearance 0.682 m; 0.685 m with eq. (3) throughout, 0.544 m with a 1 s
+delay, 0.483 m with the bound from the first tick, ``oa_tangent_delay = 0``).
 """
 
 from __future__ import annotations
@@ -105,10 +108,14 @@ class HybridController:
         self.guard_decel = _p(params, "speed_guard", 0.5) * limits.max_accel
         self.guard_stop = _p(params, "guard_stop", self.c_s)  # m, robot centre
         self.guard_width = limits.radius + _p(params, "guard_margin", 0.1)  # m
-        self.near_speed = _p(params, "guard_near_speed", 0.0)  # m/s inside C_s (0: off)
+        self.near_speed = _p(params, "guard_near_speed", 0.15)  # m/s inside C_s (0: off)
         # tangential bound (a departure, see avoidance.py): rad, and its fade band, m
-        self.oa_tangent = math.radians(_p(params, "oa_tangent", 0.0))
+        self.oa_tangent = math.radians(_p(params, "oa_tangent", 90.0))
         self.oa_band = _p(params, "oa_tangent_band", 0.1)
+        # it engages only after the avoidance has fought the path following this long, s
+        self.oa_delay = _p(params, "oa_tangent_delay", 1.5)
+        self._fight = 0.0  # s omega_OA and u_PF have had opposite signs (this encounter)
+        self._t_prev: float | None = None
         self.replan_tolerance = _p(params, "replan_tolerance", 0.1)
         self.map_range = _p(params, "map_range", 3.0)
         self.switch_ratio = _p(params, "switch_ratio", 0.7)
@@ -167,14 +174,19 @@ class HybridController:
         self._rho = tr.rho
         rx, ry = tr.ref
         phi_ref = math.atan2(ry - y, rx - x) if math.hypot(rx - x, ry - y) > 1e-6 else phi
-        tangent = self.oa_tangent
-        if tangent > 0.0:  # the bound fades as the reference point nears an echo too
+        dt = 0.0 if self._t_prev is None else max(0.0, obs.t - self._t_prev)
+        self._t_prev = obs.t
+        av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius, obs.max_range,
+                            self.d_oa, self.eps, self.c_oa, self.brake_accel)  # eq. (2)-(3)
+        if self.oa_tangent > 0.0 and self._fighting(av.d, av.omega, tr.omega, dt):
+            # the bound fades as the reference point nears an echo too
             ref_clear = ring_clearance(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
                                        obs.max_range, (rx, ry))
-            tangent = tangent_bound(ref_clear, tangent, self.c_s, self.oa_band)
-        av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius, obs.max_range,
-                            self.d_oa, self.eps, self.c_oa, self.brake_accel, phi_ref,
-                            tangent, self.c_s, self.oa_band)
+            tangent = tangent_bound(ref_clear, self.oa_tangent, self.c_s, self.oa_band)
+            if tangent > 0.0:
+                av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius,
+                                    obs.max_range, self.d_oa, self.eps, self.c_oa,
+                                    self.brake_accel, phi_ref, tangent, self.c_s, self.oa_band)
         s_d = math.nan
         if self.name == "fused":
             s_d = smooth_step(av.d, self.d_oa, self.step_k)
@@ -193,6 +205,24 @@ class HybridController:
                 v = min(v, self.near_speed)
         v, omega = saturate(v, omega, self.limits)
         return Action(v, omega, s_d=s_d, ref=tr.ref, d=av.d, events=tuple(events))
+
+
+    def _fighting(self, d: float, omega_oa: float, u_pf: float, dt: float) -> bool:
+        """Whether the tangential bound is engaged this tick (a departure, module docstring).
+
+        d: nearest echo, m; omega_oa: eq. (2)'s rate without the bound, u_pf: eq. (15)'s,
+        rad/s; dt: time since the last tick, s. The time the two have had opposite signs
+        accumulates while an echo is inside d_OA and resets when they agree; once it reaches
+        ``oa_tangent_delay`` the bound stays engaged until no echo is inside d_OA.
+        """
+        if d >= self.d_oa:
+            self._fight = 0.0
+            return False
+        if self._fight >= self.oa_delay or omega_oa * u_pf < 0.0:
+            self._fight += dt
+        else:
+            self._fight = 0.0
+        return self._fight >= self.oa_delay
 
 
 def build(kind: str, params: Any, limits: Limits, start: tuple[float, float],
