@@ -251,5 +251,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
 
 
-if __name__ == "__main__":
-    sys.exit(main())
+if __name__ == "__main__":  # python -m nomad_pymunk.cli: run the package's own module, so
+    from nomad_pymunk.cli import main as _main  # that its UsageError is the one raised
+
+    sys.exit(_main())

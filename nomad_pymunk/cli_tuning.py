@@ -36,7 +36,7 @@ def add_commands(subparsers: Any, lazy: Callable[[str, str], Any]) -> None:
                    help="seeds per case")
     t.add_argument("--noise", action="store_true", help="sonar and odometry noise on")
     t.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
-                   help="fix a world-file key, e.g. --set controller.d_OA=1.2")
+                   help="fix a world-file key, e.g. --set controller.activation_distance=1.2")
     t.add_argument("--out", default="tuning", metavar="DIR", help="output folder (tuning/)")
     t.add_argument("--workers", type=argtypes.positive_int, metavar="N",
                    help="local processes (all cores)")

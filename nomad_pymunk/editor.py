@@ -513,8 +513,16 @@ class Editor:
 
 def run(path: str | Path, size: tuple[int, int] = (1000, 700), grid: float = 0.1) -> int:
     """Open the editor window on ``path`` and loop until the user quits."""
+    from .cli import UsageError
+
+    if not Path(path).resolve().parent.is_dir():
+        raise UsageError(f"{path}: its folder does not exist, the world could not be saved")
     editor = Editor(path, size, grid)
     pygame.display.init()
+    if pygame.display.get_driver() in ("offscreen", "dummy"):
+        pygame.display.quit()
+        raise UsageError("no display available: the editor needs a window (set DISPLAY, "
+                         "or edit the TOML and check it with `nomad-sim validate`)")
     try:
         screen = pygame.display.set_mode(size, pygame.RESIZABLE)
         pygame.display.set_caption(f"nomad-sim edit {path}")

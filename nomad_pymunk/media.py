@@ -574,6 +574,8 @@ def cmd_replay(args: argparse.Namespace) -> int:
     except (runio.RunDirError, MediaError) as e:
         raise UsageError(str(e)) from None
     outs = [str(p) for p in (args.video, args.frames) if p]
+    if n == 0:
+        raise UsageError(f"{args.run_dir}: no tick to draw, nothing written")
     print(f"{n} frames from {len(run.records)} ticks -> {', '.join(outs)}")
     return 0
 

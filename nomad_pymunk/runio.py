@@ -130,7 +130,22 @@ def read_run(run_dir: str | Path) -> Run:
             raise ValueError("not a JSON object")
     except (OSError, ValueError) as e:
         raise RunDirError(f"{d / SUMMARY}: corrupt: {e}") from None
-    return Run(d, summary, list(iter_records(d / TRAJECTORY)), read_events(d / EVENTS))
+    records = list(iter_records(d / TRAJECTORY))
+    expected = _expected_ticks(summary)
+    if expected is not None and len(records) != expected:
+        raise RunDirError(f"{d / TRAJECTORY}: {len(records)} rows, but summary.json's "
+                          f"{summary.get('time_s')} s at {summary['params']['sim']['control_hz']}"
+                          f" Hz means {expected}: the file is truncated or from another run")
+    return Run(d, summary, records, read_events(d / EVENTS))
+
+
+def _expected_ticks(summary: dict[str, Any]) -> int | None:
+    """Rows a trajectory.csv must have for its summary (one per control tick), if known."""
+    try:
+        hz = float(summary["params"]["sim"]["control_hz"])
+        return round(float(summary["time_s"]) * hz)
+    except (KeyError, TypeError, ValueError):
+        return None
 
 
 def iter_records(path: Path) -> Iterator[TickRecord]:
@@ -143,14 +158,26 @@ def iter_records(path: Path) -> Iterator[TickRecord]:
                 raise RunDirError(f"{path}: empty file")
             for lineno, row in enumerate(reader, start=2):
                 try:
-                    yield parse_row(header, row)
+                    rec = parse_row(header, row)
                 except ValueError as e:
                     raise RunDirError(f"{path}:{lineno}: corrupt row: {e}") from None
+                if not finite_state(rec):
+                    raise RunDirError(f"{path}:{lineno}: corrupt row: a time, pose, command "
+                                      "or sonar range that is not a finite number")
+                yield rec
     except UnicodeDecodeError as e:
         raise RunDirError(f"{path}: corrupt: not UTF-8 text ({e.reason} at byte "
                           f"{e.start})") from None
     except (OSError, csv.Error) as e:
         raise RunDirError(f"{path}: cannot read: {e}") from None
+
+
+def finite_state(rec: TickRecord) -> bool:
+    """True if the fields a simulator always writes as numbers are finite (``s_d``, ``d``,
+    ``clearance`` and the reference point may be nan or inf by design)."""
+    core = (rec.t, rec.x, rec.y, rec.theta, rec.odom_x, rec.odom_y, rec.odom_theta,
+            rec.v_cmd, rec.omega_cmd, rec.v, rec.omega)
+    return all(math.isfinite(v) for v in core) and all(math.isfinite(r) for r in rec.ranges)
 
 
 def read_events(path: Path) -> list[dict[str, Any]]:

@@ -623,6 +623,9 @@ class DaskBackend:
             from distributed import Client
         except ImportError as e:
             raise UsageError(f"--scheduler needs dask.distributed: {e}") from None
+        if not re.fullmatch(r"[a-z]+://[^:/\s]+:\d+/?", address):
+            raise UsageError(f"--scheduler {address!r}: expected an address like "
+                             "tcp://HOST:PORT")
         try:
             self.client = Client(address, set_as_default=False)
         except (OSError, TimeoutError, ValueError) as e:

@@ -71,6 +71,16 @@ def plan_tuning(world: str, c_oa: list[float], offsets: list[float], detect: flo
         raise UsageError(f"{world}: the worst case needs a circle as its first obstacle "
                          "(the point obstacle of Fig. 5)")
     cx, cy0 = spec.obstacle[0].circle.center
+    c = spec.controller
+    reach = c.safety_distance + c.activation_distance
+    far = [o for o in offsets if abs(o) >= reach]
+    if far:
+        raise UsageError(f"--offsets {far[0]:g} m: a pole that far off the line never comes "
+                         f"within d_OA of a robot passing at C_s; no worst case there (keep "
+                         f"|offset| < C_s + d_OA = {reach:g} m)")
+    if detect is not None and detect - spec.robot.radius > spec.sonar.max_range:
+        raise UsageError(f"--detect {detect:g} m: beyond the sonar's reach "
+                         f"({spec.sonar.max_range:g} m + the {spec.robot.radius:g} m turret)")
     (sx, sy), (gx, gy) = spec.robot.start, spec.robot.goal
     L = math.hypot(gx - sx, gy - sy)
     nx, ny = -(gy - sy) / L, (gx - sx) / L  # left normal of the start-goal line

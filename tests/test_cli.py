@@ -90,15 +90,46 @@ def test_schema_is_json_schema_of_world_files():
     (["generate", "--count", "1", "--clearance", "100", "--out", "G"], "no acceptable world"),
     (["sweep", "box", "--seeds", "0"], "must be at least 1"),
     (["tune", "--workers", "0"], "must be at least 1"),
+    (["tune", "--offsets", "0,100"], "never comes within d_OA"),
+    (["tune", "--detect", "100"], "beyond the sonar's reach"),
+    (["sweep", "box", "--scheduler", "foo"], "expected an address like tcp://HOST:PORT"),
+    (["replay", "TRUNCATED", "--video", "V.mp4"], "truncated"),
+    (["replay", "NANROW", "--video", "V.mp4"], "not a finite number"),
 ])
 def test_bad_arguments_exit_2_with_a_message(args, needle, tmp_path, capsys):
     run = tmp_path / "run"
     assert main(["run", "box", "--out", str(run), "--time-limit", "1"]) == 0
     (tmp_path / "not-a-run").mkdir()
+    import shutil
+
+    for name in ("truncated", "nanrow"):
+        shutil.copytree(run, tmp_path / name)
+    lines = (run / "trajectory.csv").read_text().splitlines()
+    (tmp_path / "truncated" / "trajectory.csv").write_text("\n".join(lines[:5]) + "\n")
+    lines[3] = ",".join(["nan"] * len(lines[3].split(",")))
+    (tmp_path / "nanrow" / "trajectory.csv").write_text("\n".join(lines) + "\n")
     subs = {"RUN": str(run), "NOT_A_RUN": str(tmp_path / "not-a-run"),
+            "TRUNCATED": str(tmp_path / "truncated"), "NANROW": str(tmp_path / "nanrow"),
             "F": str(tmp_path / "f"), "G": str(tmp_path / "g"), "V.mp4": str(tmp_path / "v.mp4")}
     capsys.readouterr()
     assert main([subs.get(a, a) for a in args]) == 2
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not list(tmp_path.glob("**/*.tmp*"))  # nothing half-written left behind
+
+
+def test_python_dash_m_reports_lazy_commands_errors_as_usage_errors(tmp_path):
+    # Run as __main__, cli.py must still catch the UsageError the feature modules raise.
+    for argv in (["-m", "nomad_pymunk.cli"], ["-m", "nomad_pymunk"]):
+        p = subprocess.run([sys.executable, *argv, "render", str(tmp_path), "-o", "x.png"],
+                           capture_output=True, text=True, timeout=60)
+        assert p.returncode == 2 and "Traceback" not in p.stderr, p.stderr
+
+
+def test_edit_without_a_display_says_so(tmp_path):
+    import os
+
+    env = {**os.environ, "SDL_VIDEODRIVER": "dummy"}
+    p = subprocess.run([sys.executable, "-m", "nomad_pymunk", "edit", str(tmp_path / "w.toml")],
+                       capture_output=True, text=True, timeout=60, env=env)
+    assert p.returncode == 2 and "no display available" in p.stderr

@@ -1,0 +1,7 @@
+"""``python -m nomad_pymunk``: the nomad-sim command."""
+
+import sys
+
+from nomad_pymunk.cli import main
+
+sys.exit(main())
