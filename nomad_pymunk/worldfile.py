@@ -119,11 +119,11 @@ class ControllerSpec(_Spec):
         "on each side, m.",
     )
     guard_near_speed: float = Field(
-        0.15, ge=0.0, description="Speed guard: v is capped at this while the nearest echo is "
+        0.0, ge=0.0, description="Speed guard: v is capped at this while the nearest echo is "
         "inside C_s, m/s (0: off).",
     )
     oa_tangent: float = Field(
-        90.0, ge=0.0, le=180.0,
+        0.0, ge=0.0, le=180.0,
         description="Tangential bound (a departure): the avoidance heading may turn up to this "
         "far from eq. (3)'s away direction toward the reference point, deg (0: eq. (3)).",
     )
@@ -132,9 +132,9 @@ class ControllerSpec(_Spec):
         "C_s - this, m.",
     )
     oa_tangent_delay: float = Field(
-        1.5, ge=0.0, description="Tangential bound: it engages once eq. (2)'s rate and the "
+        0.0, ge=0.0, description="Tangential bound: it engages once eq. (2)'s rate and the "
         "path following's have had opposite signs this long, and holds until no echo is "
-        "inside d_OA, s (0: from the first tick inside d_OA).",
+        "inside d_OA, s (0: from the first tick inside d_OA; 2.5 keeps Fig. 5's margin).",
     )
 
 

@@ -150,15 +150,16 @@ def test_the_tangential_bound_engages_only_after_a_sustained_fight():
 
     lim = Limits(max_speed=0.508, max_steer_rate=math.radians(45), max_accel=0.762,
                  max_steer_accel=math.radians(30), radius=0.225)
-    hc = HybridController("fused", ControllerSpec(), lim)
-    assert hc.oa_delay == 1.5 and hc.oa_tangent == pytest.approx(math.pi / 2)
+    spec = ControllerSpec(oa_tangent=90.0, oa_tangent_delay=2.5)
+    hc = HybridController("fused", spec, lim)
+    assert hc.oa_delay == 2.5 and hc.oa_tangent == pytest.approx(math.pi / 2)
     dt = 0.1
-    # fighting for 1.4 s, then agreeing: the count resets, no engagement
-    assert not any(hc._fighting(0.7, -0.5, 0.5, dt) for _ in range(14))
+    # fighting for 2.4 s, then agreeing: the count resets, no engagement
+    assert not any(hc._fighting(0.7, -0.5, 0.5, dt) for _ in range(24))
     assert not hc._fighting(0.7, 0.5, 0.5, dt) and hc._fight == 0.0
-    # fighting for 1.5 s engages it; it then holds while the two agree, inside d_OA
-    on = [hc._fighting(0.7, -0.5, 0.5, dt) for _ in range(16)]
-    assert not any(on[:14]) and all(on[15:])
+    # fighting for 2.5 s engages it; it then holds while the two agree, inside d_OA
+    on = [hc._fighting(0.7, -0.5, 0.5, dt) for _ in range(26)]
+    assert not any(on[:24]) and all(on[25:])
     assert hc._fighting(0.7, 0.5, 0.5, dt) and hc._fighting(0.9, 0.0, 0.0, dt)
     # leaving d_OA releases it
     assert not hc._fighting(1.0, 0.0, 0.5, dt) and hc._fight == 0.0

@@ -109,17 +109,6 @@ def test_fused_on_a_generated_corridor_reaches_the_goal(corridor, seed):
     assert s["reached_goal"], s
 
 
-@pytest.mark.parametrize("seed", [2, 3])
-def test_fused_with_the_default_delayed_bound_reaches_the_goal(corridor, seed):
-    """With the defaults the bound engages only after eq. (2) and the path following have
-    fought for ``oa_tangent_delay`` (1.5 s): these runs reach the goal. (Seed 1 does not: it
-    circles once, about 10 s, before the bound engages, and runs out of time at 120 s; with
-    the bound from the first tick it arrives at 75 s.)"""
-    s = _run(corridor, seed)
-    assert s["collisions"] == 0, s
-    assert s["reached_goal"], s
-
-
 @pytest.mark.parametrize("kind", ["fused", "switching"])
 def test_without_the_tangential_bound_the_robot_circles_in_front_of_a_bump(corridor, kind):
     """The failure the bound fixes, pinned: with eq. (3) as the paper has it (``oa_tangent =

@@ -7,21 +7,21 @@ and takes ``phi_tilde`` as the direction of that sum. The magnitude uses the nea
 ``W_OA(d_min)``, so that one echo gives exactly eq. (2), and ``d_min`` is also the ``d`` of the
 smooth step s(d) of eq. (4).
 
-A departure for cluttered worlds (``fused`` and ``switching``; ``oa_tangent = 0`` is the
-paper's law, the default 90 deg turns it on; the controller engages it only after eq. (2)
-has fought the path following for ``oa_tangent_delay`` s, see ``hybrid.py``): the *tangential
-bound*. Eq. (3) steers straight away from the echoes, so a
-robot passing an obstacle at C_s < d_OA (a corridor bump, the passage beside it 1.4 m wide) is
-turned round, away from its reference point, then pulled back by the path following, and
-circles in front of the bump. With a bound ``beta`` the away direction is replaced by the
-direction toward the reference point ``phi_ref`` when that is within ``beta`` of it, and
-otherwise by the direction ``beta`` from it toward ``phi_ref``
-(:func:`tangential_heading`): with ``beta`` = 90 deg the avoidance never steers toward an
-echo but lets the robot slide past it along the tangent. ``beta`` shrinks linearly to 0
-(eq. (3) again) as d falls from C_s to ``C_s - band``, so inside the safety region the paper's
-repulsion is untouched; the controller fades it likewise as the reference point comes within
-C_s of an echo (:func:`ring_clearance`), so a path through the safety region (Fig. 5) meets
-eq. (3) in full.
+An optional departure for cluttered worlds (``fused`` and ``switching``; off by default,
+``oa_tangent = 0``, the paper's law; ``oa_tangent = 90`` deg turns it on, and with
+``oa_tangent_delay`` > 0 the controller engages it only after eq. (2) has fought the path
+following that long, see ``hybrid.py``): the *tangential bound*. Eq. (3) steers straight away
+from the echoes, so a robot passing an obstacle at C_s < d_OA (a corridor bump, the passage
+beside it 1.4 m wide) is turned round, away from its reference point, then pulled back by the
+path following, and circles in front of the bump. With a bound ``beta`` the away direction is
+replaced by the direction toward the reference point ``phi_ref`` when that is within ``beta``
+of it, and otherwise by the direction ``beta`` from it toward ``phi_ref``
+(:func:`tangential_heading`): with ``beta`` = 90 deg the avoidance never steers toward an echo
+but lets the robot slide past it along the tangent. ``beta`` shrinks linearly to 0 (eq. (3)
+again) as d falls from C_s to ``C_s - band``, so inside the safety region the paper's repulsion
+is untouched; the controller fades it likewise as the reference point comes within C_s of an
+echo (:func:`ring_clearance`), so a path through the safety region (Fig. 5) meets eq. (3) in
+full.
 
 Distances are from the robot centre (a sonar range plus the turret radius), m; angles rad,
 in the odometry frame.

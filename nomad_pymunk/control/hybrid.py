@@ -26,32 +26,37 @@ with ``brake_fraction = 0`` and ``heading_floor = 1``:
 
 A departure from the paper for cluttered worlds (``fused`` and ``switching``; off with
 ``speed_guard = 0``): eq. (15)'s ``v = gamma * rho`` grows with the distance to the reference
-point and knows nothing of obstacles, so when the reference point has run ahead (the robot
-was pushed off the path, or a replan put it across an obstacle) the robot drove at the body's
-0.5 m/s into walls it was already turning away from, faster than its 30 deg/s^2 steering can
-turn it. The *speed guard* caps v at the braking curve ``sqrt(2 a (gap - guard_stop))``
+point and knows nothing of obstacles, so when the reference point has run ahead (the robot was
+pushed off the path, or a replan put it across an obstacle) the robot drove at the body's 0.5
+m/s into walls it was already turning away from, faster than its 30 deg/s^2 steering can turn
+it. The *speed guard* caps v at the braking curve ``sqrt(2 a (gap - guard_stop))``
 (:func:`~nomad_pymunk.control.avoidance.guard_speed`), ``a = speed_guard * max_accel``, where
 ``gap`` is the free distance ahead in the strip the body sweeps
 (:func:`~nomad_pymunk.control.avoidance.forward_gap`); inside ``guard_stop`` (default C_s) the
 robot stops translating and the heading laws turn it on the spot. While the nearest echo is
-inside C_s, v is also capped at ``guard_near_speed`` (default 0.15 m/s; 0: off): after turning
-on the spot the run-ahead reference point otherwise sent the robot off at 0.5 m/s past the
-obstacle beside it, cutting 0.05-0.07 m into the safety region. Heading rates (eq. (2)-(4),
-(15)) are untouched.
+inside C_s, v is also capped at ``guard_near_speed`` (default 0: off; 0.15 m/s with
+``oa_tangent``): after turning on the spot the run-ahead reference point otherwise sent the
+robot off at 0.5 m/s past the obstacle beside it, cutting 0.05-0.07 m into the safety region.
+Heading rates (eq. (2)-(4), (15)) are untouched.
 
-A second departure (``fused`` and ``switching``; ``oa_tangent = 0`` gives the paper's eq. (3)):
-the avoidance heading of eq. (3) is bounded toward the reference point by up to ``oa_tangent``
-(default 90 deg: the tangent of the obstacle), fading back to eq. (3) between C_s and
-``C_s - oa_tangent_band`` (:func:`~nomad_pymunk.control.avoidance.tangential_heading`), and
+A second, optional departure (``fused`` and ``switching``; off by default, ``oa_tangent = 0``:
+the paper's eq. (3)): the avoidance heading of eq. (3) is bounded toward the reference point by
+up to ``oa_tangent`` (90 deg: the tangent of the obstacle), fading back to eq. (3) between C_s
+and ``C_s - oa_tangent_band`` (:func:`~nomad_pymunk.control.avoidance.tangential_heading`), and
 likewise as the reference point comes within C_s of this scan's echoes. Without it the robot
-circled in front of corridor bumps it had to pass at C_s < d_OA. The bound engages only once
-the avoidance has *fought* the path following: ``omega_OA`` of eq. (2) and ``u_PF`` of eq.
-(15) have had opposite signs for ``oa_tangent_delay`` s (default 1.5) in a row while an echo
-is inside d_OA; it then holds until no echo is inside d_OA (:meth:`HybridController._fighting`).
-Circling is a slow fight, a single pass a short one: in the Fig. 5 worst case the bound
-engages 0.7 s before the closest pass, by when eq. (3)'s early repulsion has already turned
-the robot out (min clearance 0.682 m; 0.685 m with eq. (3) throughout, 0.544 m with a 1 s
-delay, 0.483 m with the bound from the first tick, ``oa_tangent_delay = 0``).
+circled in front of corridor bumps it had to pass at C_s < d_OA. With ``oa_tangent_delay`` > 0
+it engages only once the avoidance has *fought* the path following: ``omega_OA`` of eq. (2) and
+``u_PF`` of eq. (15) have had opposite signs for ``oa_tangent_delay`` s (default 0: at once) in
+a row while an echo is inside d_OA; it then holds until no echo is inside d_OA
+(:meth:`HybridController._fighting`). Circling is a slow fight, a single pass a short one: in
+the Fig. 5 worst case eq. (3)'s early repulsion has turned the robot out before a 2.5 s-delayed
+bound engages (min clearance 0.685 m, as with eq. (3) throughout; 0.682 m with a 1.5 s delay,
+0.544 m with 1 s, 0.483 m with the bound from the first tick, ``oa_tangent_delay = 0``). 2.5 s,
+not less, because the worst cases of ``nomad-sim tune`` need it: with a 1.5 s delay and full
+noise the default C_OA = 0.9 kept only 0.477 m (0.566 m with 2.5 s, as with eq. (3)
+throughout). Still off by default: with ``oa_tangent = 90``, ``guard_near_speed = 0.15``,
+``oa_tangent_delay = 2.5`` fused corridor success rose only from 28% to 46% (10 worlds x 5
+seeds, full noise; 78% with no delay), scattered from 70% to 98%, with no collision.
 """
 
 from __future__ import annotations
@@ -108,12 +113,12 @@ class HybridController:
         self.guard_decel = _p(params, "speed_guard", 0.5) * limits.max_accel
         self.guard_stop = _p(params, "guard_stop", self.c_s)  # m, robot centre
         self.guard_width = limits.radius + _p(params, "guard_margin", 0.1)  # m
-        self.near_speed = _p(params, "guard_near_speed", 0.15)  # m/s inside C_s (0: off)
+        self.near_speed = _p(params, "guard_near_speed", 0.0)  # m/s inside C_s (0: off)
         # tangential bound (a departure, see avoidance.py): rad, and its fade band, m
-        self.oa_tangent = math.radians(_p(params, "oa_tangent", 90.0))
+        self.oa_tangent = math.radians(_p(params, "oa_tangent", 0.0))
         self.oa_band = _p(params, "oa_tangent_band", 0.1)
         # it engages only after the avoidance has fought the path following this long, s
-        self.oa_delay = _p(params, "oa_tangent_delay", 1.5)
+        self.oa_delay = _p(params, "oa_tangent_delay", 0.0)
         self._fight = 0.0  # s omega_OA and u_PF have had opposite signs (this encounter)
         self._t_prev: float | None = None
         self.replan_tolerance = _p(params, "replan_tolerance", 0.1)
