@@ -188,7 +188,7 @@ class SimSpec(_Spec):
 
     physics_hz: float = Field(100.0, ge=10.0, le=10000.0,
                               description="Physics steps per second, Hz (10 to 10000).")
-    control_hz: PositiveM = Field(10.0, description="Sense-and-control rate, Hz.")
+    control_hz: float = Field(10.0, ge=1.0, description="Sense-and-control rate, Hz (>= 1).")
     time_limit: PositiveM = Field(120.0, description="Run ends after this simulated time, s.")
     stuck_time: PositiveM = Field(
         15.0, description="Run ends as stuck if the robot moved < 5 cm in this long, s."
