@@ -128,6 +128,7 @@ def read_run(run_dir: str | Path) -> Run:
         summary = json.loads((d / SUMMARY).read_text(encoding="utf-8"))
         if not isinstance(summary, dict):
             raise ValueError("not a JSON object")
+        _check_summary(summary)
     except (OSError, ValueError) as e:
         raise RunDirError(f"{d / SUMMARY}: corrupt: {e}") from None
     records = list(iter_records(d / TRAJECTORY))
@@ -139,12 +140,24 @@ def read_run(run_dir: str | Path) -> Run:
     return Run(d, summary, records, read_events(d / EVENTS))
 
 
+def _check_summary(summary: dict[str, Any]) -> None:
+    """Raise ValueError if a field that replay and plot read has the wrong JSON type
+    (``params``, the world's settings, must be an object, ``world`` a string) or if a
+    top-level number is not finite."""
+    for key, kind, what in (("params", dict, "a JSON object"), ("world", str, "a string")):
+        if key in summary and not isinstance(summary[key], kind):
+            raise ValueError(f"'{key}' is {json.dumps(summary[key])[:40]}, not {what}")
+    for key, value in summary.items():  # a summary is written with no NaN or inf in it
+        if isinstance(value, float) and not math.isfinite(value):
+            raise ValueError(f"'{key}' is {value}, which no simulator run writes")
+
+
 def _expected_ticks(summary: dict[str, Any]) -> int | None:
     """Rows a trajectory.csv must have for its summary (one per control tick), if known."""
     try:
         hz = float(summary["params"]["sim"]["control_hz"])
         return round(float(summary["time_s"]) * hz)
-    except (KeyError, TypeError, ValueError):
+    except (KeyError, TypeError, ValueError, OverflowError):
         return None
 
 

@@ -8,7 +8,12 @@ change to the physics, sensing or world loader::
     HYPOTHESIS_PROFILE=long python -m pytest tests/test_properties_worldfile.py \
         tests/test_properties_sim.py
 
-Both are registered here and picked by the ``HYPOTHESIS_PROFILE`` environment variable.
+``explore`` is ci's size with a fresh random seed each run: loop it over seeds to meet the
+examples a different hypothesis version or a different path would draw in CI::
+
+    for i in 1 2 3; do HYPOTHESIS_PROFILE=explore python -m pytest -q tests/test_faults.py; done
+
+All are registered here and picked by the ``HYPOTHESIS_PROFILE`` environment variable.
 """
 
 from __future__ import annotations
@@ -30,6 +35,13 @@ settings.register_profile(
 settings.register_profile(
     "long",
     max_examples=2000,
+    deadline=None,
+    print_blob=True,
+    suppress_health_check=_SLOW_OK,
+)
+settings.register_profile(  # ci's size, but a fresh random seed each run: what CI would
+    "explore",               # meet if it were not derandomised (loop it over seeds)
+    max_examples=40,
     deadline=None,
     print_blob=True,
     suppress_health_check=_SLOW_OK,

@@ -234,7 +234,12 @@ def corrupt(d: Path, name: str, op: str, arg: Any) -> None:
         p.write_bytes(data[:i] + b"\xe9\xff" + data[i:])
     elif op == "summary-field":
         key, value = arg
-        s = json.loads(data)
+        try:
+            s = json.loads(data)
+        except ValueError:
+            return  # an earlier corruption left no JSON to set a field in
+        if not isinstance(s, dict):
+            return
         s[key] = value
         p.write_text(json.dumps(s), encoding="utf-8")
 
@@ -251,10 +256,6 @@ def test_corrupt_run_directory_is_reported_not_crashed(good_run: Path,
                 corrupt(d, name, op, arg)
         try:
             run = read_run(d)
-        except UnicodeDecodeError:
-            if _bad_utf8_stream(d):
-                return  # known bug, pinned by test_invalid_utf8_in_a_stream_...
-            raise
         except RunDirError as e:
             note(f"read_run: {e}")
             assert str(e).strip()
@@ -272,18 +273,6 @@ def test_corrupt_run_directory_is_reported_not_crashed(good_run: Path,
             assert err.strip()
 
 
-def _bad_utf8_stream(d: Path) -> bool:
-    """True if trajectory.csv or events.jsonl is a file that is no valid UTF-8."""
-    for name in (TRAJECTORY, EVENTS):
-        try:
-            (d / name).read_bytes().decode("utf-8")
-        except UnicodeDecodeError:
-            return True
-        except OSError:
-            pass
-    return False
-
-
 @pytest.mark.parametrize("name", [TRAJECTORY, EVENTS])
 def test_invalid_utf8_in_a_stream_is_a_run_dir_error(good_run: Path, tmp_path: Path,
                                                      name: str) -> None:
@@ -294,6 +283,24 @@ def test_invalid_utf8_in_a_stream_is_a_run_dir_error(good_run: Path, tmp_path: P
     corrupt(d, name, "latin1", 0.5)
     with pytest.raises(RunDirError):
         read_run(d)
+
+
+@pytest.mark.parametrize(("key", "value"), [("params", "0"), ("params", True),
+                                            ("params", [1, 2]), ("world", {"a": 1}),
+                                            ("time_s", float("inf"))])
+def test_a_summary_field_of_the_wrong_type_is_a_corrupt_run(good_run: Path, tmp_path: Path,
+                                                            key: str, value: Any) -> None:
+    """Pinned examples of the property above that CI drew on a clean clone: ``params`` that
+    is not an object crashed ``replay`` with a TypeError; an infinite ``time_s`` overflowed
+    the row count check."""
+    d = tmp_path / "run"
+    shutil.copytree(good_run, d)
+    corrupt(d, SUMMARY, "summary-field", (key, value))
+    code, _, err = in_process("replay", str(d), "--frames", str(tmp_path / "f"),
+                              "--every", "100000", "--no-progress")
+    assert code == 2, err
+    assert "Traceback" not in err
+    assert f"'{key}'" in err and "summary.json" in err
 
 
 def test_report_of_a_corrupt_sweep_directory(tmp_path: Path) -> None:

@@ -223,7 +223,16 @@ SECTIONS = {"tick": section_tick, "scaling": section_scaling, "memory": section_
 
 
 def main(argv: list[str]) -> None:
-    for name in argv or list(SECTIONS):
+    import argparse
+
+    p = argparse.ArgumentParser(prog="tools/bench.py", description=__doc__.split("\n")[0])
+    p.add_argument("sections", nargs="*", metavar="SECTION",
+                   help=f"one or more of: {', '.join(SECTIONS)} (default: all)")
+    names = p.parse_args(argv).sections or list(SECTIONS)
+    bad = [n for n in names if n not in SECTIONS]
+    if bad:
+        p.error(f"unknown section {', '.join(bad)} (choose from {', '.join(SECTIONS)})")
+    for name in names:
         SECTIONS[name]()
 
 
