@@ -15,9 +15,12 @@ same bytes.
 from __future__ import annotations
 
 import math
+import signal
+import threading
 import time
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
 from pathlib import Path
 from typing import Any
 
@@ -215,15 +218,18 @@ class Simulation:
         t0 = time.perf_counter()
         complete = True
         try:
-            while self.end_reason is None:
-                rec = self.tick()
-                if writer is not None:
-                    writer.tick(rec)
-                    for ev in self.events:
-                        writer.event(ev)
-                if on_record is not None:
-                    on_record(rec, self.events)
-                self.events.clear()
+            with _ctrl_c_between_ticks() as stop:
+                while self.end_reason is None and not stop:
+                    rec = self.tick()
+                    if writer is not None:
+                        writer.tick(rec)
+                        for ev in self.events:
+                            writer.event(ev)
+                    if on_record is not None:
+                        on_record(rec, self.events)
+                    self.events.clear()
+            if stop:
+                raise KeyboardInterrupt
         except KeyboardInterrupt:
             self.end_reason, complete = "interrupted", False
         except ControllerError as e:  # a controller bug ends the run, said so, files whole
@@ -244,6 +250,25 @@ class Simulation:
             writer.event({"type": "end", "t": self.t, "reason": self.end_reason})
             writer.finish(summary)
         return summary
+
+
+@contextmanager
+def _ctrl_c_between_ticks() -> Iterator[list[bool]]:
+    """While the block runs, Ctrl-C (SIGINT) appends to the yielded list instead of raising,
+    so that a run stops between whole ticks: the trajectory then has a row for every tick
+    the summary counts (an interrupt inside a tick left them one apart). Only where Python's
+    own handler is in place, in the main thread: a handler someone else set (a sweep worker
+    ignores Ctrl-C) is left alone, and elsewhere Ctrl-C raises as before."""
+    stop: list[bool] = []
+    if (threading.current_thread() is not threading.main_thread()
+            or signal.getsignal(signal.SIGINT) is not signal.default_int_handler):
+        yield stop
+        return
+    previous = signal.signal(signal.SIGINT, lambda signum, frame: stop.append(True))
+    try:
+        yield stop
+    finally:
+        signal.signal(signal.SIGINT, previous)
 
 
 def run_world(spec: WorldSpec, seed: int = 0, controller: str | None = None,

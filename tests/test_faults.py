@@ -34,7 +34,7 @@ from hypothesis import strategies as st
 
 from nomad_pymunk import cli, runio, worldfile
 from nomad_pymunk.runio import EVENTS, SUMMARY, TRAJECTORY, RunDirError, read_run
-from nomad_pymunk.sim import run_world
+from nomad_pymunk.sim import Simulation, run_world
 
 FINAL = (SUMMARY, TRAJECTORY, EVENTS)
 
@@ -129,6 +129,29 @@ def test_sigint_mid_run_writes_an_incomplete_but_whole_run(tmp_path: Path,
     assert len(run.records) > 0
     # the summary and the trajectory tell the same story
     assert run.records[-1].t <= run.summary["time_s"]
+
+
+def test_ctrl_c_inside_a_tick_stops_the_run_between_whole_ticks(tmp_path: Path,
+                                                              long_world: Path) -> None:
+    """Ctrl-C that lands after a tick has advanced the clock but before its record is
+    written (here: from the stuck check, the tick's last step) used to leave summary.json
+    one tick ahead of trajectory.csv, a run that read_run rightly calls truncated. Now the
+    tick finishes, its row is written and the run stops there."""
+    sim = Simulation(worldfile.load(long_world), 0)
+    stuck, calls = sim._stuck, []
+
+    def stuck_then_ctrl_c() -> bool:
+        calls.append(1)
+        if len(calls) == 20:
+            os.kill(os.getpid(), signal.SIGINT)
+        return stuck()
+
+    sim._stuck = stuck_then_ctrl_c  # type: ignore[method-assign]
+    summary = sim.run(tmp_path / "run")
+    assert summary["complete"] is False and summary["end_reason"] == "interrupted"
+    run = read_run(tmp_path / "run")  # raises if the rows and the summary disagree
+    assert len(run.records) == 20 == sim.ticks
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler  # put back
 
 
 @pytest.mark.parametrize("delay", [0.0, 0.4, 1.5])
