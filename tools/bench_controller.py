@@ -67,4 +67,7 @@ def bench_controller(seeds: int = 2) -> dict[str, float]:
 
 
 if __name__ == "__main__":
+    from timing import no_options  # tools/ is on the path of a script run from it
+
+    no_options(__doc__)
     bench_controller()

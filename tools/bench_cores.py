@@ -33,4 +33,7 @@ def bench_cores(n: int = 20_000_000) -> float:
 
 
 if __name__ == "__main__":
+    from timing import no_options  # tools/ is on the path of a script run from it
+
+    no_options(__doc__)
     bench_cores()

@@ -106,4 +106,7 @@ def bench_render(world: str = WORLD, size: tuple[int, int] = (800, 800),
 
 
 if __name__ == "__main__":
+    from timing import no_options  # tools/ is on the path of a script run from it
+
+    no_options(__doc__)
     bench_render()

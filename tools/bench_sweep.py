@@ -114,4 +114,7 @@ def bench_sweep(worlds: tuple[str, ...] = ("box", "several"), seeds: int = 40,
 
 
 if __name__ == "__main__":
+    from timing import no_options  # tools/ is on the path of a script run from it
+
+    no_options(__doc__)
     bench_sweep()

@@ -18,3 +18,12 @@ def best_of(fn: Callable[[], Any], reps: int = 5, number: int = 200) -> float:
             fn()
         best = min(best, (time.perf_counter() - t0) / number)
     return best
+
+
+def no_options(doc: str | None) -> None:
+    """The command line of a benchmark that takes no option: ``--help`` prints ``doc``,
+    anything else is a usage error (exit 2)."""
+    import argparse
+
+    argparse.ArgumentParser(description=doc,
+                            formatter_class=argparse.RawDescriptionHelpFormatter).parse_args()
