@@ -184,12 +184,14 @@ class EchoMap:
         self._best = np.zeros(capacity)  # smallest range the cell was seen from, m
         self._sig = np.zeros(capacity)  # smallest lateral uncertainty of its echoes, m
         self._alive = np.zeros(capacity, dtype=bool)
-        # caches, refreshed when a cell changes: point, replacement reach, distance from
-        # the robot of the current add() (m)
+        # caches, refreshed when a cell changes (_store): point, replacement reach and
+        # distance from ``_dr_from`` (m), the robot position for which _distances() last
+        # computed them all (in carve() or add(); add() redoes it for another position)
         self._cx = np.zeros(capacity)
         self._cy = np.zeros(capacity)
         self._reach = np.zeros(capacity)
         self._dr = np.zeros(capacity)
+        self._dr_from: tuple[float, float] | None = None
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
 
@@ -205,52 +207,63 @@ class EchoMap:
         """(n,) lateral uncertainty of the points of :meth:`points`, m."""
         return self._sig[: self._n][self._alive[: self._n]].copy()
 
-    def _refresh(self, i: int, robot: tuple[float, float]) -> None:
-        """Recompute the cached values of cell i after it changed: its point (the weighted
-        mean ``wx / w``, ``wy / w``), its replacement reach ``max(sigma, range
-        tan(half_cone)) + 2 cell`` (:meth:`_replace`) and its distance from ``robot``."""
-        cx = self._wx[i] / self._w[i]
-        cy = self._wy[i] / self._w[i]
+    def _store(self, i: int, w: float, wx: float, wy: float, best: float, sig: float,
+               robot: tuple[float, float]) -> None:
+        """Set cell i's sums (weight ``w``, weighted x and y ``wx``, ``wy``, m), the smallest
+        range it was seen from and lateral uncertainty of its echoes (m), and recompute the
+        values cached from them: its point ``wx / w``, ``wy / w``, its replacement reach
+        ``max(sigma, range tan(half_cone)) + 2 cell`` (:meth:`_replace`) and its distance
+        from ``robot``."""
+        cx, cy = wx / w, wy / w
+        self._w[i], self._wx[i], self._wy[i] = w, wx, wy
+        self._best[i], self._sig[i] = best, sig
         self._cx[i], self._cy[i] = cx, cy
-        self._reach[i] = max(self._sig[i], self._best[i] * self.tan_half) + 2.0 * self.cell
+        self._reach[i] = max(sig, best * self.tan_half) + 2.0 * self.cell
         self._dr[i] = np.hypot(cx - robot[0], cy - robot[1])
 
-    def _lateral(self, px: float, py: float) -> np.ndarray:
-        """(n,) distances from (px, py) to every cell's point, m."""
+    def _distances(self, robot: tuple[float, float], dx: np.ndarray | None = None,
+                   dy: np.ndarray | None = None) -> np.ndarray:
+        """Recompute every cell's distance from ``robot`` (m; ``dx``, ``dy``: the cells'
+        offsets from it if already at hand) and return them, (n,)."""
         n = self._n
-        return np.hypot(self._cx[:n] - px, self._cy[:n] - py)
+        if dx is None or dy is None:
+            dx, dy = self._cx[:n] - robot[0], self._cy[:n] - robot[1]
+        self._dr[:n] = np.hypot(dx, dy)
+        self._dr_from = (robot[0], robot[1])
+        return self._dr[:n]
+
+    def _lateral(self, px: float, py: float, cells: np.ndarray) -> np.ndarray:
+        """Distances from (px, py) to the points of ``cells`` (indices), m."""
+        return np.hypot(self._cx[cells] - px, self._cy[cells] - py)
 
     def _explained(self, px: float, py: float, r: float, s: float,
-                   robot: tuple[float, float]) -> tuple[bool, np.ndarray | None]:
+                   robot: tuple[float, float]) -> bool:
         """Is a reading at (px, py), range r, lateral uncertainty s (m) explained by a cell
         at least 1/vague_ratio times better localised in its cone (within
         ``max(s, r tan(half_cone)) + cell`` of it, at about the same distance from the
-        robot)? Also returns :meth:`_lateral` of (px, py) if it was needed (else None). The
-        cells' distances from ``robot`` are the cached ones of this :meth:`add`."""
+        robot)? The cells' distances from ``robot`` are the cached ones of this :meth:`add`."""
         n = self._n
-        cand = self._alive[:n] & (self._sig[:n] <= self.vague_ratio * s)
-        if not cand.any():
-            return False, None
-        lat = self._lateral(px, py)
         rad = np.abs(self._dr[:n] - math.hypot(px - robot[0], py - robot[1]))
+        # the same tests as one mask over all cells, the costly lateral distance taken last,
+        # only for the cells that pass the others (elementwise: the same values)
+        cand = (self._alive[:n] & (self._sig[:n] <= self.vague_ratio * s)
+                & (rad <= 0.05 + 0.03 * r)).nonzero()[0]
+        if not cand.size:
+            return False
         arc = max(s, r * self.tan_half) + self.cell
-        return bool(np.any(cand & (lat <= arc) & (rad <= 0.05 + 0.03 * r))), lat
+        return bool(np.count_nonzero(self._lateral(px, py, cand) <= arc))
 
-    def _replace(self, px: float, py: float, s: float, keep: int,
-                 lat: np.ndarray | None) -> None:
+    def _replace(self, px: float, py: float, s: float, keep: int) -> None:
         """Delete the vague cells (uncertainty >= s / vague_ratio) whose cone holds (px, py):
-        within ``max(sigma, range tan(half_cone)) + 2 cell`` of the cell's point. ``lat``:
-        :meth:`_lateral` of (px, py) for the first ``len(lat)`` cells, the others being
-        ``keep`` alone (just opened, never deleted); None: compute it here."""
-        m = self._n if lat is None else len(lat)
-        vague = self._alive[:m] & (self.vague_ratio * self._sig[:m] >= s)
-        if keep < m:
-            vague[keep] = False
-        if not vague.any():
+        within ``max(sigma, range tan(half_cone)) + 2 cell`` of the cell's point. Cell
+        ``keep`` (the one (px, py) just went into) stays."""
+        n = self._n
+        vague = self._alive[:n] & (self.vague_ratio * self._sig[:n] >= s)
+        vague[keep] = False
+        cells = vague.nonzero()[0]
+        if not cells.size:
             return
-        if lat is None:
-            lat = self._lateral(px, py)
-        kill = np.flatnonzero(vague & (lat <= self._reach[:m]))
+        kill = cells[self._lateral(px, py, cells) <= self._reach[cells]]  # vague ones only
         self._alive[kill] = False
         self.replaced += int(kill.size)
 
@@ -263,14 +276,11 @@ class EchoMap:
         inv = 1.0 / self.cell
         sg = np.zeros(len(rng)) if sig is None else np.asarray(sig, dtype=float)
         use = self.vague_ratio > 0.0 and sig is not None
-        n = self._n
-        self._dr[:n] = np.hypot(self._cx[:n] - robot[0], self._cy[:n] - robot[1])
+        if self._dr_from != (robot[0], robot[1]):  # else carve() has just computed them
+            self._distances(robot)
         for (px, py), r, s in zip(pts.tolist(), rng.tolist(), sg.tolist(), strict=True):
-            lat = None
-            if use and self._n:
-                explained, lat = self._explained(px, py, r, s, robot)
-                if explained:
-                    continue
+            if use and self._n and self._explained(px, py, r, s, robot):
+                continue
             key = (math.floor(px * inv), math.floor(py * inv))
             w = 1.0 / (r * r + 0.01)
             i = self._slot.get(key)
@@ -278,25 +288,19 @@ class EchoMap:
                 if i is None:
                     if self._n >= self.capacity:
                         self._evict(robot)
-                        lat = None  # the cells moved
                     i = self._n
                     self._n += 1
                     self._slot[key] = i
                     self._keys.append(key)
-                self._w[i], self._wx[i], self._wy[i] = w, w * px, w * py
-                self._best[i] = r
-                self._sig[i] = s
                 self._alive[i] = True
                 new.append((px, py))
+                self._store(i, w, w * px, w * py, r, s, robot)
             else:
-                self._w[i] += w
-                self._wx[i] += w * px
-                self._wy[i] += w * py
-                self._best[i] = min(self._best[i], r)
-                self._sig[i] = min(self._sig[i], s)
-            self._refresh(i, robot)
+                self._store(i, self._w.item(i) + w, self._wx.item(i) + w * px,
+                            self._wy.item(i) + w * py, min(self._best.item(i), r),
+                            min(self._sig.item(i), s), robot)
             if use:
-                self._replace(px, py, s, i, lat)
+                self._replace(px, py, s, i)
         return np.array(new).reshape(-1, 2)
 
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
@@ -308,24 +312,26 @@ class EchoMap:
         specular miss. Returns how many cells were deleted."""
         if self._n == 0:
             return 0
-        x, y, th = obs.pose
-        n = self._n
-        alive = self._alive[:n]
-        cx, cy = self._cx[:n] - x, self._cy[:n] - y  # dead cells' values are never used
-        dc = np.hypot(cx, cy)
-        near = np.flatnonzero(alive & (dc < self.map_range + obs.turret_radius)
-                              & (self._best[:n] + obs.turret_radius > dc))
-        if near.size == 0:
-            return 0
         r = np.asarray(obs.ranges, dtype=float)
-        beams = np.flatnonzero(np.asarray(obs.fresh, dtype=bool) & (r < obs.max_range - 1e-6))
+        beams = (np.asarray(obs.fresh, dtype=bool) & (r < obs.max_range - 1e-6)).nonzero()[0]
         if beams.size == 0:
             return 0
+        reach = r[beams] + obs.turret_radius
+        short = reach - tol_abs - tol_rel * reach  # (b,) a cell in the cone nearer is carved, m
+        x, y, th = obs.pose
+        n = self._n
+        cx, cy = self._cx[:n] - x, self._cy[:n] - y  # dead cells' values are never used
+        dc = self._distances((x, y), cx, cy)
+        # exact prefilter: a carved cell is nearer than some beam's ``short``, so than the
+        # largest; the others need no angles
+        near = (self._alive[:n] & (dc < self.map_range + obs.turret_radius)
+                & (self._best[:n] + obs.turret_radius > dc) & (dc < short.max())).nonzero()[0]
+        if near.size == 0:
+            return 0
         ang = np.arctan2(cy[near], cx[near])[:, None]
-        axis = th + np.asarray(obs.bearings, dtype=float)[beams][None, :]
+        axis = th + np.asarray(obs.bearings, dtype=float)[beams]
         da = np.abs((ang - axis + np.pi) % (2 * np.pi) - np.pi)
-        reach = (r[beams] + obs.turret_radius)[None, :]
-        through = (da < 0.5 * obs.fov) & (dc[near][:, None] < reach - tol_abs - tol_rel * reach)
+        through = (da < 0.5 * obs.fov) & (dc[near][:, None] < short)
         kill = near[through.any(axis=1)]
         self._alive[kill] = False
         return int(kill.size)
