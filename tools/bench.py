@@ -138,6 +138,9 @@ def section_tick() -> None:
     print(f"  C-level floor          {k['c'] * 1e3:7.3f} ms")
     print(f"  tick / public floor    {k['tick'] / k['public']:7.2f}x   (target <= 1.5x)")
     print(f"  tick / C floor         {k['tick'] / k['c']:7.2f}x")
+    f = tick_costs(rtf_spec, "fused")
+    print(f"  fused tick, 'several'  {f['tick'] * 1e3:7.3f} ms = {f['tick'] / f['public']:.2f}x "
+          f"its public floor ({f['public'] * 1e3:.3f} ms; the paper's controller, no target)")
     print(f"  standard run 'several' ({s['controller']}): {s['time_s']:.1f} s simulated in "
           f"{wall:.3f} s wall = {s['time_s'] / wall:.0f}x real time")
 
