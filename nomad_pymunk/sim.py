@@ -228,7 +228,7 @@ class Simulation:
                     if on_record is not None:
                         on_record(rec, self.events)
                     self.events.clear()
-            if stop:
+            if stop:  # a deferred Ctrl-C ends the run the way an immediate one does
                 raise KeyboardInterrupt
         except KeyboardInterrupt:
             self.end_reason, complete = "interrupted", False
