@@ -100,6 +100,20 @@ def chosen_plans(world: str, noise: bool, seed: int) -> list[tuple]:
 # that read them (control/echomap.py place_echoes), and a face read by one beam keeps only a
 # point with its lateral uncertainty, which the planner does not keep C_s from. Strict: a
 # fix makes this XPASS and the marker must go.
+#
+# Measured on 2026-12-20 with a flat-face inference in place_echoes (the nearer of two beams
+# that read "the same" echo is put at the foot of the face that explains the farther one's
+# reading at its cone edge, solved with the transducers' real positions; fig3's 2.775 and
+# 2.815 m give a foot 0.15 deg off the axis, i.e. the face's real foot): fig3 passes this
+# test (4 plans, none through the box). But a single scan cannot tell a face from a pole
+# in the overlap under range noise (two readings of one point differ by up to 6 mm from the
+# transducers' offset, by ~4 cm from 1 % noise and the 1 in quantum), so with a margin of 0
+# a noisy pole's echoes spread and the Fig. 2b side choice flips (seed 2), and with a margin
+# of 3 cm fig6's face (readings 2.638 / 2.650 m) is still taken for a point; and eight
+# calibrated paper claims moved (fig3 replan reasons, switching-vs-fused on fig3 and fig6,
+# the ideal-steering fig6 run). The `several` cases also fail for another reason: a plan
+# around the nearest obstacle runs through a farther one already heard (one side is chosen
+# per obstacle greedily, issue 13 item 2).
 @pytest.mark.xfail(strict=True, reason="plans cross heard faces: echo placement, see module")
 @pytest.mark.parametrize("world, noise, seed", CASES)
 def test_no_chosen_plan_crosses_a_surface_already_heard(world, noise, seed):
