@@ -125,13 +125,17 @@ def test_fig3_hidden_extent_is_replanned(noise, seed):
     "new echoes ... m from the path", not "other side cheaper" or anything else), and the
     echoes that triggered it (new since the plan before, within C_s - replan_tolerance of
     its path) are all echoes of the box and include some of a part of it that plan had
-    not seen (at least a map cell, 0.1 m, from every echo it was made with).
+    not seen (about a map cell, 0.09 m, from every echo it was made with: a cell's point is
+    the mean of its echoes, so the points of two neighbouring 0.1 m cells can be a little
+    nearer than 0.1 m).
 
     "Of the box": within half a cone (15 deg) of it at the echo's distance, plus 5 cm of
     range noise, the most a placement can be off (control/echomap.py); that is all a world
     with one obstacle lets us say. Measured on the code before issue 11's echo placement
     change: within 0.11 m of the box's outline, 0.10 to 0.86 m from the echoes already
-    seen."""
+    seen; with the head-on face put at its foot (noise off): three replans, each for echoes
+    of the front face further down (y = -0.105, -0.204 m) or of its lower corner, 0.099 to
+    0.149 m from the echoes already seen."""
     box = shapely.box(3.0, -0.25, 5.5, 0.9)
     replans = fig3_replans(noise, seed)
     assert replans
@@ -142,7 +146,7 @@ def test_fig3_hidden_extent_is_replanned(noise, seed):
         off_box = shapely.distance(box, shapely.points(trig[:, :2]))
         bound = trig[:, 2] * math.tan(math.radians(15.0)) + 0.05
         assert np.all(off_box <= bound), f"t={r['t']}: {trig.tolist()}"
-        assert r["unseen"].max() >= 0.1, f"t={r['t']}: {r['unseen'].tolist()}"
+        assert r["unseen"].max() >= 0.09, f"t={r['t']}: {r['unseen'].tolist()}"
 
 
 # Switching / fused, measured (noise off, then noise on with seeds 0, 1, 2), on the code

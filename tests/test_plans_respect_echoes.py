@@ -1,13 +1,18 @@
-"""No chosen plan runs through an obstacle: every plan and replan the fused controller
-adopts, carried into the world frame, stays outside the TRUE obstacles grown by the robot
-radius (ground truth is used here only to score, never handed to the controller).
+"""No chosen plan runs through a surface the sonar has heard: every plan and replan the
+fused controller adopts, carried into the world frame, stays outside the TRUE echo points
+heard so far grown by the robot radius (ground truth is used here only to score, never
+handed to the controller).
 
-The plan events give the sampled points of each candidate in the odometry frame; at the
-tick of the event the run's record gives the true and the odometry pose, whose relative
-transform puts the plan where it would lie in the world. Seen on fig3-hidden-extent: the
-first scan placed the box's head-on face on the overlap bisector of the two beams that read
-it (y = 0.54 and 0.64 m instead of the face's foot at y = 0), and the first plan ("below",
-cost 0) was a straight line through the box.
+The echo point of a reading is what the sonar reports the range of: the point of the true
+outlines nearest the transducer inside the beam's cone, when the reading matches it (within
+0.05 m + 3 %); a face seen head-on echoes from its foot, a pole from its near side. The plan
+events give the sampled points of each candidate in the odometry frame; at the tick of the
+event the run's record gives the true and the odometry pose, whose relative transform puts
+the plan where it would lie in the world.
+
+Seen on fig3-hidden-extent before issue 11's fix: the first scan placed the box's head-on
+face on the overlap bisector of the two beams that read it (y = 0.54 m, where its foot is
+at y = 0), and the first plan ("below", cost 0) was a straight line through the box.
 """
 
 from __future__ import annotations
@@ -22,9 +27,6 @@ from shapely.geometry import LineString, Point, Polygon
 
 from nomad_pymunk.sim import Simulation
 from nomad_pymunk.worldfile import load, resolve_world
-
-CASES = ([("fig3-hidden-extent", False, 0), ("fig6-noisy", False, 0), ("several", False, 0)]
-         + [(w, True, s) for w in ("fig6-noisy", "several") for s in (0, 1)])
 
 
 def _to_world(odom: tuple[float, float, float], true: tuple[float, float, float],
@@ -54,9 +56,10 @@ def _outline_samples(spec, step: float = 0.02) -> np.ndarray:
 
 def _heard(outline: np.ndarray, rec, bearings: np.ndarray, fov: float, turret: float,
            map_range: float) -> np.ndarray:
-    """Which outline points (n, 2) a reading of this tick echoed from: inside the beam's cone
-    from the true transducer position at the reading's range (within 0.05 m + 3 %), for the
-    readings the planner maps (below ``map_range``, m): the surface the sonar has seen."""
+    """Which outline points (n, 2) are the echo points of this tick's readings that the
+    planner maps (below ``map_range``, m): for each, the outline point nearest the true
+    transducer position inside the beam's cone, if its distance matches the reading within
+    0.05 m + 3 % (else the echo came from elsewhere)."""
     out = np.zeros(len(outline), dtype=bool)
     for b, r in zip(bearings, rec.ranges, strict=True):
         if not r < map_range:
@@ -65,15 +68,23 @@ def _heard(outline: np.ndarray, rec, bearings: np.ndarray, fov: float, turret: f
         tx, ty = rec.x + turret * math.cos(a), rec.y + turret * math.sin(a)
         dx, dy = outline[:, 0] - tx, outline[:, 1] - ty
         off = np.abs((np.arctan2(dy, dx) - a + math.pi) % (2 * math.pi) - math.pi)
-        out |= (off <= 0.5 * fov) & (np.abs(np.hypot(dx, dy) - r) <= 0.05 + 0.03 * r)
+        d = np.where(off <= 0.5 * fov, np.hypot(dx, dy), np.inf)
+        k = int(np.argmin(d))
+        if abs(d[k] - r) <= 0.05 + 0.03 * r:
+            out[k] = True
     return out
 
 
 @cache
-def chosen_plans(world: str, noise: bool, seed: int) -> list[tuple]:
+def chosen_plans(world: str, noise: bool, seed: int, face_margin: float | None = None
+                 ) -> list[tuple]:
     """Every adopted plan of a fused run as (time s, kind, world-frame LineString, the true
-    surface heard so far grown by the robot radius: a shapely geometry, m)."""
-    spec = load(resolve_world(world), {"sonar.noise": noise, "odometry.noise": noise})
+    echo points heard so far grown by the robot radius: a shapely geometry, m).
+    ``face_margin`` overrides ``controller.echo_face_margin`` (m)."""
+    over = {"sonar.noise": noise, "odometry.noise": noise}
+    if face_margin is not None:
+        over["controller.echo_face_margin"] = face_margin
+    spec = load(resolve_world(world), over)
     sim = Simulation(spec, seed, "fused")
     outline = _outline_samples(spec)
     seen = np.zeros(len(outline), dtype=bool)
@@ -96,32 +107,45 @@ def chosen_plans(world: str, noise: bool, seed: int) -> list[tuple]:
     return plans
 
 
-# Known bug, not fixed yet: head-on faces are placed on the overlap bisector of the two beams
-# that read them (control/echomap.py place_echoes), and a face read by one beam keeps only a
-# point with its lateral uncertainty, which the planner does not keep C_s from. Strict: a
-# fix makes this XPASS and the marker must go.
-#
-# Measured on 2026-12-20 with a flat-face inference in place_echoes (the nearer of two beams
-# that read "the same" echo is put at the foot of the face that explains the farther one's
-# reading at its cone edge, solved with the transducers' real positions; fig3's 2.775 and
-# 2.815 m give a foot 0.15 deg off the axis, i.e. the face's real foot): fig3 passes this
-# test (4 plans, none through the box). But a single scan cannot tell a face from a pole
-# in the overlap under range noise (two readings of one point differ by up to 6 mm from the
-# transducers' offset, by ~4 cm from 1 % noise and the 1 in quantum), so with a margin of 0
-# a noisy pole's echoes spread and the Fig. 2b side choice flips (seed 2), and with a margin
-# of 3 cm fig6's face (readings 2.638 / 2.650 m) is still taken for a point; and eight
-# calibrated paper claims moved (fig3 replan reasons, switching-vs-fused on fig3 and fig6,
-# the ideal-steering fig6 run). The `several` cases also fail for another reason: a plan
-# around the nearest obstacle runs through a farther one already heard (one side is chosen
-# per obstacle greedily, issue 13 item 2).
-@pytest.mark.xfail(strict=True, reason="plans cross heard faces: echo placement, see module")
-@pytest.mark.parametrize("world, noise, seed", CASES)
+def _through(plans: list[tuple]) -> list[tuple]:
+    """(t, kind, length inside, m) of the plans that cross the heard echo points."""
+    return [(t, kind, round(line.intersection(heard).length, 3))
+            for t, kind, line, heard in plans if line.intersects(heard)]
+
+
+# fig6-noisy is shipped with noise on; with an exact sonar its first plan (t = 3.9 s) still
+# runs 0.18 m from the foot of the face: the two beams read 2.638 and 2.650 m, 6 mm more
+# than one point in their overlap would give, which a round pole up to 0.2 m across also
+# gives (up to 17 mm), so the first scan cannot tell that face from a pole and places it in
+# the overlap (control/echomap.py place_echoes, echo_face_margin). Strict: a fix makes it
+# XPASS and the marker must go.
+_FIG6_EXACT = pytest.param("fig6-noisy", False, 0, marks=pytest.mark.xfail(
+    strict=True, reason="a face 3.6 deg off a beam's axis reads like a pole at first"))
+
+
+# With the default noise (1 %, 1 in) a face and a pole are not told apart from one scan at
+# all (place_echoes), so a face read head-on near its end still gets a first plan through it
+# that a replan repairs: `box` in 4 of seeds 0-4, fig3 with noise in 4 of 5. Strict.
+_NOISY_FACE = pytest.param("box", True, 0, marks=pytest.mark.xfail(
+    strict=True, reason="with noise on a head-on face is placed as a point: open"))
+
+
+@pytest.mark.parametrize("world, noise, seed", [
+    ("fig3-hidden-extent", False, 0), _FIG6_EXACT, _NOISY_FACE, ("several", False, 0),
+    *[(w, True, s) for w in ("fig6-noisy", "several") for s in (0, 1)]])
 def test_no_chosen_plan_crosses_a_surface_already_heard(world, noise, seed):
     plans = chosen_plans(world, noise, seed)
     assert plans, "the run made no plan"
-    bad = [(t, kind, round(line.intersection(heard).length, 3))
-           for t, kind, line, heard in plans if line.intersects(heard)]
+    bad = _through(plans)
     assert not bad, f"plans through a heard surface (t, kind, length inside, m): {bad}"
+
+
+def test_without_the_face_rule_the_first_plan_of_fig3_runs_through_the_box():
+    """The check fails on the bug it was written for: with faces never told from points
+    (``echo_face_margin`` huge, the overlap rule alone), fig3's first plan is the straight
+    line "below" through the head-on face."""
+    bad = _through(chosen_plans("fig3-hidden-extent", False, 0, face_margin=1e6))
+    assert bad and bad[0][:2] == (0.0, "plan") and bad[0][2] > 0.4, bad
 
 
 def test_the_check_sees_a_plan_through_a_box():

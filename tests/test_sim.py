@@ -70,8 +70,10 @@ def _drifting_sim() -> Simulation:
 
 def test_observation_carries_no_ground_truth():
     names = {f.name for f in dataclasses.fields(Observation)}
+    # range_sigma and range_quantum: the sonar's datasheet accuracy, like fov and max_range
     assert names == {"t", "ranges", "bearings", "fov", "min_range", "max_range",
-                     "turret_radius", "fresh", "pose", "goal", "goal_tolerance"}
+                     "turret_radius", "fresh", "pose", "goal", "goal_tolerance",
+                     "range_sigma", "range_quantum"}
     sim = _drifting_sim()
     assert controller_pose_is_odometry(sim, 60)
     # the check is not vacuous: by then odometry and truth have parted

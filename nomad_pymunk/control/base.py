@@ -29,6 +29,9 @@ class Observation:
     pose: odometry pose (x m, y m, theta rad).
     goal: goal point in the odometry frame, m (odometry starts at the known start pose).
     goal_tolerance: m.
+    range_sigma: the sonar's range noise as its datasheet gives it, a fraction of the range
+        (1 sigma), and range_quantum its range resolution, m: both 0 for an exact sonar.
+        A property of the sensor, like fov and max_range, not of the world.
     """
 
     t: float
@@ -42,6 +45,8 @@ class Observation:
     pose: tuple[float, float, float]
     goal: tuple[float, float]
     goal_tolerance: float
+    range_sigma: float = 0.0
+    range_quantum: float = 0.0
 
 
 @dataclass(frozen=True, slots=True)

@@ -3,8 +3,10 @@ the echoes heard so far, in the odometry frame (m, rad).
 
 * **Placement** (:func:`place_echoes`): an echo is placed with what the ring knows: a beam
   whose neighbour reads about the same range puts its echo in the overlap of the two cones
-  (on the bisector of the two axes); a beam alone puts it on its axis, since the echo must
-  then lie in the part of the cone no neighbour covers. Max-range readings insert nothing.
+  (on the bisector of the two axes), unless the two readings differ too much for one point
+  and fit a flat face read head-on (then at the face's foot: a departure, for an exact
+  sonar); a beam alone puts it on its axis, since the echo must then lie in the part of the
+  cone no neighbour covers. Max-range readings insert nothing.
 * **Map** (:class:`EchoMap`): a bounded 0.1 m grid of echo points. A cell's point is the
   mean of its echoes weighted by ``1/range^2`` (near echoes count more), and a cell is
   deleted when a later, nearer echo shows the beam passes through it (:meth:`EchoMap.carve`),
@@ -30,11 +32,13 @@ from .base import Observation
 # --------------------------------------------------------------------------- echo placement
 
 
+
 def place_echoes(
     ranges: np.ndarray, bearings: np.ndarray, pose: tuple[float, float, float],
     turret_radius: float, max_range: float, fov: float, fresh: np.ndarray | None = None,
     map_range: float = 3.0, same_abs: float = 0.03, same_rel: float = 0.02,
-    spread: bool = False,
+    spread: bool = False, range_sigma: float = 0.0, range_quantum: float = 0.0,
+    face_margin: float = 0.02,
 ) -> tuple[np.ndarray, ...]:
     """Echo points (k, 2) in the odometry frame and their ranges (k,), m; with ``spread``
     also their lateral uncertainty (k,), m (see below).
@@ -44,7 +48,17 @@ def place_echoes(
     for each neighbour j whose cone overlaps it:
 
     * j reads about the same (``|r_j - r_i| <= same_abs + same_rel * r_i``): the echo is the
-      same point, in the overlap of the two cones;
+      same point, in the overlap of the two cones, unless the farther reading is too long
+      for one point there and fits a flat face instead (:func:`_face_foot`): then the nearer
+      beam's echo is that face's foot, the farther beam's its cone edge toward it. "Too
+      long" is beyond what one point gives (the transducers' offset, mm) by ``face_margin``
+      (m; a round pole is no point: up to 0.017 m more for poles up to 0.2 m across at
+      0.8-3.2 m, measured) plus three sigma of two readings' difference and the resolution,
+      from the sonar's datasheet figures ``range_sigma`` (fraction of range) and
+      ``range_quantum`` (m). With the default noise (1 %, 1 in) that exceeds the "same"
+      band, so point and face are not told apart; an exact sonar (both 0) tells them apart,
+      and fig3's head-on face is put at its foot (2.775 and 2.815 m: 0.15 deg off the axis,
+      where the overlap rule put it 11 deg off, 0.54 m up the face);
     * j reads longer, or nothing: the echo is not in j's cone (j would read it), so it is
       in the part of the cone j does not cover;
     * j reads shorter: j's nearer surface most likely runs on into this cone, whose nearest
@@ -58,7 +72,8 @@ def place_echoes(
     left: a lone beam whose neighbours read longer keeps the 15 deg between their cones
     (``w`` = 7.5 deg, 0.38 m at 2.9 m), an echo in the overlap of two cones the 7.5 deg
     overlap (``w`` = 3.75 deg); an echo put at a cone edge by a shorter neighbour, or on the
-    axis because the constraints conflict, is a guess and keeps the whole cone (``w = fov/2``).
+    axis because the constraints conflict, is a guess and keeps the whole cone (``w = fov/2``);
+    an echo placed on a face keeps the overlap's 3.75 deg.
     """
     r: list[float] = np.asarray(ranges, dtype=float).tolist()
     b: tuple[float, ...] = tuple(np.asarray(bearings, dtype=float).tolist())
@@ -69,6 +84,7 @@ def place_echoes(
     fr = [True] * n if fresh is None else [bool(v) for v in fresh]
     x, y, th = pose
     half = 0.5 * fov
+    noise_k = 3.0 * math.sqrt(2.0) * range_sigma  # 3 sigma of two readings' difference
     out: list[tuple[float, float]] = []
     rng: list[float] = []
     sig: list[float] = []
@@ -78,11 +94,19 @@ def place_echoes(
             continue
         lo, hi = -half, half
         guess = False
+        w_face = 0.0  # > 0: placed on a face, with an overlap's uncertainty (rad)
         if n >= 3:
             tol = same_abs + same_rel * ri
             for j, edge, pos in neighbours[i]:
                 diff = r[j] - ri if valid[j] else math.inf
-                if abs(diff) <= tol:  # the same echo: in the overlap
+                face = (_face_foot(min(ri, r[j]), max(ri, r[j]), edge, half, turret_radius,
+                                   face_margin + noise_k * max(ri, r[j]) + range_quantum)
+                        if abs(diff) <= tol else None)
+                if face is not None:  # a face: at our foot, or at our edge toward j's foot
+                    at = (face if diff > 0.0 else half) * (1.0 if pos else -1.0)
+                    lo, hi = max(lo, at), min(hi, at)
+                    w_face = 0.5 * (half - abs(edge))
+                elif abs(diff) <= tol:  # the same echo: in the overlap
                     lo, hi = (max(lo, edge), hi) if pos else (lo, min(hi, edge))
                 elif diff > tol:  # j would have seen it: not in the overlap
                     lo, hi = (lo, min(hi, edge)) if pos else (max(lo, edge), hi)
@@ -90,7 +114,10 @@ def place_echoes(
                     lo, hi = (max(lo, half), hi) if pos else (lo, min(hi, -half))
                     guess = True
         off = 0.5 * (lo + hi) if lo <= hi else 0.0
-        w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
+        if w_face and lo <= hi:  # as well placed as an overlap echo (it may be a pole)
+            w = w_face
+        else:
+            w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
         a = th + b[i]
         out.append((x + turret_radius * math.cos(a) + ri * math.cos(a + off),
                     y + turret_radius * math.sin(a) + ri * math.sin(a + off)))
@@ -118,6 +145,40 @@ def _overlapping_neighbours(bearings: tuple[float, ...], fov: float
                 row.append((j, gap - math.copysign(half, gap), gap > 0.0))
         out.append(tuple(row))
     return tuple(out)
+
+
+
+def _face_foot(r_near: float, r_far: float, edge: float, half: float, turret: float,
+               margin: float = 0.0) -> float | None:
+    """Where a flat face lies that two overlapping beams both read (m, rad), or None when a
+    single point in their overlap explains the two readings as well.
+
+    The nearer reading ``r_near`` is taken as the foot of the perpendicular from its
+    transducer, at an angle ``psi`` off its axis toward the other beam; the other beam then
+    reads the face at its own cone edge nearest the first axis (``|edge|`` off that axis),
+    from a transducer ``turret`` away on the ring. Solving the farther reading for ``psi``
+    (the range grows as the foot moves away from the overlap; bisection on [-half, |edge|])
+    gives the foot's angle, rad (positive toward the other beam). A foot at or beyond
+    ``|edge|`` lies in the overlap, where one point and one face read alike, and so does a
+    farther reading within ``margin`` (m) of what such a point gives: None then, and the
+    overlap rule of :func:`place_echoes` applies.
+    """
+    e = abs(edge)
+    g = e + half  # the angle between the two axes
+    c1, s1 = turret * (1.0 - math.cos(g)), turret * math.sin(g)
+
+    def far(psi: float) -> float:  # the farther beam's reading of a face with foot at psi
+        return (r_near + c1 * math.cos(psi) - s1 * math.sin(psi)) / math.cos(e - psi)
+
+    if r_far <= far(e) + margin:
+        return None
+    lo, hi = -half, e
+    if r_far >= far(lo):
+        return lo
+    for _ in range(30):  # far() falls monotonically on [-half, e]: 30 halvings, < 1e-9 rad
+        mid = 0.5 * (lo + hi)
+        lo, hi = (mid, hi) if far(mid) > r_far else (lo, mid)
+    return 0.5 * (lo + hi)
 
 
 class EchoMap:

@@ -115,6 +115,7 @@ class HybridController:
             echo_half_cone=math.radians(_p(params, "echo_replace_cone_deg", 15.0)),
             echo_same_abs=_p(params, "echo_same_abs", 0.03),
             echo_same_rel=_p(params, "echo_same_rel", 0.02),
+            echo_face_margin=_p(params, "echo_face_margin", 0.02),
             carve_tol_abs=_p(params, "carve_tol_abs", 0.05),
             carve_tol_rel=_p(params, "carve_tol_rel", 0.03),
         )

@@ -121,6 +121,7 @@ class PlanParams:
     echo_half_cone: float = math.radians(15.0)  # replacement cone half-angle, rad
     echo_same_abs: float = 0.03  # two beams read the same echo within this + rel * range, m
     echo_same_rel: float = 0.02
+    echo_face_margin: float = 0.02  # a face, not one point: longer by this + the noise, m
     carve_tol_abs: float = 0.05  # carve a cell nearer than a reading by this + rel * reach, m
     carve_tol_rel: float = 0.03
 
@@ -358,7 +359,9 @@ class Planner:
         pts, rng, sig = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
                                      obs.max_range, obs.fov, obs.fresh, self.map_range,
                                      self.prm.echo_same_abs, self.prm.echo_same_rel,
-                                     spread=True)
+                                     spread=True, range_sigma=obs.range_sigma,
+                                     range_quantum=obs.range_quantum,
+                                     face_margin=self.prm.echo_face_margin)
         if len(pts) == 0:
             new = pts
         else:

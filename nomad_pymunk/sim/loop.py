@@ -123,7 +123,8 @@ class Simulation:
             t=self.t, ranges=ranges.copy(), bearings=self.sonar.bearings, fov=self.sonar.fov,
             min_range=s.min_range, max_range=s.max_range, turret_radius=r.radius,
             fresh=fresh.copy(), pose=pose, goal=r.goal,
-            goal_tolerance=r.goal_tolerance,
+            goal_tolerance=r.goal_tolerance, range_sigma=s.range_noise if s.noise else 0.0,
+            range_quantum=s.quantum if s.noise else 0.0,
         )
 
     def tick(self) -> TickRecord:

@@ -250,6 +250,13 @@ class ControllerSpec(_Spec):
         0.02, ge=0.0, description="Echo placement: the range-proportional part of that "
         "tolerance (0.02 = 2% of the range)."
     )
+    echo_face_margin: float = Field(
+        0.02, ge=0.0, description="Echo placement: two beams that read the same echo are "
+        "taken for a flat face (the nearer one's echo at the face's foot) when the farther "
+        "reads longer than one point in their overlap would by more than this, m, plus the "
+        "sonar's noise (3 sigma and its resolution): 0.02 m covers round poles up to 0.2 m "
+        "across 0.8-3.2 m (measured at most 0.017 m). Large values turn it off."
+    )
     carve_tol_abs: float = Field(
         0.05, ge=0.0, description="Echo map: a cell in a fresh beam's cone nearer than its "
         "reading by more than this plus carve_tol_rel times the reach is deleted, m."

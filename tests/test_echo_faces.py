@@ -1,0 +1,122 @@
+"""Echo placement on faces read head-on (control/echomap.py place_echoes, _face_foot): two
+overlapping beams that read "the same" range are one point in their overlap, unless the
+farther reading is too long for that and fits a flat face, whose foot the nearer beam then
+heard. Hand-computed geometry, and the real sonar on boxes and poles (noise off)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from nomad_pymunk.control.echomap import _face_foot, place_echoes
+from nomad_pymunk.sim import Simulation
+from nomad_pymunk.worldfile import from_dict
+
+R = 0.225  # turret radius, m
+FOV = math.radians(30.0)
+HALF, EDGE = FOV / 2, math.radians(7.5)  # j's cone edge, 7.5 deg off our axis
+BEARINGS = np.arange(16) * 2 * math.pi / 16
+MAX = 6.5
+
+
+def _far(r_near: float, psi: float) -> float:
+    """By hand: the farther beam's reading (m) of a flat face whose foot is ``psi`` (rad) off
+    the nearer beam's axis, toward the farther beam (axes 22.5 deg apart on the rim): the
+    distance of the face from the farther transducer, over the cosine of the angle between
+    the face's normal and that beam's cone edge."""
+    g = math.radians(22.5)
+    # transducers at R (1, 0) and R (cos g, sin g); the face's normal (cos psi, sin psi)
+    d_far = r_near + R * (1 - math.cos(g)) * math.cos(psi) - R * math.sin(g) * math.sin(psi)
+    return d_far / math.cos(EDGE - psi)
+
+
+@pytest.mark.parametrize("r_near", [1.0, 2.0, 2.9])
+@pytest.mark.parametrize("psi_deg", [-12.0, -5.0, 0.0, 4.0])
+def test_face_foot_inverts_the_flat_face_reading(r_near, psi_deg):
+    psi = math.radians(psi_deg)
+    got = _face_foot(r_near, _far(r_near, psi), EDGE, HALF, R)
+    assert got is not None and got == pytest.approx(psi, abs=1e-6)
+
+
+def test_one_point_in_the_overlap_is_no_face():
+    # a point on the bisector reads the same from both transducers; one at the overlap's
+    # edge 5.7 mm longer (R (cos 7.5 - cos 15) at any range): both are the overlap rule's
+    assert _face_foot(2.0, 2.0, EDGE, HALF, R) is None
+    at_edge = 2.0 + R * (math.cos(EDGE) - math.cos(math.radians(15.0)))
+    assert at_edge - 2.0 == pytest.approx(0.00574, abs=1e-5)
+    assert _face_foot(2.0, at_edge - 1e-9, EDGE, HALF, R) is None
+    assert _face_foot(2.0, at_edge + 0.01, EDGE, HALF, R) is not None
+    # the margin: 0.01 m longer is within 0.02 m of a point, so not a face
+    assert _face_foot(2.0, at_edge + 0.01, EDGE, HALF, R, margin=0.02) is None
+
+
+def _ranges(**kw: float) -> np.ndarray:
+    r = np.full(16, MAX)
+    for k, v in kw.items():
+        r[int(k[1:])] = v
+    return r
+
+
+def test_fig3_head_on_face_is_placed_at_its_foot():
+    # fig3's first scan: the box face x = 3 m, from (0, 0) heading 0: beam 0 reads its foot
+    # at 2.775 m, beam 1 its cone edge at 2.815 m. The overlap rule put both 11.25 deg up
+    # (y = 0.54 m); the face rule puts beam 0's echo at the foot (3, 0) and beam 1's at its
+    # edge toward beam 0, 7.5 deg up from the transducer at 22.5 deg (y = 0.086 + 0.367).
+    pts, _ = place_echoes(_ranges(b0=2.775, b1=2.815), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV)
+    assert pts[0] == pytest.approx([3.0, 0.0], abs=0.01)
+    a1 = math.radians(22.5)
+    edge1 = (R * math.cos(a1) + 2.815 * math.cos(EDGE), R * math.sin(a1) + 2.815 * math.sin(EDGE))
+    assert pts[1] == pytest.approx(edge1, abs=1e-9)
+    old, _ = place_echoes(_ranges(b0=2.775, b1=2.815), BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV,
+                          face_margin=1e6)
+    assert old[0, 1] == pytest.approx(0.54, abs=0.01)  # the overlap bisector, as before
+
+
+def test_with_the_default_noise_faces_and_points_are_not_told_apart():
+    # 1 % range noise and the 1 in quantum: 3 sigma of two readings' difference (0.119 m at
+    # 2.8 m) + 0.0254 exceeds the whole "same" band (0.03 + 2 %), so the overlap rule holds
+    r = _ranges(b0=2.775, b1=2.815)
+    noisy = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, range_sigma=0.01,
+                         range_quantum=0.0254)
+    overlap = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, face_margin=1e6)
+    np.testing.assert_array_equal(noisy[0], overlap[0])
+
+
+def _first_scan(obstacle: dict, heading: float = 0.0):
+    spec = from_dict({"name": "t", "robot": {"start": [0.0, 0.0], "goal": [9.0, 0.0],
+                                             "heading_deg": math.degrees(heading)},
+                      "sonar": {"noise": False}, "odometry": {"noise": False},
+                      "obstacle": [obstacle]})
+    obs = Simulation(spec, 0, "go-to-goal").observe()
+    pts, _ = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
+                          obs.max_range, obs.fov)
+    base, _ = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
+                           obs.max_range, obs.fov, face_margin=1e6)
+    return pts, base
+
+
+@pytest.mark.parametrize("d, heading_deg", [(2.0, 0.0), (2.8, 0.0), (2.8, 2.0)])
+def test_the_sonar_on_a_head_on_face_gives_an_echo_at_its_foot(d, heading_deg):
+    """fig3's box moved to x = d (its face from y = -0.25 to 0.9 m), read by the real ring
+    (noise off): an echo lies within 0.03 m of the face's foot (d, 0); the overlap rule
+    alone put none within 0.3 m of it. (Elsewhere the sub-rays, 7.5 deg apart, read a wide
+    face a little beyond its foot, the two readings do not fit a face read at the cone's
+    edge, and the overlap rule stays: e.g. 1.5 m, or 2 m at 3 deg.)"""
+    box = {"polygon": [[d, -0.25], [d + 1.0, -0.25], [d + 1.0, 0.9], [d, 0.9]]}
+    pts, base = _first_scan(box, math.radians(heading_deg))
+    assert np.hypot(pts[:, 0] - d, pts[:, 1]).min() <= 0.03, pts.tolist()
+    assert np.hypot(base[:, 0] - d, base[:, 1]).min() > 0.3, base.tolist()
+
+
+@pytest.mark.parametrize("seed", range(40))
+def test_round_poles_are_never_taken_for_faces(seed):
+    """A pole up to 0.2 m across anywhere from 0.8 to 3 m within 20 deg of ahead: the
+    placement is the overlap rule's exactly (poles read at most 17 mm more than a point,
+    within echo_face_margin = 0.02 m)."""
+    rng = np.random.default_rng(seed)
+    rad, dist, ang = rng.uniform(0.02, 0.1), rng.uniform(0.8, 3.0), rng.uniform(-0.35, 0.35)
+    pts, base = _first_scan({"circle": {"center": [dist * math.cos(ang), dist * math.sin(ang)],
+                                        "radius": rad}})
+    np.testing.assert_array_equal(pts, base)
