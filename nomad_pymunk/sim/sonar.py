@@ -120,6 +120,7 @@ class SonarRing:
         self._groups = max(1, n // 4) if spec.firing == "sequential" else 1
         self._all_beams = np.arange(n)
         self._all_beams.setflags(write=False)
+        self._all_beams_l = self._all_beams.tolist()
         self._c_buffers(n, m)
         # Round obstacles for the exact cone geometry: (K, 3) centre x, y, radius (m).
         self._pole_keys = list(self.circles)
@@ -159,7 +160,9 @@ class SonarRing:
         # memoryview reads info->point.x as ``[1]`` in one step where ``info.point.x``
         # builds two cdata objects (tools/bench.py tick: ~15 us of a scan).
         self._c_mount_l = [self._c_mount[b] for b in range(n)]
-        self._c_ends_l = [self._c_ends[j] for j in range(n * m)]
+        # Per beam, its sub-rays as (index of dx in the flat direction list, C end point).
+        self._rays_of_beam = [[(2 * j, self._c_ends[j]) for j in range(b * m, b * m + m)]
+                              for b in range(n)]
         # cpSegmentQueryInfo: shape pointer, point (x, y), normal (x, y), alpha.
         assert ffi.offsetof("cpSegmentQueryInfo", "point") == 8
         assert ffi.offsetof("cpSegmentQueryInfo", "normal") == 24
@@ -212,10 +215,11 @@ class SonarRing:
         """Fire from the true pose (x, y m; heading rad, world frame); return (ranges m,
         fresh mask). The arrays are reused."""
         spec = self.spec
-        beams = self._next_beams()
-        # Slicing with ``sel`` picks the fired beams; a plain view when all of them fire.
-        sel = slice(None) if self._groups == 1 else beams
-        beams_l = beams.tolist()
+        if self._groups == 1:  # all beams fire: the index lists are made once
+            beams, beams_l, sel = self._all_beams, self._all_beams_l, slice(None)
+        else:
+            beams = self._next_beams()
+            beams_l, sel = beams.tolist(), beams
         mount, dirs = self._aim(x, y, heading)
         mount_l = mount.tolist()
         hits = self._cast(mount_l, dirs.ravel().tolist() if spec.noise else None, beams_l)
@@ -223,14 +227,18 @@ class SonarRing:
         if len(self._poles):
             self._poles_in_cones(hits, mount, x, y, heading, beams_l, sel)
         if len(self._thin_r):
-            self._thin_in_cones(hits, mount, x, y, heading, beams_l, sel)
+            self._thin_in_cones(hits, mount_l, x, y, heading, beams_l, sel)
         if spec.noise:
             hits = self._noisy(hits)
         # np.clip's result, without its Python-level wrapper (a few us at this size)
         r = np.minimum(np.maximum(hits, spec.min_range, out=hits), spec.max_range, out=hits)
-        self.ranges[sel] = r[sel]
-        self.fresh[:] = False
-        self.fresh[sel] = True
+        if self._groups == 1:
+            self.ranges[:] = r
+            self.fresh[:] = True
+        else:
+            self.ranges[sel] = r[sel]
+            self.fresh[:] = False
+            self.fresh[sel] = True
         return self.ranges, self.fresh
 
     def _next_beams(self) -> np.ndarray:
@@ -265,14 +273,12 @@ class SonarRing:
         queries read the C buffers :meth:`_aim` filled.
         """
         spec = self.spec
-        m = spec.rays_per_beam
         space = self.space._space
         info = self._info
         radius = spec.ray_radius
         cos_spec = self._cos_specular
         query = lib.cpSpaceSegmentQueryFirst
-        null = ffi.NULL
-        filt, starts, ends = self._filter, self._c_mount_l, self._c_ends_l
+        filt, starts, rays = self._filter, self._c_mount_l, self._rays_of_beam
         res = self._info_d  # [1], [2]: hit point x, y; [3], [4]: normal x, y
         max_range = spec.max_range
         out = [max_range] * spec.count
@@ -282,9 +288,9 @@ class SonarRing:
             ox, oy = mount[b]
             start = starts[b]
             best = max_range
-            for j in range(b * m, b * m + m):
-                shape = query(space, start, ends[j], radius, filt, info)
-                if shape == null:
+            for j2, end in rays[b]:  # j2: index of the sub-ray's dx in ``dirs``
+                shape = query(space, start, end, radius, filt, info)
+                if not shape:  # NULL: no hit
                     continue
                 round_ = circles.get(shape) if circles else None
                 if round_ is not None:
@@ -292,8 +298,8 @@ class SonarRing:
                     # echoes from there, whatever part of it the sub-ray met.
                     r = hypot(round_[0] - ox, round_[1] - oy) - round_[2]
                 else:
-                    if dirs is not None and -(dirs[2 * j] * res[3]
-                                              + dirs[2 * j + 1] * res[4]) < cos_spec:
+                    if dirs is not None and -(dirs[j2] * res[3]
+                                              + dirs[j2 + 1] * res[4]) < cos_spec:
                         continue  # specular: the echo is reflected away from the transducer
                     r = hypot(res[1] - ox, res[2] - oy)
                 if r < best:
@@ -367,8 +373,9 @@ class SonarRing:
                 hits[b] = r
                 done = i
 
-    def _thin_in_cones(self, hits: np.ndarray, mount: np.ndarray, x: float, y: float,
-                       heading: float, beams: list[int], sel: slice | np.ndarray) -> None:
+    def _thin_in_cones(self, hits: np.ndarray, mount_l: list[list[float]], x: float,
+                       y: float, heading: float, beams: list[int], sel: slice | np.ndarray
+                       ) -> None:
         """Exact nearest echo of the thin polygons in each fired beam's wedge (the rule is
         in the module docstring). Updates ``hits`` (m) in place.
 
@@ -413,36 +420,42 @@ class SonarRing:
         # By beam, lowest bound first (ties: piece order); no bound is NaN, the sort is total.
         order = sorted(zip(ii.tolist(), lower[cand].tolist(),
                            (jj if near is None else near[jj]).tolist(), strict=True))
-        mount_l = mount.tolist()
         axes = (self.bearings[sel] + heading).tolist()
         cx, cy, rad, shapes = self._thin_cx_l, self._thin_cy_l, self._thin_r_l, self._thin_shapes
         ch, sh = self._cos_half, self._sin_half
         pq, space, filt, info = self._pq_info, self.space._space, self._filter, self._info
-        point_query, los, null = lib.cpShapePointQuery, lib.cpSpaceSegmentQueryFirst, ffi.NULL
+        point_query, los = lib.cpShapePointQuery, lib.cpSpaceSegmentQueryFirst
         starts, near_pt = self._c_mount_l, self._pq_d  # near_pt[1], [2]: nearest point x, y
-        best_of = hits.tolist()  # the beams' readings as floats, kept in step with hits
+        hypot = math.hypot
+        # The beam slot whose locals below are loaded (its beam b reads ``best``, m).
+        slot, b, best = -1, -1, math.inf
         for i, _, k in order:
-            b = beams[i]
-            best = best_of[b]
-            ox, oy = mount_l[b]
-            if math.hypot(cx[k] - ox, cy[k] - oy) - rad[k] >= best - 1e-6:
+            if i != slot:  # the order is by beam slot: load that beam once
+                if slot >= 0:
+                    hits[b] = best
+                slot, b = i, beams[i]
+                best = float(hits[b])
+                ox, oy = mount_l[b]
+                start = starts[b]
+                ca, sa = math.cos(axes[i]), math.sin(axes[i])  # the beam axis, world
+            if hypot(cx[k] - ox, cy[k] - oy) - rad[k] >= best - 1e-6:
                 continue
-            r = point_query(shapes[k], starts[b], pq)  # the C mount holds (ox, oy)
+            r = point_query(shapes[k], start, pq)  # the C mount holds (ox, oy)
             if r <= 0.0 or r >= best - 1e-6:
                 continue  # inside it (the touching check reads that), or nothing nearer
-            ca, sa = math.cos(axes[i]), math.sin(axes[i])
             px, py = near_pt[1] - ox, near_pt[2] - oy
             if (px * ca + py * sa) * sh >= abs(py * ca - px * sa) * ch:
                 # The nearest point outright is in the wedge: a vertex or the foot of the
                 # perpendicular on a face (normal incidence), audible either way; heard if
-                # a thin ray to just short of it meets nothing.
+                # a thin ray to just short of it meets nothing (a NULL shape is false).
                 f = max(r - _LOS_SHORT, 0.0) / r
-                if los(space, starts[b], (ox + px * f, oy + py * f), 0.0, filt, info) == null:
-                    hits[b] = best_of[b] = r
+                if not los(space, start, (ox + px * f, oy + py * f), 0.0, filt, info):
+                    best = r
                 continue
             r = self._on_bounding_rays(k, b, ox, oy, ca, sa, best)
             if r < best:
-                hits[b] = best_of[b] = r
+                best = r
+        hits[b] = best
 
     def _on_bounding_rays(self, k: int, b: int, ox: float, oy: float, ca: float, sa: float,
                           best: float) -> float:
