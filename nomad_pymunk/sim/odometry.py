@@ -45,34 +45,37 @@ class Odometry:
         self._bias = math.radians(spec.heading_bias_deg_per_m)
         self._s_h = math.radians(spec.sigma_heading_deg)
         self._s_hm = math.radians(spec.sigma_heading_per_m_deg)
+        self._noise = spec.noise
+        self._scale = 1.0 + spec.scale_error  # the systematic scale factor on ds
+        self._s_d = spec.sigma_distance
         self._n: list[list[float]] = []
         self._i = 0
 
     def update(self, ds: float, dth: float) -> None:
-        """Integrate one encoder increment: ds m along the heading, dth rad of steering."""
+        """Integrate one encoder increment: ds m along the heading, dth rad of steering.
+
+        Hot path (10 calls per control tick): the corruption is written out here and the
+        spec's numbers are read from attributes set once, the same arithmetic in the same
+        order as the module docstring's formula."""
         self.distance += abs(ds)  # the wheel motion itself, before its errors
         self.turned += abs(dth)
-        if self.spec.noise and (ds or dth):
-            ds, dth = self._corrupt(ds, dth)
+        if self._noise and (ds or dth):
+            i = self._i
+            if i >= len(self._n):
+                self._n = self.rng.standard_normal((_BLOCK, 3)).tolist()  # floats, not views
+                i = 0
+            n1, n2, n3 = self._n[i]
+            self._i = i + 1
+            a_ds, a_th = abs(ds), abs(dth)
+            ds, dth = (ds * self._scale + self._s_d * math.sqrt(a_ds) * n1,
+                       dth + self._bias * a_ds + self._s_h * math.sqrt(a_th) * n2
+                       + self._s_hm * math.sqrt(a_ds) * n3)
         # The body's velocity direction was set one step before the heading it now has
         # (robot.py), hence the lagged heading in the position update.
         self.x += ds * math.cos(self._theta_lag)
         self.y += ds * math.sin(self._theta_lag)
         self._theta_lag = self.theta
         self.theta += dth
-
-    def _corrupt(self, ds: float, dth: float) -> tuple[float, float]:
-        if self._i >= len(self._n):
-            self._n = self.rng.standard_normal((_BLOCK, 3)).tolist()  # floats, not views
-            self._i = 0
-        n1, n2, n3 = self._n[self._i]
-        self._i += 1
-        s = self.spec
-        a_ds, a_th = abs(ds), abs(dth)
-        ds2 = ds * (1.0 + s.scale_error) + s.sigma_distance * math.sqrt(a_ds) * n1
-        dth2 = (dth + self._bias * a_ds + self._s_h * math.sqrt(a_th) * n2
-                + self._s_hm * math.sqrt(a_ds) * n3)
-        return ds2, dth2
 
     @property
     def pose(self) -> tuple[float, float, float]:

@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass, fields
+from operator import attrgetter
 
 SCALARS = (
     "t", "x", "y", "theta", "odom_x", "odom_y", "odom_theta",
@@ -73,10 +74,33 @@ def _fmt(v: float) -> str:
     return "nan" if math.isnan(v) else ("inf" if v > 0 else "-inf")
 
 
+_SCALARS_FMT = ",".join(["%.6f"] * len(SCALARS))  # "%.6f" % v is f"{v:.6f}"; nan, inf too
+_scalars_of = attrgetter(*SCALARS)
+#: _fmt of sonar ranges seen before (with noise on they are whole inches: few values).
+_RANGE_TEXT: dict[float, str] = {}
+_RANGE_TEXT_MAX = 4096
+
+
 def format_row(rec: TickRecord) -> str:
-    """One CSV line (no newline); 6 decimals, so equal runs give equal bytes."""
-    vals = [getattr(rec, k) for k in SCALARS]
-    return ",".join([_fmt(v) for v in vals] + [_fmt(r) for r in rec.ranges])
+    """One CSV line (no newline); 6 decimals, so equal runs give equal bytes.
+
+    Each field is :func:`_fmt` of its value: the scalars are formatted by one ``%`` and
+    stripped of trailing zeros (a field left ending in "." gets its "0" back at the end),
+    the ranges come from a cache of their text. Hot path: the run writer formats every
+    tick (tools/bench.py tick; about half the time of a field-by-field _fmt)."""
+    head = ",".join([f.rstrip("0") for f in (_SCALARS_FMT % _scalars_of(rec)).split(",")])
+    cache = _RANGE_TEXT
+    texts = [head]
+    for r in rec.ranges:
+        t = cache.get(r)
+        if t is None or r == 0.0:  # 0.0 and -0.0 are one key: never cached
+            t = _fmt(r)
+            if r == r and r != 0.0:  # nan is never found again (nan != nan)
+                if len(cache) >= _RANGE_TEXT_MAX:  # ranges that never repeat (noise off)
+                    cache.clear()
+                cache[r] = t
+        texts.append(t)
+    return (",".join(texts) + ",").replace(".,", ".0,")[:-1]
 
 
 def parse_row(header: list[str], row: list[str]) -> TickRecord:

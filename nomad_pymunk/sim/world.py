@@ -58,6 +58,10 @@ class World:
             self.space.add(*bounds_shapes(self.space.static_body, spec.bounds.min,
                                           spec.bounds.max))
         self._pq_info = ffi.new("cpPointQueryInfo *")
+        # SENSE_FILTER as a C struct, made once: cffi would convert the tuple on every
+        # query (clearance_within runs every physics step; ~0.5 us a call saved).
+        self._sense_ref = ffi.new("cpShapeFilter *", SENSE_FILTER)
+        self._sense = self._sense_ref[0]
         # The fast step below reads pymunk's own bookkeeping; any other pymunk keeps
         # Space.step.
         self._fast_step = not self.space.threaded and all(
@@ -106,10 +110,10 @@ class World:
         """
         info = self._pq_info
         if lib.cpSpacePointQueryNearest(self.space._space, (x, y), max_distance,
-                                        SENSE_FILTER, info) != ffi.NULL:
+                                        self._sense, info) != ffi.NULL:
             return info.distance
         if lib.cpSpacePointQueryNearest(self.space._space, (x, y), math.inf,
-                                        SENSE_FILTER, info) != ffi.NULL:
+                                        self._sense, info) != ffi.NULL:
             return info.distance
         return math.inf
 
@@ -117,7 +121,7 @@ class World:
         """Like :meth:`clearance`, but looking only ``radius`` m around: ``inf`` when no
         surface is that close (the per-step minimum needs nothing farther)."""
         info = self._pq_info
-        if lib.cpSpacePointQueryNearest(self.space._space, (x, y), radius, SENSE_FILTER,
+        if lib.cpSpacePointQueryNearest(self.space._space, (x, y), radius, self._sense,
                                         info) != ffi.NULL:
             return info.distance
         return math.inf
