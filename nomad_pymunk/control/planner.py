@@ -16,11 +16,17 @@ the frame, the obstacle clusters and the via points in :mod:`.viapoints`.
   through start, via points and goal, which minimises ``integral f''^2 dx`` among curves
   through those points (eq. (7) with ``f''`` for the curvature); that integral is the cost
   (:func:`.spline.bending_cost`, exact).
-* **Several obstacles** are planned *one after another along the start-to-goal axis, fitted
-  jointly*: the first blocking obstacle gets both sides; for each side, the next obstacle
-  the resulting spline comes within ``C_s + margin`` of gets the cheaper of its two sides, and
-  so on (greedy, at most ``max_obstacles``); one natural spline passes through all the via
-  points. The event reports the two candidates for the first obstacle.
+* **Several obstacles** are planned *jointly, a side per obstacle*: the first blocking
+  obstacle gets both sides; for each, the next obstacle the spline comes within
+  ``C_s + margin`` of gets both of its sides, and so on, depth first: every combination of
+  sides over at most ``max_obstacles`` obstacles (so at most ``2^(max_obstacles - 1)``
+  combinations per first side, 8 with the default 4, each one natural spline through all
+  its via points), and the feasible one of least ``integral f''^2`` wins (the paper's
+  above/below, generalised). *Hysteresis*: a combination that passes an obstacle on
+  another side than the path being driven passed it is taken only if it costs less than
+  ``1 - tie`` times the best one that keeps those sides (``side_changes`` in the plan
+  event names the obstacles whose side changed). The event reports the two candidates for
+  the first obstacle, each with its sides.
 * **Choice** (a departure): the paper keeps the cheaper side. Here a feasible side whose
   clearance is at least ``C_s - clear_slack`` wins over one that is not, whatever the costs
   (``clear_slack = inf`` restores the cost-only rule): in cluttered worlds the cheaper side
@@ -67,14 +73,21 @@ class Candidate:
     feasible: bool
     knots: np.ndarray
     path: Path
+    sides: tuple[str, ...] = ()  # the side of each obstacle passed, in the order planned
+    changes: int = 0  # obstacles after the first passed on another side than before
 
     def as_event(self, n: int = 40) -> dict[str, Any]:
         pts = self.path.sample(n)
-        return {"side": self.side, "cost": round(float(self.cost), 6),
-                "clearance": (round(float(self.clearance), 4) if math.isfinite(self.clearance)
-                              else None),
-                "feasible": bool(self.feasible),
-                "points": [[round(float(px), 4), round(float(py), 4)] for px, py in pts]}
+        ev = {"side": self.side, "cost": round(float(self.cost), 6),
+              "clearance": (round(float(self.clearance), 4) if math.isfinite(self.clearance)
+                            else None),
+              "feasible": bool(self.feasible),
+              "points": [[round(float(px), 4), round(float(py), 4)] for px, py in pts]}
+        if len(self.sides) > 1:  # one obstacle: the side says it all
+            ev["sides"] = list(self.sides)
+        if self.changes:
+            ev["side_changes"] = self.changes
+        return ev
 
 
 @dataclass
@@ -193,44 +206,92 @@ class _PlanProblem:
             return None
         return min(hit, key=lambda lab: float(self.members[lab][:, 0].min()))
 
-    def best_side(self, assign: list[tuple[int, str]], nxt: int
-                  ) -> tuple[str, NaturalSpline, np.ndarray, np.ndarray, float]:
-        """Of the two sides of cluster ``nxt`` added to ``assign``, the feasible one if only
-        one is, else the one of least cost (eq. (7), first in :data:`SIDES` on equal
-        keys): its side, spline, knots, samples and clearance (start-goal frame, m)."""
-        prm = self.prm
-        best = None
-        for s2 in SIDES:
-            spl2, knots2 = self.fit(assign + [(nxt, s2)])
-            samp2, clear2 = self.score(spl2)
-            ok = clear2 >= prm.feasible_frac * prm.c_s
-            key = (not ok, bending_cost(spl2))
-            if best is None or key < best[0]:
-                best = (key, s2, spl2, knots2, samp2, clear2)
-        assert best is not None
-        return best[1], best[2], best[3], best[4], best[5]
+    def search(self, assign: list[tuple[int, str]], passed: dict[int, str]
+               ) -> tuple[tuple, tuple | None]:
+        """The cheapest feasible way to go on from ``assign``: the next obstacle the path
+        comes within ``C_s + margin`` of on either side, and so on, depth first, the cheaper
+        side first, until none is left or ``max_obstacles`` are planned. Branch and bound:
+        a natural spline through more knots never bends less (it minimises
+        ``integral f''^2`` over the curves through its knots), so a branch whose cost already
+        reaches the best feasible combination's is cut. Returns the best combination and
+        the best one keeping the sides of ``passed`` (None if there is none), each as
+        (infeasible, cost 1/m, sides, spline, knots, clearance m)."""
+        ok = self.prm.feasible_frac * self.prm.c_s
+        best: list[tuple | None] = [None, None]  # overall, keeping the sides of ``passed``
 
-    def candidate(self, first: int, side: str, start: tuple[float, float], theta: float
-                  ) -> Candidate:
-        """The candidate passing cluster ``first`` on ``side``, then each next blocking
-        cluster on its better side (:meth:`best_side`, at most ``max_obstacles`` in all),
-        one spline through all their via points; its path in the odometry frame of
-        ``start`` (m) and ``theta`` (rad, the start-goal axis), its knots in the start-goal
-        frame, m."""
-        prm = self.prm
-        assign = [(first, side)]
+        def cut(cost: float, keeps: bool) -> bool:
+            b, k = best
+            over = b is not None and not b[0] and cost >= b[1]
+            return over and (not keeps or (k is not None and not k[0] and cost >= k[1]))
+
+        def visit(a: list[tuple[int, str]], spl: NaturalSpline, knots: np.ndarray,
+                  samp: np.ndarray, clear: float, keeps: bool) -> None:
+            cost = bending_cost(spl)  # eq. (7): integral of f''^2, 1/m
+            if cut(cost, keeps):
+                return
+            nxt = self.next_blocker(samp, a) if len(a) < self.prm.max_obstacles else None
+            if nxt is None:
+                leaf = (clear < ok, cost, a, spl, knots, clear)
+                if best[0] is None or leaf[:2] < best[0][:2]:
+                    best[0] = leaf
+                if keeps and (best[1] is None or leaf[:2] < best[1][:2]):
+                    best[1] = leaf
+                return
+            kids = []
+            for s2 in SIDES:
+                a2 = a + [(nxt, s2)]
+                spl2, knots2 = self.fit(a2)
+                samp2, clear2 = self.score(spl2)
+                kids.append((bending_cost(spl2), a2, spl2, knots2, samp2, clear2,
+                             keeps and passed.get(nxt, s2) == s2))
+            for _, a2, spl2, knots2, samp2, clear2, k2 in sorted(kids, key=lambda t: t[0]):
+                visit(a2, spl2, knots2, samp2, clear2, k2)
+
         spl, knots = self.fit(assign)
         samp, clear = self.score(spl)
-        for _ in range(prm.max_obstacles - 1):
-            nxt = self.next_blocker(samp, assign)
-            if nxt is None:
-                break
-            s2, spl, knots, samp, clear = self.best_side(assign, nxt)
-            assign.append((nxt, s2))
-        cost = bending_cost(spl)  # eq. (7): integral of f''^2, 1/m
-        feasible = clear >= prm.feasible_frac * prm.c_s
-        return Candidate(side, cost, clear, feasible, knots,
-                         spline_path(spl, start, theta, length=self.length))
+        visit(assign, spl, knots, samp, clear, True)
+        assert best[0] is not None
+        return best[0], best[1]
+
+    def candidate(self, first: int, side: str, start: tuple[float, float], theta: float,
+                  passed: dict[int, str] | None = None) -> Candidate:
+        """The candidate passing cluster ``first`` on ``side``: of the combinations of sides
+        for the obstacles after it (:meth:`search`, at most ``max_obstacles`` in all) the
+        feasible one of least cost (eq. (7)), but the best one keeping the sides of
+        ``passed`` (cluster -> the side the path being driven passes it) unless another is
+        cheaper than ``1 - tie`` times it; its path in the odometry frame of ``start`` (m)
+        and ``theta`` (rad, the start-goal axis), its knots in the start-goal frame, m."""
+        passed = passed or {}
+        best, keep = self.search([(first, side)], passed)
+        if keep is not None and not (best[0] < keep[0]
+                                     or best[1] < (1.0 - self.prm.tie) * keep[1]):
+            best = keep
+        infeasible, cost, assign, spl, knots, clear = best
+        changes = sum(passed.get(lab, s) != s for lab, s in assign[1:])
+        return Candidate(side, cost, clear, not infeasible, knots,
+                         spline_path(spl, start, theta, length=self.length),
+                         tuple(s for _, s in assign), changes)
+
+    def passed_sides(self, prev: np.ndarray) -> dict[int, str]:
+        """The side on which the path being driven (``prev``, (n, 2) points, start-goal
+        frame, m) passes each cluster it spans in x: "above" where it runs above the
+        cluster's highest echo there, "below" where below its lowest; clusters it does not
+        clear either way are left out."""
+        if len(prev) < 2:
+            return {}
+        order = np.argsort(prev[:, 0], kind="stable")
+        px, py = prev[order, 0], prev[order, 1]
+        out = {}
+        for lab, m in self.members.items():
+            inside = (m[:, 0] >= px[0]) & (m[:, 0] <= px[-1])
+            if not inside.any():
+                continue
+            dy = np.interp(m[inside, 0], px, py) - m[inside, 1]
+            if np.all(dy > 0.0):
+                out[lab] = "above"
+            elif np.all(dy < 0.0):
+                out[lab] = "below"
+        return out
 
 
 def _near_line(points: np.ndarray, sigma: np.ndarray | None, start: tuple[float, float],
@@ -280,8 +341,8 @@ def _choose(cands: list[Candidate], prm: PlanParams, prefer: str | None
 
 
 def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, float],
-         prm: PlanParams, sigma: np.ndarray | None = None, prefer: str | None = None
-         ) -> Plan | None:
+         prm: PlanParams, sigma: np.ndarray | None = None, prefer: str | None = None,
+         driven: np.ndarray | None = None) -> Plan | None:
     """Plan from ``start`` to ``goal`` (odometry frame, m) around the echoes ``points``
     (n, 2) with lateral uncertainties ``sigma`` (n,), m (None: exact). Returns None when no
     obstacle blocks the straight segment.
@@ -290,7 +351,10 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     each other, same feasibility class), or when every echo of the first blocking obstacle
     that lies within ``C_s + margin`` of the line is nearer the line than its lateral
     uncertainty (the side of the line the obstacle is on is not known yet). On a near-tie
-    ``prefer`` (the side being driven) is kept; with none, the cheaper side is taken."""
+    ``prefer`` (the side being driven) is kept; with none, the cheaper side is taken.
+    ``driven`` (n, 2; odometry frame, m): points of the path being driven, whose sides of
+    the obstacles after the first are kept unless another combination is clearly cheaper
+    (:meth:`_PlanProblem.candidate`)."""
     theta = math.atan2(goal[1] - start[1], goal[0] - start[0])
     length = math.hypot(goal[0] - start[0], goal[1] - start[1])
     if length < 2.0 * prm.skip or len(points) == 0:
@@ -305,7 +369,9 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     idx = np.flatnonzero(blocking)
     first = int(labels[idx[np.argmin(loc[idx, 0])]])  # the blocking cluster nearest the start
     problem = _PlanProblem(loc, labels, tree, length, prm)
-    cands = [problem.candidate(first, s, start, theta) for s in SIDES]
+    passed = (problem.passed_sides(to_local(driven, start, theta))
+              if driven is not None else None)
+    cands = [problem.candidate(first, s, start, theta, passed) for s in SIDES]
     best, tie = _choose(cands, prm, prefer)
     on_line = (labels == first) & blocking
     unknown = bool(np.all(np.abs(loc[on_line, 1]) <= sig[on_line]))
@@ -421,7 +487,8 @@ class Planner:
 
     def _plan(self, x: float, y: float) -> Plan | None:
         return plan(self.echo_map.points(), (x, y), self.goal, self.prm,
-                    self.echo_map.sigmas(), self.side)
+                    self.echo_map.sigmas(), self.side,
+                    self._samples if self.side is not None else None)
 
     def _adopt(self, p: Plan, t: float, reason: str, events: list[dict[str, Any]]
                ) -> tuple[Path, list[dict[str, Any]]]:
