@@ -113,6 +113,13 @@ BLIND_BEARING = 0.5
 #: A leg's adopted plan nearer than radius + this to the map triggers a reroute around the
 #: unmapped echoes (:meth:`Navigator._plan_hits_map`), m.
 PLAN_MAP_SLACK = 0.05
+#: Heading error (rad) the explained-echo test of :meth:`Navigator._hide_mapped` allows for:
+#: its tolerance grows by this times the range. The pose is an estimate; a jamb heard at
+#: 1.2 m with the estimate 0.14 m and 0.12 rad off put an echo on a 0.9 m door's axis, and
+#: the planner's detour around it drove into the other jamb (seen: office 9 seed 0).
+HEADING_SLACK = 0.1
+#: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
+AXIS_RADIUS_MIN = 0.15
 
 
 def blind_ahead(obs: Observation, bearing: float = BLIND_BEARING) -> bool:
@@ -281,7 +288,8 @@ class Navigator:
         self.map: RouteMap | None = None
         if ctx.known_map:
             self.map = RouteMap(ctx.known_map, None, self.radius, self.p.route_margin,
-                                self.p.route_resolution, preferred_clearance=self.c_s)
+                                self.p.route_resolution,
+                                preferred_clearance=max(self.c_s, self.d_oa))
         self.waypoints = tuple((float(x), float(y)) for x, y in ctx.waypoints)
         self.target = 0  # index of the next given waypoint (len: the goal)
         self.goal: Point | None = None
@@ -482,7 +490,8 @@ class Navigator:
         """The observation with the beams the floor plan explains marked not fresh, so the
         inner planner maps (and plans around) only what the map does not know; the route
         already keeps clear of the map. A beam is explained when a mapped surface lies within
-        ``unmapped_tolerance`` of its reading's arc (the cone at that range, 5 samples)."""
+        ``unmapped_tolerance + HEADING_SLACK * range`` of its reading's arc (the cone at
+        that range, 5 samples): the pose is an estimate."""
         assert self.map is not None
         x, y, th = obs.pose
         r = obs.ranges + obs.turret_radius
@@ -494,7 +503,8 @@ class Navigator:
         px = x + r[:, None] * np.cos(ang)
         py = y + r[:, None] * np.sin(ang)
         c = self.map.clearance_at(np.column_stack([px.ravel(), py.ravel()]))
-        explained = c.reshape(px.shape).min(axis=1) < self.p.unmapped_tolerance
+        tol = self.p.unmapped_tolerance + HEADING_SLACK * r
+        explained = c.reshape(px.shape).min(axis=1) < tol
         hide = echo & explained
         if not hide.any():
             return obs
@@ -548,11 +558,22 @@ class Navigator:
         nxt_leg = self.legs[self.leg + 1]
         radius = 0.15 if leg.slow or nxt_leg.slow else \
             0.35 if leg.passage or nxt_leg.passage else self.p.pass_radius
+        radius = min(radius, self._axis_radius(leg), self._axis_radius(nxt_leg))
         if not (d < radius or behind):
             return False
         if self.map is None:
             return True
         return self.map.leg_clearance(pose, nxt) >= self.map.inflation
+
+    def _axis_radius(self, leg: Leg) -> float:
+        """Pass radius (m) near a narrow leg of free width w: half the body's lateral slack
+        ``w / 2 - radius``, at least ``AXIS_RADIUS_MIN``; inf on a leg that is not narrow.
+        A door that lowers nothing (office, C_s 0.3: a 0.95 m door) is still only 0.25 m
+        wider than the body on each side; passed at 0.5 m, the robot entered it 0.28 m off
+        its axis and hit the jamb (seen: office 5 seed 0)."""
+        if not leg.narrow:
+            return math.inf
+        return max(AXIS_RADIUS_MIN, 0.5 * (0.5 * leg.width - self.radius))
 
     # ------------------------------------------------------------------ blocked legs
 
