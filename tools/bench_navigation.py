@@ -3,6 +3,7 @@ and on world files, full noise, default parameters.
 
     python tools/bench_navigation.py --kinds office corridor scattered maze-lite \
         --worlds 10 --seeds 5 --workers 2 [--files path/*.toml]
+    python tools/bench_navigation.py --families office,scattered --worlds 10 --seeds 5
 
 Per family: arrived rate, collisions (runs with any, and total), share of runs keeping the
 C_s in force minus 0.05 m (``min_safety_margin_m >= -0.05``), localisation error median and
@@ -84,12 +85,17 @@ def main() -> int:
                                                    "maze-lite"])
     ap.add_argument("--worlds", type=int, default=2)
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. + seeds - 1")
+    ap.add_argument("--families", default=None,
+                    help="comma-separated kinds, e.g. office,scattered (overrides --kinds)")
     ap.add_argument("--files", nargs="*", default=[], help="world files (their own family)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--failures", action="store_true", help="list the runs that did not arrive")
     a = ap.parse_args()
-    jobs = [(k, k, i, s) for k in a.kinds for i in range(a.worlds) for s in range(a.seeds)]
-    jobs += [(Path(f).stem, f, 0, s) for f in a.files for s in range(a.seeds)]
+    kinds = a.families.split(",") if a.families else a.kinds
+    seeds = range(a.first_seed, a.first_seed + a.seeds)
+    jobs = [(k, k, i, s) for k in kinds for i in range(a.worlds) for s in seeds]
+    jobs += [(Path(f).stem, f, 0, s) for f in a.files for s in seeds]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers) as ex:
         rows = list(ex.map(run_one, jobs))

@@ -1,0 +1,93 @@
+"""Failure modes of the navigator seen on the generated office family (issue 13), each on a
+small hand-made world: the route's preferred clearance, the pass radius at a door that
+lowers nothing, and the pose-error slack of the explained-echo test."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from helpers import box, world
+
+from nomad_pymunk.control.base import Observation
+from nomad_pymunk.control.navigator import Navigator, polyline_length
+from nomad_pymunk.sim import Simulation
+
+
+def _first_route(spec) -> tuple[Navigator, dict]:
+    sim = Simulation(spec, 0)
+    sim.tick()
+    nav = sim.controller
+    assert isinstance(nav, Navigator)
+    return nav, next(e for e in sim.events if e["type"] == "route")
+
+
+def _at(points: list[list[float]], s: float) -> tuple[float, float]:
+    """The point at arc length s (m) of the polyline."""
+    for a, b in zip(points[:-1], points[1:], strict=True):
+        d = math.dist(a, b)
+        if s <= d:
+            u = s / d
+            return a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])
+        s -= d
+    return tuple(points[-1])
+
+
+def test_route_keeps_to_the_middle_of_a_corridor_narrower_than_2_d_oa():
+    """C_s 0.3 m (as in the office worlds), d_OA 1 m, a 2.2 m corridor: a route preferring
+    only C_s ran 0.31 m from a wall, inside the avoidance's reach all the way; after a door
+    the robot could not turn along it (office 8: stuck for 50 s on every seed)."""
+    spec = world([dict(box(9.5, 2.0, 9.9, 2.2), mapped=True)], robot={
+        "start": [0.8, 0.5], "goal": [9.2, 0.5]}, controller={"safety_distance": 0.3},
+        bounds={"min": [0.0, 0.0], "max": [10.0, 2.2]})
+    nav, route = _first_route(spec)
+    pts = route["waypoints"]
+    mid = _at(pts, 0.5 * polyline_length([tuple(p) for p in pts]))
+    assert mid[1] > 0.9, route["waypoints"]  # the middle is y = 1.1; hugging: y = 0.5
+    assert nav.map is not None and nav.map.preferred_clearance == 1.0
+
+
+def test_door_that_lowers_nothing_is_entered_on_its_axis():
+    """A 0.95 m door with C_s 0.3 m lowers neither C_s nor the speed, yet leaves the body
+    only 0.25 m a side: passing the waypoint before it at the 0.5 m pass radius, the robot
+    entered the door 0.28 m off its axis and hit the jamb (office 5 seed 0). Near a narrow
+    leg a waypoint is passed within half the lateral slack (0.15 m at least)."""
+    walls = [dict(box(3.95, -3.0, 4.05, 0.525), mapped=True),
+             dict(box(3.95, 1.475, 4.05, 3.0), mapped=True)]
+    spec = world(walls, robot={"start": [1.0, 1.0], "goal": [7.0, 1.0]},
+                 controller={"safety_distance": 0.3},
+                 bounds={"min": [0.0, -3.0], "max": [8.0, 3.0]})
+    nav, _ = _first_route(spec)
+    k = next(i for i, leg in enumerate(nav.legs[:-1]) if nav.legs[i + 1].narrow
+             and not nav.legs[i].narrow)
+    door = nav.legs[k + 1]
+    assert not door.passage and door.width < 1.0  # nothing lowered: not a 'passage'
+    nav.leg = k
+    end = nav.legs[k].end
+    start = nav.route[0] if k == 0 else nav.legs[k - 1].end
+    ux, uy = end[0] - start[0], end[1] - start[1]
+    n = math.hypot(ux, uy)
+    short = (end[0] - 0.3 * ux / n, end[1] - 0.3 * uy / n)  # on the axis, 0.3 m short
+    assert not nav._passed(short)
+    near = (end[0] - 0.1 * ux / n, end[1] - 0.1 * uy / n)
+    assert nav._passed(near)
+
+
+def test_jamb_heard_with_a_pose_error_is_explained_by_the_map():
+    """A jamb corner 0.26 m beside the cone's edge at 1.2 m (what a 0.12 rad heading error
+    does to a jamb on the cone's edge): explained by the map, so the inner planner does not
+    plan around a ghost on a door's axis (office 9 seed 0 drove into the other jamb). An
+    echo 0.78 m from every mapped surface stays unmapped."""
+    jamb = dict(box(3.2, 2.52, 3.35, 4.0), mapped=True)
+    spec = world([jamb], robot={"start": [2.0, 2.0], "goal": [5.0, 2.0]},
+                 bounds={"min": [0.0, 0.0], "max": [6.0, 5.0]})
+    nav, _ = _first_route(spec)
+    n = 16
+    ranges = np.full(n, 6.5)
+    ranges[0] = 1.2 - 0.225  # ahead: the cone's +12.5 deg edge passes 0.26 m from the corner
+    ranges[8] = 1.0  # behind: 0.78 m from the bounds wall at x = 0
+    obs = Observation(0.0, ranges, np.arange(n) * 2 * math.pi / n, math.radians(25.0), 0.15,
+                      6.5, 0.225, np.ones(n, bool), (2.0, 2.0, 0.0), (5.0, 2.0), 0.1)
+    seen = nav._hide_mapped(obs)
+    assert not seen.fresh[0]
+    assert seen.fresh[8]
