@@ -4,6 +4,7 @@ lowers nothing, and the pose-error slack of the explained-echo test."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 
 import numpy as np
@@ -78,8 +79,9 @@ def test_jamb_heard_with_a_pose_error_is_explained_by_the_map():
     does to a jamb on the cone's edge): explained by the map, so the inner planner does not
     plan around a ghost on a door's axis (office 9 seed 0 drove into the other jamb). An
     echo 0.78 m from every mapped surface stays unmapped."""
-    jamb = dict(box(3.2, 2.52, 3.35, 4.0), mapped=True)
-    spec = world([jamb], robot={"start": [2.0, 2.0], "goal": [5.0, 2.0]},
+    jambs = [dict(box(3.2, 2.52, 3.35, 5.0), mapped=True),
+             dict(box(3.2, 0.0, 3.35, 1.2), mapped=True)]  # a 1.32 m door ahead
+    spec = world(jambs, robot={"start": [2.0, 2.0], "goal": [5.0, 2.0]},
                  bounds={"min": [0.0, 0.0], "max": [6.0, 5.0]})
     nav, _ = _first_route(spec)
     n = 16
@@ -88,6 +90,11 @@ def test_jamb_heard_with_a_pose_error_is_explained_by_the_map():
     ranges[8] = 1.0  # behind: 0.78 m from the bounds wall at x = 0
     obs = Observation(0.0, ranges, np.arange(n) * 2 * math.pi / n, math.radians(25.0), 0.15,
                       6.5, 0.225, np.ones(n, bool), (2.0, 2.0, 0.0), (5.0, 2.0), 0.1)
+    assert nav.legs[nav.leg].mapped or nav.legs[nav.leg + 1].mapped
     seen = nav._hide_mapped(obs)
     assert not seen.fresh[0]
     assert seen.fresh[8]
+    # in the open (no door on the floor plan ahead) the test keeps its 0.2 m: furniture
+    # near a wall stays visible to the planner
+    nav.legs = [dataclasses.replace(leg, mapped=False) for leg in nav.legs]
+    assert nav._hide_mapped(obs).fresh[0]

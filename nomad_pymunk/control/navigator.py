@@ -116,7 +116,8 @@ PLAN_MAP_SLACK = 0.05
 #: Heading error (rad) the explained-echo test of :meth:`Navigator._hide_mapped` allows for:
 #: its tolerance grows by this times the range. The pose is an estimate; a jamb heard at
 #: 1.2 m with the estimate 0.14 m and 0.12 rad off put an echo on a 0.9 m door's axis, and
-#: the planner's detour around it drove into the other jamb (seen: office 9 seed 0).
+#: the planner's detour around it drove into the other jamb (seen: office 9 seed 0). Only
+#: near a door or corridor of the floor plan (:meth:`Navigator._heading_slack`).
 HEADING_SLACK = 0.1
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
@@ -210,6 +211,7 @@ class Leg:
     d_oa: float = math.nan
     width: float = math.nan
     slow: bool = False
+    mapped: bool = False  # narrow on the floor plan itself (not only by blocked regions)
 
     @property
     def narrow(self) -> bool:
@@ -394,10 +396,14 @@ class Navigator:
         """The route's legs, cut ``passage_lead`` before and after each narrow span."""
         length = polyline_length(pts)
         spans: list[tuple[float, float, float]] = []
+        mapped: list[bool] = []  # the span's width is the floor plan's (a door, a corridor)
         if self.map is not None and length > 0.0:
             threshold = 2.0 * max(self.c_s, _STEP_REACH * self.d_oa)
             raw = self.map.narrow_spans(pts, threshold)
-            raw += self._blocked_spans(pts, threshold)
+            mapped = [True] * len(raw)
+            blk = self._blocked_spans(pts, threshold)
+            raw += blk
+            mapped += [False] * len(blk)
             lead = self.p.passage_lead
             spans = [(max(0.0, a - lead), min(length, b + lead), w) for a, b, w in raw]
         cuts = [s for a, b, _ in spans for s in (a, b) if 1e-6 < s < length - 1e-6]
@@ -408,13 +414,15 @@ class Navigator:
         for k in range(1, len(way)):
             mid = 0.5 * (s_at[k - 1] + s_at[k])
             widths = [w for a, b, w in spans if a - 1e-6 <= mid <= b + 1e-6]
+            door = any(a - 1e-6 <= mid <= b + 1e-6 and m
+                       for (a, b, _), m in zip(spans, mapped, strict=True))
             final = k == len(way) - 1
             vals = self._narrow_values(min(widths)) if widths else None
             if vals is None or (math.isnan(vals["c_s"]) and math.isnan(vals["d_oa"])
                                 and not vals["slow"]):
                 legs.append(Leg(way[k], final))
             else:
-                legs.append(Leg(way[k], final, width=min(widths), **vals))
+                legs.append(Leg(way[k], final, width=min(widths), mapped=door, **vals))
         info = []
         for a, b, w in spans:
             v = self._narrow_values(w)
@@ -490,8 +498,8 @@ class Navigator:
         """The observation with the beams the floor plan explains marked not fresh, so the
         inner planner maps (and plans around) only what the map does not know; the route
         already keeps clear of the map. A beam is explained when a mapped surface lies within
-        ``unmapped_tolerance + HEADING_SLACK * range`` of its reading's arc (the cone at
-        that range, 5 samples): the pose is an estimate."""
+        ``unmapped_tolerance`` (plus :meth:`_heading_slack` times the range near a door:
+        the pose is an estimate) of its reading's arc (the cone at that range, 5 samples)."""
         assert self.map is not None
         x, y, th = obs.pose
         r = obs.ranges + obs.turret_radius
@@ -503,12 +511,20 @@ class Navigator:
         px = x + r[:, None] * np.cos(ang)
         py = y + r[:, None] * np.sin(ang)
         c = self.map.clearance_at(np.column_stack([px.ravel(), py.ravel()]))
-        tol = self.p.unmapped_tolerance + HEADING_SLACK * r
+        tol = self.p.unmapped_tolerance + self._heading_slack() * r
         explained = c.reshape(px.shape).min(axis=1) < tol
         hide = echo & explained
         if not hide.any():
             return obs
         return dataclasses.replace(obs, fresh=obs.fresh & ~hide)
+
+    def _heading_slack(self) -> float:
+        """:data:`HEADING_SLACK` (rad) while the current or the next leg is narrow on the
+        floor plan (a door or a corridor ahead), else 0: in the open a wider test would hide
+        furniture near the walls (measured: scattered 0/1, 2/0 and 7/0 arrive without it,
+        not with it everywhere)."""
+        legs = self.legs[self.leg:self.leg + 2]
+        return HEADING_SLACK if any(leg.mapped for leg in legs) else 0.0
 
     def _begin_leg(self, obs: Observation) -> list[dict[str, Any]]:
         leg = self.legs[self.leg]
