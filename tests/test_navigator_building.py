@@ -98,3 +98,35 @@ def test_jamb_heard_with_a_pose_error_is_explained_by_the_map():
     # near a wall stays visible to the planner
     nav.legs = [dataclasses.replace(leg, mapped=False) for leg in nav.legs]
     assert nav._hide_mapped(obs).fresh[0]
+
+
+def test_reroute_keeps_c_s_from_blocked_echoes_where_a_wider_way_exists():
+    """Blocked regions (unmapped echoes) leave a 0.9 m gap, wide enough for the route's
+    inflation (2 x 0.325 m) but not for C_s = 0.5 m: routes keep C_s + 0.05 m from them when
+    a wider way exists (seen: scattered 5 seed 2 circled 20 s in front of such a gap until
+    the referee ended the run), and thread the gap only when it is the only way."""
+    import shapely
+
+    spec = world([dict(box(9.6, 5.6, 9.9, 5.9), mapped=True)],
+                 robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0]})
+    nav, _ = _first_route(spec)
+    low = [(5.0, y) for y in np.arange(0.0, 2.56, 0.1)]
+    high = [(5.0, y) for y in np.arange(3.45, 4.51, 0.1)]
+    nav.blocked = [shapely.MultiPoint(low + high).buffer(0.05)]
+
+    def crossing(ev: dict) -> float:
+        pts = ev["waypoints"]
+        return next(a[1] + (b[1] - a[1]) * (5.0 - a[0]) / (b[0] - a[0])
+                    for a, b in zip(pts[:-1], pts[1:], strict=True)
+                    if (a[0] - 5.0) * (b[0] - 5.0) <= 0 and a[0] != b[0])
+
+    ev = next(e for e in nav._plan((1.0, 3.0), "reroute", "test", 1.0)
+              if e["type"] == "reroute")
+    assert crossing(ev) > 4.5 + 0.5  # round the top, C_s clear of the echoes
+    # the top closed too: the gap is the only way, and the route takes it
+    nav.blocked.append(shapely.MultiPoint([(5.0, y) for y in np.arange(4.5, 6.01, 0.1)])
+                       .buffer(0.05))
+    ev = next(e for e in nav._plan((1.0, 3.0), "reroute", "test", 2.0)
+              if e["type"] == "reroute")
+    assert 2.55 + 0.325 < crossing(ev) < 3.45 - 0.325

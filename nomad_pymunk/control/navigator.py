@@ -119,6 +119,8 @@ PLAN_MAP_SLACK = 0.05
 #: the planner's detour around it drove into the other jamb (seen: office 9 seed 0). Only
 #: near a door or corridor of the floor plan (:meth:`Navigator._heading_slack`).
 HEADING_SLACK = 0.1
+#: Routes keep C_s + this from blocked regions (unmapped echoes) where they can, m.
+BLOCK_WIDEN = 0.05
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
 
@@ -340,7 +342,7 @@ class Navigator:
             try:
                 for s in stops:
                     try:
-                        r = self.map.plan(pts[-1], s, self.blocked)
+                        r = self._plan_wide(pts[-1], s)
                     except (NoRoute, RouteError):
                         if not self.blocked:
                             raise
@@ -378,6 +380,18 @@ class Navigator:
             ev["passages"] = passages
         events.append(ev)
         return events
+
+    def _plan_wide(self, a: Point, b: Point) -> Any:
+        """A route a -> b (m) keeping C_s + ``BLOCK_WIDEN`` from the blocked regions where
+        one exists, else the inflation alone (:meth:`.route.RouteMap.plan` raises)."""
+        assert self.map is not None
+        extra = self.c_s + BLOCK_WIDEN - self.map.inflation
+        if self.blocked and extra > 0.0:
+            try:
+                return self.map.plan(a, b, [g.buffer(extra) for g in self.blocked])
+            except (NoRoute, RouteError):
+                pass
+        return self.map.plan(a, b, self.blocked)
 
     def _narrow_values(self, width: float) -> dict[str, Any]:
         """What is in force where the map's free width is ``width`` (m): below ``2 C_s`` a
