@@ -107,7 +107,8 @@ def main() -> int:
             if not r["arrived"] or r["collisions"] or r["margin"] < -0.05:
                 print(f"  {r['world']} seed {r['seed']}: {r['end']} t={r['time']:.0f} s "
                       f"collisions {r['collisions']} margin {r['margin']:.3f} goal error "
-                      f"true {r['err_true']:.2f} m, believed {r['err_odom']:.2f} m")
+                      f"true {r['err_true']:.2f} m, believed {r['err_odom']:.2f} m, "
+                      f"localisation error p95 {r['loc_p95'] or float('nan'):.2f} m")
         drift = [r for r in rows if r["end"] == "goal" and not r["arrived"]]
         print(f"drift (goal believed reached, true error > arrival tolerance): {len(drift)} of "
               f"{sum(not r['arrived'] for r in rows)} failures")
