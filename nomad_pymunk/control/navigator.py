@@ -12,15 +12,20 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
 
 * **Route** (:mod:`.route`: a grid on the map's distance transform, Dijkstra with
   ``scipy.sparse.csgraph``, string pulling checked with shapely): from the pose to each given
-  waypoint in turn, then to the goal, for the disc of ``radius + route_margin``. Without a map
-  the route is the waypoints themselves. Event ``{"type": "route"}`` with the waypoints.
+  waypoint in turn, then to the goal, for the disc of ``radius + route_margin``, its
+  clearance cost preferring ``max(C_s, d_OA)`` from the map (the middle of a corridor
+  narrower than ``2 d_OA``: preferring only C_s = 0.3 m, office routes ran 0.31 m from a
+  wall, inside the avoidance's reach, and robots stalled where they turned out of a door).
+  Without a map the route is the waypoints themselves. Event ``{"type": "route"}`` with the
+  waypoints.
 * **Legs**: the paper's controller drives each leg; its start-goal frame is the leg (the inner
   controller sees an observation whose goal is the leg's end, :func:`dataclasses.replace`), a
   fresh start-goal frame per leg that keeps the previous leg's echo map and plans around it.
   An intermediate waypoint is *passed*, not stopped at: the next leg begins within
   ``pass_radius`` of it or once it is behind (the robot is past the line through it square to
   the leg), provided the straight line to the next waypoint keeps the route's inflation from
-  the map (mapped worlds).
+  the map (mapped worlds). Next to a narrow leg the pass radius is at most half the body's
+  lateral slack there (:meth:`Navigator._axis_radius`), so doors are entered on their axis.
 * **Doorways**: where the map shows a passage narrower than ``2 C_s`` along the route
   (:meth:`.route.RouteMap.narrow_spans`), the route is cut ``passage_lead`` before and after it
   into a passage leg. On it the C_s in force (``Action.safety_distance``) is lowered to
@@ -34,8 +39,10 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   less the cells within ``radius + 0.05`` of an unmapped echo) the robot and the route point
   ``block_lookahead`` ahead must be connected (:func:`scipy.ndimage.label`); they are not, or
   the inner planner found no feasible side: the route is planned again with those echoes
-  blocked (``{"type": "reroute", "reason": ...}``). Blocked regions are kept; when they leave
-  no route they are dropped once (the echoes may have been wrong) before giving up.
+  blocked (``{"type": "reroute", "reason": ...}``). Routes keep ``C_s + BLOCK_WIDEN`` from
+  blocked regions where they can, else the inflation alone. Blocked regions are kept; when
+  they leave no route they are dropped once (the echoes may have been wrong) before giving
+  up.
 * **Leg speed**: eqs. (13) and (15) agree at ``gamma rho = c v0 exp(-alpha rho)``, so with the
   paper's gains a robot drives 0.19 m/s at v0 = 0.3 (1.58 x the route's time at v0). Each leg's
   controller gets the v0 at which the steady speed is the world's v0 (a passage's speed on
@@ -73,7 +80,7 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
 
 Navigation parameters are the world's ``[controller.navigation]`` table
 (:meth:`NavParams.from_paper`; documented in the schema). One concept, a leg-by-leg state
-machine whose parts (routes, passages, blocking, recovery) share its state: hence about 900
+machine whose parts (routes, passages, blocking, recovery) share its state: hence about 1000
 lines; the route planning itself is in route.py and its helpers.
 """
 
