@@ -12,15 +12,20 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
 
 * **Route** (:mod:`.route`: a grid on the map's distance transform, Dijkstra with
   ``scipy.sparse.csgraph``, string pulling checked with shapely): from the pose to each given
-  waypoint in turn, then to the goal, for the disc of ``radius + route_margin``. Without a map
-  the route is the waypoints themselves. Event ``{"type": "route"}`` with the waypoints.
+  waypoint in turn, then to the goal, for the disc of ``radius + route_margin``, its
+  clearance cost preferring ``max(C_s, d_OA)`` from the map (the middle of a corridor
+  narrower than ``2 d_OA``: preferring only C_s = 0.3 m, office routes ran 0.31 m from a
+  wall, inside the avoidance's reach, and robots stalled where they turned out of a door).
+  Without a map the route is the waypoints themselves. Event ``{"type": "route"}`` with the
+  waypoints.
 * **Legs**: the paper's controller drives each leg; its start-goal frame is the leg (the inner
   controller sees an observation whose goal is the leg's end, :func:`dataclasses.replace`), a
   fresh start-goal frame per leg that keeps the previous leg's echo map and plans around it.
   An intermediate waypoint is *passed*, not stopped at: the next leg begins within
   ``pass_radius`` of it or once it is behind (the robot is past the line through it square to
   the leg), provided the straight line to the next waypoint keeps the route's inflation from
-  the map (mapped worlds).
+  the map (mapped worlds). Next to a narrow leg the pass radius is at most half the body's
+  lateral slack there (:meth:`Navigator._axis_radius`), so doors are entered on their axis.
 * **Doorways**: where the map shows a passage narrower than ``2 C_s`` along the route
   (:meth:`.route.RouteMap.narrow_spans`), the route is cut ``passage_lead`` before and after it
   into a passage leg. On it the C_s in force (``Action.safety_distance``) is lowered to
@@ -34,8 +39,10 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   less the cells within ``radius + 0.05`` of an unmapped echo) the robot and the route point
   ``block_lookahead`` ahead must be connected (:func:`scipy.ndimage.label`); they are not, or
   the inner planner found no feasible side: the route is planned again with those echoes
-  blocked (``{"type": "reroute", "reason": ...}``). Blocked regions are kept; when they leave
-  no route they are dropped once (the echoes may have been wrong) before giving up.
+  blocked (``{"type": "reroute", "reason": ...}``). Routes keep ``C_s + BLOCK_WIDEN`` from
+  blocked regions where they can, else the inflation alone. Blocked regions are kept; when
+  they leave no route they are dropped once (the echoes may have been wrong) before giving
+  up.
 * **Leg speed**: eqs. (13) and (15) agree at ``gamma rho = c v0 exp(-alpha rho)``, so with the
   paper's gains a robot drives 0.19 m/s at v0 = 0.3 (1.58 x the route's time at v0). Each leg's
   controller gets the v0 at which the steady speed is the world's v0 (a passage's speed on
@@ -73,7 +80,7 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
 
 Navigation parameters are the world's ``[controller.navigation]`` table
 (:meth:`NavParams.from_paper`; documented in the schema). One concept, a leg-by-leg state
-machine whose parts (routes, passages, blocking, recovery) share its state: hence about 900
+machine whose parts (routes, passages, blocking, recovery) share its state: hence about 1000
 lines; the route planning itself is in route.py and its helpers.
 """
 
@@ -113,6 +120,16 @@ BLIND_BEARING = 0.5
 #: A leg's adopted plan nearer than radius + this to the map triggers a reroute around the
 #: unmapped echoes (:meth:`Navigator._plan_hits_map`), m.
 PLAN_MAP_SLACK = 0.05
+#: Heading error (rad) the explained-echo test of :meth:`Navigator._hide_mapped` allows for:
+#: its tolerance grows by this times the range. The pose is an estimate; a jamb heard at
+#: 1.2 m with the estimate 0.14 m and 0.12 rad off put an echo on a 0.9 m door's axis, and
+#: the planner's detour around it drove into the other jamb (seen: office 9 seed 0). Only
+#: near a door or corridor of the floor plan (:meth:`Navigator._heading_slack`).
+HEADING_SLACK = 0.1
+#: Routes keep C_s + this from blocked regions (unmapped echoes) where they can, m.
+BLOCK_WIDEN = 0.05
+#: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
+AXIS_RADIUS_MIN = 0.15
 
 
 def blind_ahead(obs: Observation, bearing: float = BLIND_BEARING) -> bool:
@@ -203,6 +220,7 @@ class Leg:
     d_oa: float = math.nan
     width: float = math.nan
     slow: bool = False
+    mapped: bool = False  # narrow on the floor plan itself (not only by blocked regions)
 
     @property
     def narrow(self) -> bool:
@@ -281,7 +299,8 @@ class Navigator:
         self.map: RouteMap | None = None
         if ctx.known_map:
             self.map = RouteMap(ctx.known_map, None, self.radius, self.p.route_margin,
-                                self.p.route_resolution, preferred_clearance=self.c_s)
+                                self.p.route_resolution,
+                                preferred_clearance=max(self.c_s, self.d_oa))
         self.waypoints = tuple((float(x), float(y)) for x, y in ctx.waypoints)
         self.target = 0  # index of the next given waypoint (len: the goal)
         self.goal: Point | None = None
@@ -330,7 +349,7 @@ class Navigator:
             try:
                 for s in stops:
                     try:
-                        r = self.map.plan(pts[-1], s, self.blocked)
+                        r = self._plan_wide(pts[-1], s)
                     except (NoRoute, RouteError):
                         if not self.blocked:
                             raise
@@ -369,6 +388,18 @@ class Navigator:
         events.append(ev)
         return events
 
+    def _plan_wide(self, a: Point, b: Point) -> Any:
+        """A route a -> b (m) keeping C_s + ``BLOCK_WIDEN`` from the blocked regions where
+        one exists, else the inflation alone (:meth:`.route.RouteMap.plan` raises)."""
+        assert self.map is not None
+        extra = self.c_s + BLOCK_WIDEN - self.map.inflation
+        if self.blocked and extra > 0.0:
+            try:
+                return self.map.plan(a, b, [g.buffer(extra) for g in self.blocked])
+            except (NoRoute, RouteError):
+                pass
+        return self.map.plan(a, b, self.blocked)
+
     def _narrow_values(self, width: float) -> dict[str, Any]:
         """What is in force where the map's free width is ``width`` (m): below ``2 C_s`` a
         lowered C_s and the passage speed (a doorway); below ``2 d_OA`` a d_OA that keeps the
@@ -386,10 +417,14 @@ class Navigator:
         """The route's legs, cut ``passage_lead`` before and after each narrow span."""
         length = polyline_length(pts)
         spans: list[tuple[float, float, float]] = []
+        mapped: list[bool] = []  # the span's width is the floor plan's (a door, a corridor)
         if self.map is not None and length > 0.0:
             threshold = 2.0 * max(self.c_s, _STEP_REACH * self.d_oa)
             raw = self.map.narrow_spans(pts, threshold)
-            raw += self._blocked_spans(pts, threshold)
+            mapped = [True] * len(raw)
+            blk = self._blocked_spans(pts, threshold)
+            raw += blk
+            mapped += [False] * len(blk)
             lead = self.p.passage_lead
             spans = [(max(0.0, a - lead), min(length, b + lead), w) for a, b, w in raw]
         cuts = [s for a, b, _ in spans for s in (a, b) if 1e-6 < s < length - 1e-6]
@@ -400,13 +435,15 @@ class Navigator:
         for k in range(1, len(way)):
             mid = 0.5 * (s_at[k - 1] + s_at[k])
             widths = [w for a, b, w in spans if a - 1e-6 <= mid <= b + 1e-6]
+            door = any(a - 1e-6 <= mid <= b + 1e-6 and m
+                       for (a, b, _), m in zip(spans, mapped, strict=True))
             final = k == len(way) - 1
             vals = self._narrow_values(min(widths)) if widths else None
             if vals is None or (math.isnan(vals["c_s"]) and math.isnan(vals["d_oa"])
                                 and not vals["slow"]):
                 legs.append(Leg(way[k], final))
             else:
-                legs.append(Leg(way[k], final, width=min(widths), **vals))
+                legs.append(Leg(way[k], final, width=min(widths), mapped=door, **vals))
         info = []
         for a, b, w in spans:
             v = self._narrow_values(w)
@@ -482,7 +519,8 @@ class Navigator:
         """The observation with the beams the floor plan explains marked not fresh, so the
         inner planner maps (and plans around) only what the map does not know; the route
         already keeps clear of the map. A beam is explained when a mapped surface lies within
-        ``unmapped_tolerance`` of its reading's arc (the cone at that range, 5 samples)."""
+        ``unmapped_tolerance`` (plus :meth:`_heading_slack` times the range near a door:
+        the pose is an estimate) of its reading's arc (the cone at that range, 5 samples)."""
         assert self.map is not None
         x, y, th = obs.pose
         r = obs.ranges + obs.turret_radius
@@ -494,11 +532,20 @@ class Navigator:
         px = x + r[:, None] * np.cos(ang)
         py = y + r[:, None] * np.sin(ang)
         c = self.map.clearance_at(np.column_stack([px.ravel(), py.ravel()]))
-        explained = c.reshape(px.shape).min(axis=1) < self.p.unmapped_tolerance
+        tol = self.p.unmapped_tolerance + self._heading_slack() * r
+        explained = c.reshape(px.shape).min(axis=1) < tol
         hide = echo & explained
         if not hide.any():
             return obs
         return dataclasses.replace(obs, fresh=obs.fresh & ~hide)
+
+    def _heading_slack(self) -> float:
+        """:data:`HEADING_SLACK` (rad) while the current or the next leg is narrow on the
+        floor plan (a door or a corridor ahead), else 0: in the open a wider test would hide
+        furniture near the walls (measured: scattered 0/1, 2/0 and 7/0 arrive without it,
+        not with it everywhere)."""
+        legs = self.legs[self.leg:self.leg + 2]
+        return HEADING_SLACK if any(leg.mapped for leg in legs) else 0.0
 
     def _begin_leg(self, obs: Observation) -> list[dict[str, Any]]:
         leg = self.legs[self.leg]
@@ -548,11 +595,22 @@ class Navigator:
         nxt_leg = self.legs[self.leg + 1]
         radius = 0.15 if leg.slow or nxt_leg.slow else \
             0.35 if leg.passage or nxt_leg.passage else self.p.pass_radius
+        radius = min(radius, self._axis_radius(leg), self._axis_radius(nxt_leg))
         if not (d < radius or behind):
             return False
         if self.map is None:
             return True
         return self.map.leg_clearance(pose, nxt) >= self.map.inflation
+
+    def _axis_radius(self, leg: Leg) -> float:
+        """Pass radius (m) near a narrow leg of free width w: half the body's lateral slack
+        ``w / 2 - radius``, at least ``AXIS_RADIUS_MIN``; inf on a leg that is not narrow.
+        A door that lowers nothing (office, C_s 0.3: a 0.95 m door) is still only 0.25 m
+        wider than the body on each side; passed at 0.5 m, the robot entered it 0.28 m off
+        its axis and hit the jamb (seen: office 5 seed 0)."""
+        if not leg.narrow:
+            return math.inf
+        return max(AXIS_RADIUS_MIN, 0.5 * (0.5 * leg.width - self.radius))
 
     # ------------------------------------------------------------------ blocked legs
 
