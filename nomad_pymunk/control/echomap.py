@@ -184,7 +184,7 @@ class EchoMap:
         self._best[i], self._sig[i] = best, sig
         self._cx[i], self._cy[i] = cx, cy
         self._reach[i] = max(sig, best * self.tan_half) + 2.0 * self.cell
-        self._dr[i] = np.hypot(cx - robot[0], cy - robot[1])
+        self._dr[i] = _hypot(cx - robot[0], cy - robot[1])
 
     def _distances(self, robot: tuple[float, float], dx: np.ndarray | None = None,
                    dy: np.ndarray | None = None) -> np.ndarray:
@@ -234,38 +234,135 @@ class EchoMap:
 
     def add(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
             sig: np.ndarray | None = None) -> np.ndarray:
-        """Insert echo points seen from ranges ``rng`` (m) with lateral uncertainty ``sig``
-        (m; None: all exact, no replacement); return those that opened a cell that was
-        empty (the newly seen echoes), (k, 2)."""
-        new = []
-        inv = 1.0 / self.cell
+        """Insert echo points (k, 2; odometry frame, m) seen from ranges ``rng`` (m) with
+        lateral uncertainty ``sig`` (m; None: all exact, no replacement); return those that
+        opened a cell that was empty (the newly seen echoes), (k, 2).
+
+        The echoes go in one after another, in order: whether an echo is explained
+        (:meth:`_explained`) and which cells it replaces (:meth:`_replace`) depend on the
+        echoes of the same scan before it. :meth:`_add_scan` does exactly that with the
+        tests against the cells as they were before the scan batched over the scan (numpy)
+        and only the cells the scan itself changes tested one by one; :meth:`_add_each` is
+        the plain loop, used when the map may fill up during the scan (an eviction
+        renumbers the cells) or without replacement. tests/test_echomap.py checks that
+        the two give the same map, bit for bit."""
         sg = np.zeros(len(rng)) if sig is None else np.asarray(sig, dtype=float)
         use = self.vague_ratio > 0.0 and sig is not None
         if self._dr_from != (robot[0], robot[1]):  # else carve() has just computed them
             self._distances(robot)
+        if use and self._n + len(rng) <= self.capacity:
+            return self._add_scan(pts, rng, robot, sg)
+        return self._add_each(pts, rng, robot, sg, use)
+
+    def _insert(self, px: float, py: float, r: float, s: float, robot: tuple[float, float],
+                new: list[tuple[float, float]]) -> int:
+        """Put the echo at (px, py) (m), range r, lateral uncertainty s (m) into its cell,
+        opening the cell if it is empty (then (px, py) goes to ``new``); return the cell."""
+        inv = 1.0 / self.cell
+        key = (math.floor(px * inv), math.floor(py * inv))
+        w = 1.0 / (r * r + 0.01)
+        i = self._slot.get(key)
+        if i is None or not self._alive[i]:
+            if i is None:
+                if self._n >= self.capacity:
+                    self._evict(robot)
+                i = self._n
+                self._n += 1
+                self._slot[key] = i
+                self._keys.append(key)
+            self._alive[i] = True
+            new.append((px, py))
+            self._store(i, w, w * px, w * py, r, s, robot)
+        else:
+            self._store(i, self._w.item(i) + w, self._wx.item(i) + w * px,
+                        self._wy.item(i) + w * py, min(self._best.item(i), r),
+                        min(self._sig.item(i), s), robot)
+        return i
+
+    def _add_each(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+                  sg: np.ndarray, use: bool) -> np.ndarray:
+        """:meth:`add` one echo after another, each test over all cells (the reference)."""
+        new: list[tuple[float, float]] = []
         for (px, py), r, s in zip(pts.tolist(), rng.tolist(), sg.tolist(), strict=True):
             if use and self._n and self._explained(px, py, r, s, robot):
                 continue
-            key = (math.floor(px * inv), math.floor(py * inv))
-            w = 1.0 / (r * r + 0.01)
-            i = self._slot.get(key)
-            if i is None or not self._alive[i]:
-                if i is None:
-                    if self._n >= self.capacity:
-                        self._evict(robot)
-                    i = self._n
-                    self._n += 1
-                    self._slot[key] = i
-                    self._keys.append(key)
-                self._alive[i] = True
-                new.append((px, py))
-                self._store(i, w, w * px, w * py, r, s, robot)
-            else:
-                self._store(i, self._w.item(i) + w, self._wx.item(i) + w * px,
-                            self._wy.item(i) + w * py, min(self._best.item(i), r),
-                            min(self._sig.item(i), s), robot)
+            i = self._insert(px, py, r, s, robot, new)
             if use:
                 self._replace(px, py, s, i)
+        return np.array(new).reshape(-1, 2)
+
+    def _scan_pairs(self, pts: np.ndarray, rng: np.ndarray, sg: np.ndarray, dist: np.ndarray
+                    ) -> tuple[list[list[int]], list[list[int]]]:
+        """For each echo j of a scan, the cells alive now that would explain it
+        (:meth:`_explained`) and those it would replace (:meth:`_replace`), with the cells
+        as they are before the scan: the same tests on elementwise the same floats, for all
+        (echo, cell) pairs at once. ``dist`` (k,): the echoes' distances from the robot, m.
+
+        Two exact prefilters keep the costly ``hypot`` to the pairs that can pass: a cell
+        whose distance from the robot differs from every echo's by more than the largest
+        radial tolerance or cone reach cannot pass (triangle inequality), nor can a pair
+        whose squared distance exceeds the largest lateral bound squared (both with a
+        relative slack of 1e-9, far above the rounding)."""
+        n, vr, k = self._n, self.vague_ratio, len(rng)
+        if not n or not k:
+            return [[] for _ in range(k)], [[] for _ in range(k)]
+        tol = 0.05 + 0.03 * rng  # (k,) radial tolerance of :meth:`_explained`, m
+        arc = np.maximum(sg, rng * self.tan_half) + self.cell  # (k,) its lateral bound, m
+        dr, reach = self._dr[:n], self._reach[:n]
+        lim = max(float(tol.max()), float(arc.max()), float(reach.max())) * (1.0 + 1e-9)
+        cols = (self._alive[:n] & (dr >= float(dist.min()) - lim)
+                & (dr <= float(dist.max()) + lim)).nonzero()[0]
+        if not cols.size:
+            return [[] for _ in range(k)], [[] for _ in range(k)]
+        dx = self._cx[cols] - pts[:, :1]  # (k, m), m: the same floats as _lateral's
+        dy = self._cy[cols] - pts[:, 1:]
+        # (flatnonzero: a 2-D nonzero costs about 5 times as much at these sizes)
+        jj, cc = np.divmod(np.flatnonzero(dx * dx + dy * dy <= lim * lim), cols.size)
+        cells = cols[cc]
+        lat = np.hypot(dx[jj, cc], dy[jj, cc])
+        sig = self._sig[cells]
+        expl = ((sig <= (vr * sg)[jj]) & (np.abs(dr[cells] - dist[jj]) <= tol[jj])
+                & (lat <= arc[jj]))  # better localised, at about the same range, in the arc
+        repl = (vr * sig >= sg[jj]) & (lat <= reach[cells])  # vague, echo in the cell's cone
+        return _rows(jj[expl], cells[expl], k), _rows(jj[repl], cells[repl], k)
+
+    def _add_scan(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+                  sg: np.ndarray) -> np.ndarray:
+        """:meth:`add` with replacement, no eviction possible: the same result as
+        :meth:`_add_each`. A cell the scan has not touched (not stored into, not deleted)
+        is as it was, so its tests are those of :meth:`_scan_pairs`; the cells the scan
+        has touched (a few) are tested as :meth:`_explained` and :meth:`_replace` test
+        them, on their current values."""
+        pl = pts.tolist()
+        rl, sl = rng.tolist(), sg.tolist()
+        dist = [math.hypot(px - robot[0], py - robot[1]) for px, py in pl]
+        expl, repl = self._scan_pairs(pts, rng, sg, np.array(dist))
+        vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
+        alive, sigs, dr, cx, cy = self._alive, self._sig, self._dr, self._cx, self._cy
+        touched: list[int] = []  # cells stored into by this scan, in order
+        changed: set[int] = set()  # those and the cells it deleted
+        new: list[tuple[float, float]] = []
+        for j, (px, py) in enumerate(pl):
+            r, s = rl[j], sl[j]
+            if any(c not in changed for c in expl[j]):
+                continue  # explained by a cell the scan has not changed
+            tol, arc = 0.05 + 0.03 * r, max(s, r * tan_half) + cell
+            if any(alive[c] and sigs[c] <= vr * s and abs(dr[c] - dist[j]) <= tol
+                   and _hypot(cx[c] - px, cy[c] - py) <= arc for c in touched):
+                continue  # explained by a cell this scan stored into
+            i = self._insert(px, py, r, s, robot, new)
+            if i not in changed:
+                touched.append(i)
+                changed.add(i)
+            elif i not in touched:  # deleted earlier in the scan, opened again
+                touched.append(i)
+            kill = [c for c in repl[j] if c not in changed]
+            kill += [c for c in touched if c != i and alive[c] and vr * sigs[c] >= s
+                     and _hypot(cx[c] - px, cy[c] - py) <= self._reach[c]]
+            for c in kill:
+                alive[c] = False
+                changed.add(c)
+            self.replaced += len(kill)
         return np.array(new).reshape(-1, 2)
 
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
@@ -318,3 +415,18 @@ class EchoMap:
         self._slot = {k: i for i, k in enumerate(keys)}
         self._n = m
 
+
+def _hypot(dx: float, dy: float) -> float:
+    """``np.hypot(dx, dy)`` of two floats, the same float (both are the C library's
+    ``hypot``: CPython's complex ``abs`` calls it) at a tenth of the cost of a numpy scalar
+    call; ``math.hypot`` is not the same function and differs in the last bit now and
+    then. tests/test_echomap.py checks the two agree."""
+    return abs(complex(dx, dy))
+
+
+def _rows(jj: np.ndarray, cc: np.ndarray, k: int) -> list[list[int]]:
+    """The pairs (jj[i], cc[i]) grouped by row: for each of the k rows its columns."""
+    out: list[list[int]] = [[] for _ in range(k)]
+    for j, c in zip(jj.tolist(), cc.tolist(), strict=True):
+        out[j].append(c)
+    return out
