@@ -157,6 +157,7 @@ class EchoMap:
         self._reach = np.zeros(capacity)
         self._dr = np.zeros(capacity)
         self._dr_from: tuple[float, float] | None = None
+        self._reach_max = 0.0  # at least the largest reach of any cell, m
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
 
@@ -183,7 +184,9 @@ class EchoMap:
         self._w[i], self._wx[i], self._wy[i] = w, wx, wy
         self._best[i], self._sig[i] = best, sig
         self._cx[i], self._cy[i] = cx, cy
-        self._reach[i] = max(sig, best * self.tan_half) + 2.0 * self.cell
+        self._reach[i] = reach = max(sig, best * self.tan_half) + 2.0 * self.cell
+        if reach > self._reach_max:
+            self._reach_max = reach
         self._dr[i] = _hypot(cx - robot[0], cy - robot[1])
 
     def _distances(self, robot: tuple[float, float], dx: np.ndarray | None = None,
@@ -291,40 +294,48 @@ class EchoMap:
                 self._replace(px, py, s, i)
         return np.array(new).reshape(-1, 2)
 
-    def _scan_pairs(self, pts: np.ndarray, rng: np.ndarray, sg: np.ndarray, dist: np.ndarray
-                    ) -> tuple[list[list[int]], list[list[int]]]:
-        """For each echo j of a scan, the cells alive now that would explain it
-        (:meth:`_explained`) and those it would replace (:meth:`_replace`), with the cells
-        as they are before the scan: the same tests on elementwise the same floats, for all
-        (echo, cell) pairs at once. ``dist`` (k,): the echoes' distances from the robot, m.
+    def _scan_pairs(self, pts: np.ndarray, rng: np.ndarray, sg: np.ndarray, dist: list[float]
+                    ) -> tuple[tuple[list[int], list[int]], tuple[list[int], list[int]]]:
+        """For each echo j of a scan (points ``pts`` (k, 2), ranges ``rng``, lateral
+        uncertainties ``sg`` and distances from the robot ``dist`` (k,), m), the cells alive
+        now that would explain it (:meth:`_explained`) and those it would replace
+        (:meth:`_replace`), with the cells as they are before the scan: the same tests on
+        elementwise the same floats, for all (echo, cell) pairs at once. Each as (cells,
+        ptr): echo j's cells are ``cells[ptr[j]:ptr[j + 1]]``.
 
-        Two exact prefilters keep the costly ``hypot`` to the pairs that can pass: a cell
-        whose distance from the robot differs from every echo's by more than the largest
-        radial tolerance or cone reach cannot pass (triangle inequality), nor can a pair
-        whose squared distance exceeds the largest lateral bound squared (both with a
-        relative slack of 1e-9, far above the rounding)."""
-        n, vr, k = self._n, self.vague_ratio, len(rng)
+        A pair whose distances from the robot differ by more than the radial tolerance
+        (explained) or the cell's cone reach (replaced: triangle inequality, with a slack of
+        1e-9, far above the rounding) cannot pass, nor a cell that is that far from every
+        echo; the costly lateral distance is taken only for the pairs that pass the rest."""
+        n, k = self._n, len(rng)
+        none: tuple[list[int], list[int]] = ([], [0] * (k + 1))
         if not n or not k:
-            return [[] for _ in range(k)], [[] for _ in range(k)]
-        tol = 0.05 + 0.03 * rng  # (k,) radial tolerance of :meth:`_explained`, m
-        arc = np.maximum(sg, rng * self.tan_half) + self.cell  # (k,) its lateral bound, m
-        dr, reach = self._dr[:n], self._reach[:n]
-        lim = max(float(tol.max()), float(arc.max()), float(reach.max())) * (1.0 + 1e-9)
-        cols = (self._alive[:n] & (dr >= float(dist.min()) - lim)
-                & (dr <= float(dist.max()) + lim)).nonzero()[0]
-        if not cols.size:
-            return [[] for _ in range(k)], [[] for _ in range(k)]
-        dx = self._cx[cols] - pts[:, :1]  # (k, m), m: the same floats as _lateral's
-        dy = self._cy[cols] - pts[:, 1:]
+            return none, none
+        vs = self.vague_ratio * sg  # (k,) the thresholds of _explained, m
+        tol = 0.05 + 0.03 * rng
+        arc = np.maximum(sg, rng * self.tan_half) + self.cell
+        lim = max(float(tol.max()), float(arc.max()), self._reach_max) * (1.0 + 1e-9)
+        dr = self._dr[:n]
+        cols = (self._alive[:n] & (dr >= min(dist) - lim)
+                & (dr <= max(dist) + lim)).nonzero()[0]
+        m = cols.size
+        if not m:
+            return none, none
+        ad = np.abs(dr[cols] - np.array(dist)[:, None])  # (k, m) radial offsets, m
+        sig = self._sig[cols]
+        e0 = (sig <= vs[:, None]) & (ad <= tol[:, None])  # (k, m)
+        # vague, and radially within the cell's reach (the lateral test implies it)
+        r0 = (self.vague_ratio * sig >= sg[:, None]) & (ad <= self._reach[cols] + 1e-9)
         # (flatnonzero: a 2-D nonzero costs about 5 times as much at these sizes)
-        jj, cc = np.divmod(np.flatnonzero(dx * dx + dy * dy <= lim * lim), cols.size)
+        flat = np.flatnonzero(e0 | r0)
+        jj, cc = flat // m, flat % m
         cells = cols[cc]
-        lat = np.hypot(dx[jj, cc], dy[jj, cc])
-        sig = self._sig[cells]
-        expl = ((sig <= (vr * sg)[jj]) & (np.abs(dr[cells] - dist[jj]) <= tol[jj])
-                & (lat <= arc[jj]))  # better localised, at about the same range, in the arc
-        repl = (vr * sig >= sg[jj]) & (lat <= reach[cells])  # vague, echo in the cell's cone
-        return _rows(jj[expl], cells[expl], k), _rows(jj[repl], cells[repl], k)
+        lat = np.hypot(self._cx[cells] - pts[jj, 0], self._cy[cells] - pts[jj, 1])
+        expl = e0.ravel()[flat] & (lat <= arc[jj])  # in the arc too
+        repl = r0.ravel()[flat] & (lat <= self._reach[cells])  # the echo in the cell's cone
+        bins = np.arange(k + 1)
+        return ((cells[expl].tolist(), np.searchsorted(jj[expl], bins).tolist()),
+                (cells[repl].tolist(), np.searchsorted(jj[repl], bins).tolist()))
 
     def _add_scan(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
                   sg: np.ndarray) -> np.ndarray:
@@ -336,7 +347,7 @@ class EchoMap:
         pl = pts.tolist()
         rl, sl = rng.tolist(), sg.tolist()
         dist = [math.hypot(px - robot[0], py - robot[1]) for px, py in pl]
-        expl, repl = self._scan_pairs(pts, rng, sg, np.array(dist))
+        (ec, ep), (rc, rp) = self._scan_pairs(pts, rng, sg, dist)
         vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
         alive, sigs, dr, cx, cy = self._alive, self._sig, self._dr, self._cx, self._cy
         touched: list[int] = []  # cells stored into by this scan, in order
@@ -344,19 +355,21 @@ class EchoMap:
         new: list[tuple[float, float]] = []
         for j, (px, py) in enumerate(pl):
             r, s = rl[j], sl[j]
-            if any(c not in changed for c in expl[j]):
+            e0, e1 = ep[j], ep[j + 1]
+            if e1 > e0 and (not changed or any(c not in changed for c in ec[e0:e1])):
                 continue  # explained by a cell the scan has not changed
-            tol, arc = 0.05 + 0.03 * r, max(s, r * tan_half) + cell
-            if any(alive[c] and sigs[c] <= vr * s and abs(dr[c] - dist[j]) <= tol
-                   and _hypot(cx[c] - px, cy[c] - py) <= arc for c in touched):
-                continue  # explained by a cell this scan stored into
+            if touched:
+                vs, tol, arc = vr * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
+                if any(alive[c] and sigs[c] <= vs and abs(dr[c] - dist[j]) <= tol
+                       and _hypot(cx[c] - px, cy[c] - py) <= arc for c in touched):
+                    continue  # explained by a cell this scan stored into
             i = self._insert(px, py, r, s, robot, new)
             if i not in changed:
                 touched.append(i)
                 changed.add(i)
             elif i not in touched:  # deleted earlier in the scan, opened again
                 touched.append(i)
-            kill = [c for c in repl[j] if c not in changed]
+            kill = [c for c in rc[rp[j]:rp[j + 1]] if c not in changed]
             kill += [c for c in touched if c != i and alive[c] and vr * sigs[c] >= s
                      and _hypot(cx[c] - px, cy[c] - py) <= self._reach[c]]
             for c in kill:
@@ -424,9 +437,3 @@ def _hypot(dx: float, dy: float) -> float:
     return abs(complex(dx, dy))
 
 
-def _rows(jj: np.ndarray, cc: np.ndarray, k: int) -> list[list[int]]:
-    """The pairs (jj[i], cc[i]) grouped by row: for each of the k rows its columns."""
-    out: list[list[int]] = [[] for _ in range(k)]
-    for j, c in zip(jj.tolist(), cc.tolist(), strict=True):
-        out[j].append(c)
-    return out

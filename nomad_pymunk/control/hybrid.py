@@ -59,6 +59,8 @@ import math
 from collections.abc import Callable
 from typing import Any
 
+import numpy as np
+
 from ..geometry import wrap_angle
 from .avoidance import forward_gap, guard_speed, ring_avoidance, ring_clearance, tangent_bound
 from .base import Action, ControllerContext, Limits, Observation, saturate
@@ -68,6 +70,11 @@ from .planner import Planner, PlanParams, warm_up
 from .tracking import Path, Tracker, steady_lag
 
 KINDS = ("fused", "switching", "oa-only", "pf-only")
+
+
+def _floats(a: Any) -> list[float]:
+    """A sequence of numbers (a numpy array or any sequence) as a list of floats."""
+    return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
 
 
 def _p(params: Any, name: str, default: float) -> float:
@@ -178,8 +185,11 @@ class HybridController:
         if self._done or dist_goal <= obs.goal_tolerance:
             self._done = True
             return Action(0.0, 0.0, done=True)
+        # the ring's per-beam laws loop in Python: over floats, not numpy scalars (the same
+        # values, several times cheaper)
+        ranges, bearings = _floats(obs.ranges), _floats(obs.bearings)
         if not self.uses_planner:  # oa-only, Fig. 1
-            av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius,
+            av = ring_avoidance(ranges, bearings, phi, obs.turret_radius,
                                 obs.max_range, self.d_oa, self.eps, self.c_oa, self.brake_accel)
             if av.d < self.d_oa:
                 omega = av.omega  # eq. (2)
@@ -200,15 +210,15 @@ class HybridController:
         phi_ref = math.atan2(ry - y, rx - x) if math.hypot(rx - x, ry - y) > 1e-6 else phi
         dt = 0.0 if self._t_prev is None else max(0.0, obs.t - self._t_prev)
         self._t_prev = obs.t
-        av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius, obs.max_range,
+        av = ring_avoidance(ranges, bearings, phi, obs.turret_radius, obs.max_range,
                             self.d_oa, self.eps, self.c_oa, self.brake_accel)  # eq. (2)-(3)
         if self.oa_tangent > 0.0 and self._fighting(av.d, av.omega, tr.omega, dt):
             # the bound fades as the reference point nears an echo too
-            ref_clear = ring_clearance(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
+            ref_clear = ring_clearance(ranges, bearings, obs.pose, obs.turret_radius,
                                        obs.max_range, (rx, ry))
             tangent = tangent_bound(ref_clear, self.oa_tangent, self.c_s, self.oa_band)
             if tangent > 0.0:
-                av = ring_avoidance(obs.ranges, obs.bearings, phi, obs.turret_radius,
+                av = ring_avoidance(ranges, bearings, phi, obs.turret_radius,
                                     obs.max_range, self.d_oa, self.eps, self.c_oa,
                                     self.brake_accel, phi_ref, tangent, self.c_s, self.oa_band)
         s_d = math.nan
@@ -222,7 +232,7 @@ class HybridController:
             omega = tr.omega
         v = tr.v
         if self.uses_oa and self.guard_decel > 0.0:
-            gap = forward_gap(obs.ranges, obs.bearings, obs.turret_radius, obs.max_range,
+            gap = forward_gap(ranges, bearings, obs.turret_radius, obs.max_range,
                               obs.fov, self.guard_width)
             v = min(v, guard_speed(gap, self.guard_stop, self.guard_decel))
             if self.near_speed > 0.0 and av.d < self.c_s:  # inside the safety region

@@ -74,7 +74,7 @@ class Candidate:
                 "clearance": (round(float(self.clearance), 4) if math.isfinite(self.clearance)
                               else None),
                 "feasible": bool(self.feasible),
-                "points": [[round(float(px), 4), round(float(py), 4)] for px, py in pts]}
+                "points": [[round(px, 4), round(py, 4)] for px, py in pts.tolist()]}
 
 
 @dataclass
@@ -297,10 +297,10 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     loc, sig = _near_line(points, sigma, start, theta, length, prm)
     if len(loc) == 0:
         return None
-    labels, tree = cluster_labels(loc, prm.link)
     blocking = _blocking(loc, length, prm.c_s + prm.margin)
     if not blocking.any():
         return None
+    labels, tree = cluster_labels(loc, prm.link)
     idx = np.flatnonzero(blocking)
     first = int(labels[idx[np.argmin(loc[idx, 0])]])  # the blocking cluster nearest the start
     problem = _PlanProblem(loc, labels, tree, length, prm)
@@ -350,7 +350,7 @@ class Planner:
         self.path = path
         n = max(2, min(120, int(path.length / 0.05) + 2))
         self._sample_s = np.linspace(0.0, path.length, n)
-        self._samples = np.array([path.point(float(s)) for s in self._sample_s])
+        self._samples = path.points(self._sample_s)
 
     def update(self, obs: Observation, s_ref: float) -> tuple[Path | None, list[dict[str, Any]]]:
         """Map this scan, and plan or replan if it calls for it."""

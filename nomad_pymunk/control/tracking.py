@@ -9,6 +9,7 @@ in both the parameter ``s`` is the abscissa along the start-to-goal axis, m, so
 from __future__ import annotations
 
 import bisect
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -65,10 +66,30 @@ class Path:
         return (self.ox + ct * s - st * f, self.oy + st * s + ct * f,
                 ct - st * f1, st + ct * f1, -st * f2, ct * f2)
 
+    def points(self, ss: np.ndarray) -> np.ndarray:
+        """(n, 2) points ``(p(s), q(s))`` at the parameters ``ss`` (n,), odometry frame, m:
+        :meth:`point` at each, the same floats (the same operations, elementwise)."""
+        ss = np.asarray(ss, dtype=float)
+        ct, st = math.cos(self.theta), math.sin(self.theta)
+        if not self.coeffs:
+            f = np.zeros_like(ss)
+        else:
+            x = np.minimum(np.maximum(ss, 0.0), self.length)
+            br, co = self._pieces
+            i = np.clip(np.searchsorted(br, x, side="right") - 1, 0, len(co) - 1)
+            a, b, c, d = co[i].T
+            t = x - br[i]
+            f = ((a * t + b) * t + c) * t + d
+        return np.column_stack([self.ox + ct * ss - st * f, self.oy + st * ss + ct * f])
+
+    @functools.cached_property
+    def _pieces(self) -> tuple[np.ndarray, np.ndarray]:
+        """``breaks`` (k,) and ``coeffs`` (k, 4) as arrays, for :meth:`points`."""
+        return np.array(self.breaks, dtype=float), np.array(self.coeffs, dtype=float)
+
     def sample(self, n: int = 50, s_from: float = 0.0) -> np.ndarray:
         """(n, 2) points of the path from ``s_from`` to the end, odometry frame, m."""
-        ss = np.linspace(min(max(s_from, 0.0), self.length), self.length, n)
-        return np.array([self.point(float(s)) for s in ss])
+        return self.points(np.linspace(min(max(s_from, 0.0), self.length), self.length, n))
 
 
 def s_dot(c: float, alpha: float, v0: float, rho: float, dp: float, dq: float) -> float:

@@ -28,20 +28,24 @@ def upper_hull(pts: np.ndarray) -> np.ndarray:
     if len(pts) == 0:
         return pts.reshape(0, 2)
     order = np.lexsort((-pts[:, 1], pts[:, 0]))
-    hull: list[tuple[float, float]] = []
+    s = pts[order]
+    hx: list[float] = []  # the chain's vertices, x and y apart (a faster loop, same floats)
+    hy: list[float] = []
     last_x = None
-    for px, py in pts[order].tolist():
+    for px, py in zip(s[:, 0].tolist(), s[:, 1].tolist(), strict=True):
         if px == last_x:
             continue
         last_x = px
-        while len(hull) >= 2:
-            (ax, ay), (bx, by) = hull[-2], hull[-1]
+        while len(hx) >= 2:
+            ax, ay, bx, by = hx[-2], hy[-2], hx[-1], hy[-1]
             if (bx - ax) * (py - ay) - (by - ay) * (px - ax) >= 0.0:  # b not above a->p
-                hull.pop()
+                hx.pop()
+                hy.pop()
             else:
                 break
-        hull.append((px, py))
-    return np.array(hull)
+        hx.append(px)
+        hy.append(py)
+    return np.column_stack([hx, hy])
 
 
 def simplify_chain(chain: np.ndarray, tol: float) -> np.ndarray:
@@ -113,13 +117,15 @@ def component_labels(n: int, pairs: np.ndarray) -> np.ndarray:
         np.minimum.at(new, lb, lo)
         while True:  # jump pointers until every node points at a root
             nxt = new[new]
-            if np.array_equal(nxt, new):
+            if (nxt == new).all():
                 break
             new = nxt
-        if np.array_equal(new, lab):
+        if (new == lab).all():
             break
         lab = new
-    return np.unique(lab, return_inverse=True)[1]
+    # renumber the roots (each component's lowest node, its own label) 0, 1, ... in order:
+    # np.unique(lab, return_inverse=True)[1], without its sort
+    return (np.cumsum(lab == np.arange(n)) - 1)[lab]
 
 
 def cluster_labels(pts: np.ndarray, link: float) -> tuple[np.ndarray, Any]:
