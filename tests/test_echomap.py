@@ -93,10 +93,8 @@ def test_batched_insertion_on_a_ring_scan() -> None:
 def test_scalar_hypot_is_numpys() -> None:
     """The scalar hypot of the map's hot loop gives numpy's floats (math.hypot does not
     always: it is another algorithm)."""
-    from nomad_pymunk.control.echomap import _hypot
-
     rng = np.random.default_rng(7)
     a = rng.normal(0.0, 3.0, 20000)
     b = rng.normal(0.0, 3.0, 20000) * rng.uniform(0.0, 2.0, 20000)
-    ours = np.array([_hypot(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)])
+    ours = np.array([EchoMap._hypot(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)])
     assert ours.tobytes() == np.hypot(a, b).tobytes()

@@ -29,6 +29,7 @@ in the odometry frame.
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
@@ -151,7 +152,9 @@ def ring_avoidance(
         d = r + turret_radius
         if d < d_min:
             d_min = d
-        w = w_oa(d, d_oa, eps)
+        if d >= d_oa:  # W_OA of eq. (2) is 0 (w_oa, inlined: this loop is per tick)
+            continue
+        w = (d_oa - d) / (d + eps) ** 3  # eq. (2)
         if w > 0.0:
             a = phi + b + math.pi
             sx += w * math.cos(a)
@@ -186,21 +189,35 @@ def forward_gap(
     the robot can meet it after ``d_i cos b*``. The result is the smallest such distance
     (a conservative bound: the echo may lie farther out in the cone).
     """
-    half = 0.5 * fov
+    if len(ranges) != len(bearings):
+        raise ValueError(f"{len(ranges)} ranges but {len(bearings)} bearings")
     no_echo = max_range - 1e-6
     best = math.inf
-    for r, b in zip(ranges, bearings, strict=True):
+    for i, s, c in _gap_geometry(tuple(bearings), fov):
+        r = ranges[i]
         if r >= no_echo:
             continue
+        d = r + turret_radius
+        if d * s < half_width:
+            best = min(best, d * c)
+    return best
+
+
+@functools.lru_cache(maxsize=8)
+def _gap_geometry(bearings: tuple[float, ...], fov: float
+                  ) -> tuple[tuple[int, float, float], ...]:
+    """The fixed geometry of :func:`forward_gap` for a ring (beam axes relative to the
+    heading and cone angle, rad), computed once per ring: for each beam whose cone reaches
+    ahead, ``(i, |sin b*|, cos b*)`` with ``b*`` the cone's angle nearest the heading."""
+    half = 0.5 * fov
+    out = []
+    for i, b in enumerate(bearings):
         bw = wrap_angle(b)
         bs = min(max(0.0, bw - half), bw + half)  # the cone's angle nearest the heading
         c = math.cos(bs)
-        if c <= 0.0:
-            continue
-        d = r + turret_radius
-        if d * abs(math.sin(bs)) < half_width:
-            best = min(best, d * c)
-    return best
+        if c > 0.0:
+            out.append((i, abs(math.sin(bs)), c))
+    return tuple(out)
 
 
 def guard_speed(gap: float, stop_distance: float, decel: float) -> float:

@@ -173,6 +173,14 @@ class EchoMap:
         """(n,) lateral uncertainty of the points of :meth:`points`, m."""
         return self._sig[: self._n][self._alive[: self._n]].copy()
 
+    @staticmethod
+    def _hypot(dx: float, dy: float) -> float:
+        """``np.hypot(dx, dy)`` of two floats, the same float (both are the C library's
+        ``hypot``: CPython's complex ``abs`` calls it) at a tenth of the cost of a numpy
+        scalar call; ``math.hypot`` is another algorithm and differs in the last bit now
+        and then. tests/test_echomap.py checks the two agree."""
+        return abs(complex(dx, dy))
+
     def _store(self, i: int, w: float, wx: float, wy: float, best: float, sig: float,
                robot: tuple[float, float]) -> None:
         """Set cell i's sums (weight ``w``, weighted x and y ``wx``, ``wy``, m), the smallest
@@ -187,7 +195,7 @@ class EchoMap:
         self._reach[i] = reach = max(sig, best * self.tan_half) + 2.0 * self.cell
         if reach > self._reach_max:
             self._reach_max = reach
-        self._dr[i] = _hypot(cx - robot[0], cy - robot[1])
+        self._dr[i] = self._hypot(cx - robot[0], cy - robot[1])
 
     def _distances(self, robot: tuple[float, float], dx: np.ndarray | None = None,
                    dy: np.ndarray | None = None) -> np.ndarray:
@@ -350,6 +358,7 @@ class EchoMap:
         (ec, ep), (rc, rp) = self._scan_pairs(pts, rng, sg, dist)
         vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
         alive, sigs, dr, cx, cy = self._alive, self._sig, self._dr, self._cx, self._cy
+        hypot = self._hypot
         touched: list[int] = []  # cells stored into by this scan, in order
         changed: set[int] = set()  # those and the cells it deleted
         new: list[tuple[float, float]] = []
@@ -361,7 +370,7 @@ class EchoMap:
             if touched:
                 vs, tol, arc = vr * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
                 if any(alive[c] and sigs[c] <= vs and abs(dr[c] - dist[j]) <= tol
-                       and _hypot(cx[c] - px, cy[c] - py) <= arc for c in touched):
+                       and hypot(cx[c] - px, cy[c] - py) <= arc for c in touched):
                     continue  # explained by a cell this scan stored into
             i = self._insert(px, py, r, s, robot, new)
             if i not in changed:
@@ -371,7 +380,7 @@ class EchoMap:
                 touched.append(i)
             kill = [c for c in rc[rp[j]:rp[j + 1]] if c not in changed]
             kill += [c for c in touched if c != i and alive[c] and vr * sigs[c] >= s
-                     and _hypot(cx[c] - px, cy[c] - py) <= self._reach[c]]
+                     and hypot(cx[c] - px, cy[c] - py) <= self._reach[c]]
             for c in kill:
                 alive[c] = False
                 changed.add(c)
@@ -427,13 +436,4 @@ class EchoMap:
         self._keys = keys
         self._slot = {k: i for i, k in enumerate(keys)}
         self._n = m
-
-
-def _hypot(dx: float, dy: float) -> float:
-    """``np.hypot(dx, dy)`` of two floats, the same float (both are the C library's
-    ``hypot``: CPython's complex ``abs`` calls it) at a tenth of the cost of a numpy scalar
-    call; ``math.hypot`` is not the same function and differs in the last bit now and
-    then. tests/test_echomap.py checks the two agree."""
-    return abs(complex(dx, dy))
-
 
