@@ -9,6 +9,7 @@ import math
 import numpy as np
 import pytest
 
+from nomad_pymunk.control.base import Observation
 from nomad_pymunk.control.echomap import EchoMap, place_echoes
 
 ARRAYS = ("_w", "_wx", "_wy", "_best", "_sig", "_alive", "_cx", "_cy", "_reach", "_dr")
@@ -72,17 +73,21 @@ def test_a_scan_replaces_its_own_vague_echo() -> None:
 
 
 def test_batched_insertion_on_a_ring_scan() -> None:
-    """Scans placed by :func:`place_echoes` from a ring turning before a wall and a pole."""
+    """Scans placed by :func:`place_echoes` from a moving, turning ring, each carved into the
+    map first (cells deleted, then opened again by later echoes)."""
     bearings = np.radians(np.arange(16) * 22.5)
     rng = np.random.default_rng(3)
     a, b = EchoMap(), EchoMap()
     for t in range(200):
         pose = (0.02 * t, 0.0, 0.05 * t)
         ranges = np.minimum(rng.uniform(0.5, 4.5, 16), 4.0)
+        obs = Observation(0.1 * t, ranges, bearings, math.radians(22.5), 0.1, 4.0, 0.2,
+                          np.ones(16, dtype=bool), pose, (9.0, 0.0), 0.2)
         pts, r, sig = place_echoes(ranges, bearings, pose, 0.2, 4.0, math.radians(22.5),
                                    spread=True)
         if not len(pts):
             continue
+        assert a.carve(obs) == b.carve(obs)
         na = a.add(pts, r, pose[:2], sig)
         b._distances(pose[:2])
         nb = b._add_each(pts, r, pose[:2], sig, True)

@@ -343,7 +343,8 @@ class EchoMap:
         repl = r0.ravel()[flat] & (lat <= self._reach[cells])  # the echo in the cell's cone
         bins = np.arange(k + 1)
         return ((cells[expl].tolist(), np.searchsorted(jj[expl], bins).tolist()),
-                (cells[repl].tolist(), np.searchsorted(jj[repl], bins).tolist()))
+                (cells[repl].tolist(), np.searchsorted(jj[repl], bins).tolist())
+                if repl.any() else none)
 
     def _add_scan(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
                   sg: np.ndarray) -> np.ndarray:
@@ -357,32 +358,35 @@ class EchoMap:
         dist = [math.hypot(px - robot[0], py - robot[1]) for px, py in pl]
         (ec, ep), (rc, rp) = self._scan_pairs(pts, rng, sg, dist)
         vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
-        alive, sigs, dr, cx, cy = self._alive, self._sig, self._dr, self._cx, self._cy
         hypot = self._hypot
-        touched: list[int] = []  # cells stored into by this scan, in order
-        changed: set[int] = set()  # those and the cells it deleted
+        # the cells stored into by this scan: their sigma, distance from the robot, point
+        # and reach now (m, Python floats: the arrays' values), and those deleted since
+        now: dict[int, tuple[float, float, float, float, float]] = {}
+        dead: set[int] = set()
+        changed: set[int] = set()  # the cells stored into or deleted by this scan
         new: list[tuple[float, float]] = []
         for j, (px, py) in enumerate(pl):
             r, s = rl[j], sl[j]
             e0, e1 = ep[j], ep[j + 1]
             if e1 > e0 and (not changed or any(c not in changed for c in ec[e0:e1])):
                 continue  # explained by a cell the scan has not changed
-            if touched:
+            if now:
                 vs, tol, arc = vr * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
-                if any(alive[c] and sigs[c] <= vs and abs(dr[c] - dist[j]) <= tol
-                       and hypot(cx[c] - px, cy[c] - py) <= arc for c in touched):
+                if any(cs <= vs and abs(cd - dist[j]) <= tol and hypot(ccx - px, ccy - py) <= arc
+                       and c not in dead for c, (cs, cd, ccx, ccy, _) in now.items()):
                     continue  # explained by a cell this scan stored into
             i = self._insert(px, py, r, s, robot, new)
-            if i not in changed:
-                touched.append(i)
-                changed.add(i)
-            elif i not in touched:  # deleted earlier in the scan, opened again
-                touched.append(i)
+            now[i] = (self._sig.item(i), self._dr.item(i), self._cx.item(i), self._cy.item(i),
+                      self._reach.item(i))
+            dead.discard(i)
+            changed.add(i)
             kill = [c for c in rc[rp[j]:rp[j + 1]] if c not in changed]
-            kill += [c for c in touched if c != i and alive[c] and vr * sigs[c] >= s
-                     and hypot(cx[c] - px, cy[c] - py) <= self._reach[c]]
+            kill += [c for c, (cs, _, ccx, ccy, cr) in now.items()
+                     if c != i and vr * cs >= s and hypot(ccx - px, ccy - py) <= cr
+                     and c not in dead]
             for c in kill:
-                alive[c] = False
+                self._alive[c] = False
+                dead.add(c)
                 changed.add(c)
             self.replaced += len(kill)
         return np.array(new).reshape(-1, 2)
@@ -408,8 +412,8 @@ class EchoMap:
         dc = self._distances((x, y), cx, cy)
         # exact prefilter: a carved cell is nearer than some beam's ``short``, so than the
         # largest; the others need no angles
-        near = (self._alive[:n] & (dc < self.map_range + obs.turret_radius)
-                & (self._best[:n] + obs.turret_radius > dc) & (dc < short.max())).nonzero()[0]
+        near = (self._alive[:n] & (dc < min(self.map_range + obs.turret_radius, short.max()))
+                & (self._best[:n] + obs.turret_radius > dc)).nonzero()[0]
         if near.size == 0:
             return 0
         ang = np.arctan2(cy[near], cx[near])[:, None]
