@@ -218,6 +218,7 @@ class EchoMap:
         self._reach = np.zeros(capacity)
         self._dr = np.zeros(capacity)
         self._dr_from: tuple[float, float] | None = None
+        self._reach_max = 0.0  # at least the largest reach of any cell, m
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
 
@@ -233,6 +234,14 @@ class EchoMap:
         """(n,) lateral uncertainty of the points of :meth:`points`, m."""
         return self._sig[: self._n][self._alive[: self._n]].copy()
 
+    @staticmethod
+    def _hypot(dx: float, dy: float) -> float:
+        """``np.hypot(dx, dy)`` of two floats, the same float (both are the C library's
+        ``hypot``: CPython's complex ``abs`` calls it) at a tenth of the cost of a numpy
+        scalar call; ``math.hypot`` is another algorithm and differs in the last bit now
+        and then. tests/test_echomap.py checks the two agree."""
+        return abs(complex(dx, dy))
+
     def _store(self, i: int, w: float, wx: float, wy: float, best: float, sig: float,
                robot: tuple[float, float]) -> None:
         """Set cell i's sums (weight ``w``, weighted x and y ``wx``, ``wy``, m), the smallest
@@ -244,8 +253,10 @@ class EchoMap:
         self._w[i], self._wx[i], self._wy[i] = w, wx, wy
         self._best[i], self._sig[i] = best, sig
         self._cx[i], self._cy[i] = cx, cy
-        self._reach[i] = max(sig, best * self.tan_half) + 2.0 * self.cell
-        self._dr[i] = np.hypot(cx - robot[0], cy - robot[1])
+        self._reach[i] = reach = max(sig, best * self.tan_half) + 2.0 * self.cell
+        if reach > self._reach_max:
+            self._reach_max = reach
+        self._dr[i] = self._hypot(cx - robot[0], cy - robot[1])
 
     def _distances(self, robot: tuple[float, float], dx: np.ndarray | None = None,
                    dy: np.ndarray | None = None) -> np.ndarray:
@@ -295,38 +306,150 @@ class EchoMap:
 
     def add(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
             sig: np.ndarray | None = None) -> np.ndarray:
-        """Insert echo points seen from ranges ``rng`` (m) with lateral uncertainty ``sig``
-        (m; None: all exact, no replacement); return those that opened a cell that was
-        empty (the newly seen echoes), (k, 2)."""
-        new = []
-        inv = 1.0 / self.cell
+        """Insert echo points (k, 2; odometry frame, m) seen from ranges ``rng`` (m) with
+        lateral uncertainty ``sig`` (m; None: all exact, no replacement); return those that
+        opened a cell that was empty (the newly seen echoes), (k, 2).
+
+        The echoes go in one after another, in order: whether an echo is explained
+        (:meth:`_explained`) and which cells it replaces (:meth:`_replace`) depend on the
+        echoes of the same scan before it. :meth:`_add_scan` does exactly that with the
+        tests against the cells as they were before the scan batched over the scan (numpy)
+        and only the cells the scan itself changes tested one by one; :meth:`_add_each` is
+        the plain loop, used when the map may fill up during the scan (an eviction
+        renumbers the cells) or without replacement. tests/test_echomap.py checks that
+        the two give the same map, bit for bit."""
         sg = np.zeros(len(rng)) if sig is None else np.asarray(sig, dtype=float)
         use = self.vague_ratio > 0.0 and sig is not None
         if self._dr_from != (robot[0], robot[1]):  # else carve() has just computed them
             self._distances(robot)
+        if use and self._n + len(rng) <= self.capacity:
+            return self._add_scan(pts, rng, robot, sg)
+        return self._add_each(pts, rng, robot, sg, use)
+
+    def _insert(self, px: float, py: float, r: float, s: float, robot: tuple[float, float],
+                new: list[tuple[float, float]]) -> int:
+        """Put the echo at (px, py) (m), range r, lateral uncertainty s (m) into its cell,
+        opening the cell if it is empty (then (px, py) goes to ``new``); return the cell."""
+        inv = 1.0 / self.cell
+        key = (math.floor(px * inv), math.floor(py * inv))
+        w = 1.0 / (r * r + 0.01)
+        i = self._slot.get(key)
+        if i is None or not self._alive[i]:
+            if i is None:
+                if self._n >= self.capacity:
+                    self._evict(robot)
+                i = self._n
+                self._n += 1
+                self._slot[key] = i
+                self._keys.append(key)
+            self._alive[i] = True
+            new.append((px, py))
+            self._store(i, w, w * px, w * py, r, s, robot)
+        else:
+            self._store(i, self._w.item(i) + w, self._wx.item(i) + w * px,
+                        self._wy.item(i) + w * py, min(self._best.item(i), r),
+                        min(self._sig.item(i), s), robot)
+        return i
+
+    def _add_each(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+                  sg: np.ndarray, use: bool) -> np.ndarray:
+        """:meth:`add` one echo after another, each test over all cells (the reference)."""
+        new: list[tuple[float, float]] = []
         for (px, py), r, s in zip(pts.tolist(), rng.tolist(), sg.tolist(), strict=True):
             if use and self._n and self._explained(px, py, r, s, robot):
                 continue
-            key = (math.floor(px * inv), math.floor(py * inv))
-            w = 1.0 / (r * r + 0.01)
-            i = self._slot.get(key)
-            if i is None or not self._alive[i]:
-                if i is None:
-                    if self._n >= self.capacity:
-                        self._evict(robot)
-                    i = self._n
-                    self._n += 1
-                    self._slot[key] = i
-                    self._keys.append(key)
-                self._alive[i] = True
-                new.append((px, py))
-                self._store(i, w, w * px, w * py, r, s, robot)
-            else:
-                self._store(i, self._w.item(i) + w, self._wx.item(i) + w * px,
-                            self._wy.item(i) + w * py, min(self._best.item(i), r),
-                            min(self._sig.item(i), s), robot)
+            i = self._insert(px, py, r, s, robot, new)
             if use:
                 self._replace(px, py, s, i)
+        return np.array(new).reshape(-1, 2)
+
+    def _scan_pairs(self, pts: np.ndarray, rng: np.ndarray, sg: np.ndarray, dist: list[float]
+                    ) -> tuple[tuple[list[int], list[int]], tuple[list[int], list[int]]]:
+        """For each echo j of a scan (points ``pts`` (k, 2), ranges ``rng``, lateral
+        uncertainties ``sg`` and distances from the robot ``dist`` (k,), m), the cells alive
+        now that would explain it (:meth:`_explained`) and those it would replace
+        (:meth:`_replace`), with the cells as they are before the scan: the same tests on
+        elementwise the same floats, for all (echo, cell) pairs at once. Each as (cells,
+        ptr): echo j's cells are ``cells[ptr[j]:ptr[j + 1]]``.
+
+        A pair whose distances from the robot differ by more than the radial tolerance
+        (explained) or the cell's cone reach (replaced: triangle inequality, with a slack of
+        1e-9, far above the rounding) cannot pass, nor a cell that is that far from every
+        echo; the costly lateral distance is taken only for the pairs that pass the rest."""
+        n, k = self._n, len(rng)
+        none: tuple[list[int], list[int]] = ([], [0] * (k + 1))
+        if not n or not k:
+            return none, none
+        vs = self.vague_ratio * sg  # (k,) the thresholds of _explained, m
+        tol = 0.05 + 0.03 * rng
+        arc = np.maximum(sg, rng * self.tan_half) + self.cell
+        lim = max(float(tol.max()), float(arc.max()), self._reach_max) * (1.0 + 1e-9)
+        dr = self._dr[:n]
+        cols = (self._alive[:n] & (dr >= min(dist) - lim)
+                & (dr <= max(dist) + lim)).nonzero()[0]
+        m = cols.size
+        if not m:
+            return none, none
+        ad = np.abs(dr[cols] - np.array(dist)[:, None])  # (k, m) radial offsets, m
+        sig = self._sig[cols]
+        e0 = (sig <= vs[:, None]) & (ad <= tol[:, None])  # (k, m)
+        # vague, and radially within the cell's reach (the lateral test implies it)
+        r0 = (self.vague_ratio * sig >= sg[:, None]) & (ad <= self._reach[cols] + 1e-9)
+        # (flatnonzero: a 2-D nonzero costs about 5 times as much at these sizes)
+        flat = np.flatnonzero(e0 | r0)
+        jj, cc = flat // m, flat % m
+        cells = cols[cc]
+        lat = np.hypot(self._cx[cells] - pts[jj, 0], self._cy[cells] - pts[jj, 1])
+        expl = e0.ravel()[flat] & (lat <= arc[jj])  # in the arc too
+        repl = r0.ravel()[flat] & (lat <= self._reach[cells])  # the echo in the cell's cone
+        bins = np.arange(k + 1)
+        return ((cells[expl].tolist(), np.searchsorted(jj[expl], bins).tolist()),
+                (cells[repl].tolist(), np.searchsorted(jj[repl], bins).tolist())
+                if repl.any() else none)
+
+    def _add_scan(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+                  sg: np.ndarray) -> np.ndarray:
+        """:meth:`add` with replacement, no eviction possible: the same result as
+        :meth:`_add_each`. A cell the scan has not touched (not stored into, not deleted)
+        is as it was, so its tests are those of :meth:`_scan_pairs`; the cells the scan
+        has touched (a few) are tested as :meth:`_explained` and :meth:`_replace` test
+        them, on their current values."""
+        pl = pts.tolist()
+        rl, sl = rng.tolist(), sg.tolist()
+        dist = [math.hypot(px - robot[0], py - robot[1]) for px, py in pl]
+        (ec, ep), (rc, rp) = self._scan_pairs(pts, rng, sg, dist)
+        vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
+        hypot = self._hypot
+        # the cells stored into by this scan: their sigma, distance from the robot, point
+        # and reach now (m, Python floats: the arrays' values), and those deleted since
+        now: dict[int, tuple[float, float, float, float, float]] = {}
+        dead: set[int] = set()
+        changed: set[int] = set()  # the cells stored into or deleted by this scan
+        new: list[tuple[float, float]] = []
+        for j, (px, py) in enumerate(pl):
+            r, s = rl[j], sl[j]
+            e0, e1 = ep[j], ep[j + 1]
+            if e1 > e0 and (not changed or any(c not in changed for c in ec[e0:e1])):
+                continue  # explained by a cell the scan has not changed
+            if now:
+                vs, tol, arc = vr * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
+                if any(cs <= vs and abs(cd - dist[j]) <= tol and hypot(ccx - px, ccy - py) <= arc
+                       and c not in dead for c, (cs, cd, ccx, ccy, _) in now.items()):
+                    continue  # explained by a cell this scan stored into
+            i = self._insert(px, py, r, s, robot, new)
+            now[i] = (self._sig.item(i), self._dr.item(i), self._cx.item(i), self._cy.item(i),
+                      self._reach.item(i))
+            dead.discard(i)
+            changed.add(i)
+            kill = [c for c in rc[rp[j]:rp[j + 1]] if c not in changed]
+            kill += [c for c, (cs, _, ccx, ccy, cr) in now.items()
+                     if c != i and vr * cs >= s and hypot(ccx - px, ccy - py) <= cr
+                     and c not in dead]
+            for c in kill:
+                self._alive[c] = False
+                dead.add(c)
+                changed.add(c)
+            self.replaced += len(kill)
         return np.array(new).reshape(-1, 2)
 
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
@@ -350,8 +473,8 @@ class EchoMap:
         dc = self._distances((x, y), cx, cy)
         # exact prefilter: a carved cell is nearer than some beam's ``short``, so than the
         # largest; the others need no angles
-        near = (self._alive[:n] & (dc < self.map_range + obs.turret_radius)
-                & (self._best[:n] + obs.turret_radius > dc) & (dc < short.max())).nonzero()[0]
+        near = (self._alive[:n] & (dc < min(self.map_range + obs.turret_radius, short.max()))
+                & (self._best[:n] + obs.turret_radius > dc)).nonzero()[0]
         if near.size == 0:
             return 0
         ang = np.arctan2(cy[near], cx[near])[:, None]
