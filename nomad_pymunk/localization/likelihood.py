@@ -139,6 +139,25 @@ class LikelihoodField:
         iy += ix
         return self._flat.take(iy)
 
+    def take_cells(self, g: np.ndarray, idx: np.ndarray, out: np.ndarray,
+                   inside: bool = False) -> np.ndarray:
+        """:meth:`lookup_cells` into caller-owned buffers, for the hot loops: ``g`` (2, ...)
+        holds gx, gy (cells; clipped in place unless ``inside`` says that every point is
+        known to lie on the padded raster, where the clip changes nothing), ``idx`` is an
+        int32 buffer of ``g``'s shape, ``out`` a float32 buffer of ``g[0]``'s shape that
+        receives the distances (m). The same numbers as :meth:`lookup_cells`."""
+        if not inside:
+            np.clip(g[0], 0.0, self.width + 1, out=g[0])
+            np.clip(g[1], 0.0, self.height + 1, out=g[1])
+        np.copyto(idx, g, casting="unsafe")  # truncation, as astype(int32)
+        iy = idx[1]
+        iy *= self._pw
+        iy += idx[0]
+        # Every index is on the raster, so mode="wrap" wraps nothing; it is the mode that
+        # writes straight into ``out`` without a bounds check (2x to 3x faster than the
+        # default "raise", which buffers; measured on 80 000 points).
+        return self._flat.take(iy, out=out, mode="wrap")
+
 
 def _outline_cells(r: np.ndarray, c: np.ndarray, shape: tuple[int, int]
                    ) -> tuple[np.ndarray, np.ndarray]:
@@ -257,6 +276,7 @@ class SonarLikelihood:
         self._mount = np.stack([np.cos(b), np.sin(b)], 1) * sonar.turret_radius  # (n, 2)
         self._ux, self._uy = np.cos(ang), np.sin(ang)  # (n, K)
         self._k = offs.size
+        self._work = _Workspace()
         self._floor = p.z_rand / sonar.max_range  # density of a random reading, 1/m
 
     def used(self, ranges: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
@@ -291,17 +311,48 @@ class SonarLikelihood:
         ``march_steps`` a direction reports how far it got, which can only make the
         prediction shorter (fewer readings look short: the safe side).
         """
+        return self._march(*self._cone_ends(pose, beams))
+
+    def _march(self, ox: np.ndarray, oy: np.ndarray, ux: np.ndarray, uy: np.ndarray
+               ) -> np.ndarray:
+        """:meth:`expected_ranges` from :meth:`_cone_ends`' arrays (world frame, m).
+
+        The arithmetic is :meth:`LikelihoodField.lookup`'s, step for step, on x and y
+        stacked into one (2, M, K) array and preallocated buffers: about 16 numpy calls
+        an iteration instead of 40 (the arrays are 80 elements; the call overhead was the
+        cost)."""
         f = self.field
         zmax = self.sonar.max_range
-        ox, oy, ux, uy = self._cone_ends(pose, beams)
-        t = np.zeros(ux.shape)
         res = f.resolution
+        half = 0.5 * res
+        m, k = ux.shape
+        o = np.stack([np.broadcast_to(ox, (m, k)), np.broadcast_to(oy, (m, k))])
+        u = np.stack([ux, uy])  # (2, M, K)
+        lo = np.array(f.bounds[:2]).reshape(2, 1, 1)
+        t = np.zeros((m, k))
+        g = np.empty((2, m, k))
+        idx = np.empty((2, m, k), dtype=np.int32)
+        d32 = np.empty((m, k), dtype=np.float32)
+        d = np.empty((m, k))
+        step = np.empty((m, k))
+        live = np.empty((m, k), dtype=bool)
+        going = np.empty((m, k), dtype=bool)
         for _ in range(self.params.march_steps):
-            d = f.lookup(ox + t * ux, oy + t * uy)
-            live = (d >= 0.5 * res) & (t < zmax)
+            np.multiply(t, u, out=g)  # t * u, then + o: the point o + t u
+            g += o
+            g -= lo  # (x - x0) / resolution + 1: padded cells, as to_cells
+            g *= f._inv
+            g += 1.0
+            f.take_cells(g, idx, d32)
+            d[...] = d32
+            np.greater_equal(d, half, out=live)
+            np.less(t, zmax, out=going)
+            live &= going
             if not live.any():
                 break
-            t += np.where(live, np.maximum(d - res, 0.5 * res), 0.0)
+            np.subtract(d, res, out=step)
+            np.maximum(step, half, out=step)
+            np.add(t, step, out=t, where=live)  # a stopped direction keeps its t
         return np.minimum(t, zmax).min(axis=1)
 
     def unexpected_short(self, pose: tuple[float, float, float], ranges: np.ndarray,
@@ -341,7 +392,7 @@ class SonarLikelihood:
             return out
         cand = np.flatnonzero(clear >= p.short_clearance)
         if cand.size:
-            exp = self.expected_ranges(pose, beams[cand])
+            exp = self._march(ox[cand], oy[cand], ux[cand], uy[cand])
             if (z[cand] >= exp + p.short_margin).any():
                 # An echo from beyond a surface the map puts in the way: no unmapped
                 # obstacle explains that, the estimate itself is off; leaving out its
@@ -363,28 +414,70 @@ class SonarLikelihood:
             return np.zeros(n)
         p = self.params
         f = self.field
-        # End points in cells, laid out (K, 1, M): the min over the cone is then a
-        # reduction over the outer axis, which numpy vectorises (a short inner axis is slow).
         z = np.asarray(ranges, dtype=float)[beams]
         ex = (self._mount[beams, 0] + z * self._ux[beams].T) * f._inv  # (K, M) cells
         ey = (self._mount[beams, 1] + z * self._uy[beams].T) * f._inv
-        ex = ex.astype(np.float32)[:, None, :]
-        ey = ey.astype(np.float32)[:, None, :]
+        reach = float(np.sqrt(ex * ex + ey * ey).max())  # farthest end point, cells
         px, py = f.to_cells(particles[:, 0], particles[:, 1])
+        # Every end point on the padded raster (1 cell of slack for float32 rounding,
+        # which is 1e-4 cell here): then the clip of the lookup changes nothing, skip it.
+        inside = bool(px.min() - reach >= 1.0 and px.max() + reach <= f.width
+                      and py.min() - reach >= 1.0 and py.max() + reach <= f.height)
         th = particles[:, 2]
-        c = np.cos(th).astype(np.float32)[None, :, None]
-        s = np.sin(th).astype(np.float32)[None, :, None]
-        px = px.astype(np.float32)[None, :, None]
-        py = py.astype(np.float32)[None, :, None]
-        gx = c * ex  # (K, N, M) world end points in cells
-        gx -= s * ey
+        c = np.cos(th).astype(np.float32)
+        s = np.sin(th).astype(np.float32)
+        px = px.astype(np.float32)
+        py = py.astype(np.float32)
+        # Laid out (K, M, N): every elementwise pass runs along the particles (a long
+        # inner axis, one operand a scalar), the min over the cone reduces the outer axis.
+        ex, ey = ex.astype(np.float32)[:, :, None], ey.astype(np.float32)[:, :, None]
+        g, idx, tmp, dk, dmin, a = self._work.views(self._k, beams.size, n)
+        gx, gy = g[0], g[1]  # (K, M, N) world end points in cells
+        np.multiply(c, ex, out=gx)  # c ex - s ey + px, as float32, in this order
+        np.multiply(s, ey, out=tmp)
+        gx -= tmp
         gx += px
-        gy = s * ex
-        gy += c * ey
+        np.multiply(s, ex, out=gy)  # s ex + c ey + py
+        np.multiply(c, ey, out=tmp)
+        gy += tmp
         gy += py
-        d = f.lookup_cells(gx, gy).min(axis=0).astype(np.float64)  # (N, M) m
+        f.take_cells(g, idx, dk, inside)
+        np.minimum.reduce(dk, axis=0, out=dmin)  # (M, N) m
+        a[...] = dmin.T  # (N, M) m, float64 from here, the layout the sum over beams had
         sig = p.sigma_hit + p.sigma_rel * z  # (M,) m
         # Table 6.3: q *= z_hit prob(dist, sigma_hit) + z_random / z_max
         amp = p.z_hit / (math.sqrt(2.0 * math.pi) * sig)
-        lik = amp * np.exp(d * d * (-0.5 / (sig * sig))) + self._floor
-        return p.temper * np.log(lik).sum(axis=1)
+        a *= a
+        a *= -0.5 / (sig * sig)
+        np.exp(a, out=a)
+        a *= amp
+        a += self._floor
+        np.log(a, out=a)
+        return p.temper * a.sum(axis=1)
+
+
+class _Workspace:
+    """Reused buffers of :meth:`SonarLikelihood.log_likelihood` (K cone directions, M
+    beams, N particles): 5 x 16 x 1000 is 80 000 end points, and allocating their arrays
+    afresh every update is avoidable work on the hot path. Grown on demand."""
+
+    def __init__(self) -> None:
+        self._size = 0
+        self._np = 0
+
+    def views(self, k: int, m: int, n: int) -> tuple[np.ndarray, ...]:
+        """(2, K, M, N) float32 coordinates and int32 indices, (K, M, N) float32 scratch and
+        distances, an (M, N) float32 minimum and an (N, M) float64 work array."""
+        size, npts = k * m * n, m * n
+        if size > self._size or npts > self._np:
+            self._size, self._np = max(size, self._size), max(npts, self._np)
+            self._g = np.empty(2 * self._size, dtype=np.float32)
+            self._i = np.empty(2 * self._size, dtype=np.int32)
+            self._t = np.empty(self._size, dtype=np.float32)
+            self._d = np.empty(self._size, dtype=np.float32)
+            self._m = np.empty(self._np, dtype=np.float32)
+            self._a = np.empty(self._np)
+        shape = (k, m, n)
+        return (self._g[:2 * size].reshape((2, *shape)), self._i[:2 * size].reshape((2, *shape)),
+                self._t[:size].reshape(shape), self._d[:size].reshape(shape),
+                self._m[:npts].reshape(m, n), self._a[:npts].reshape(n, m))
