@@ -329,11 +329,14 @@ class SonarLikelihood:
         o = np.stack([np.broadcast_to(ox, (m, k)), np.broadcast_to(oy, (m, k))])
         u = np.stack([ux, uy])  # (2, M, K)
         lo = np.array(f.bounds[:2]).reshape(2, 1, 1)
+        hi = np.array([f.width + 1.0, f.height + 1.0]).reshape(2, 1, 1)
+        # float64 scalars: a float32 distance is compared and stepped in float64, as the
+        # float64 copy lookup() makes would be
+        half, res64 = np.float64(half), np.float64(res)
         t = np.zeros((m, k))
         g = np.empty((2, m, k))
         idx = np.empty((2, m, k), dtype=np.int32)
-        d32 = np.empty((m, k), dtype=np.float32)
-        d = np.empty((m, k))
+        d = np.empty((m, k), dtype=np.float32)
         step = np.empty((m, k))
         live = np.empty((m, k), dtype=bool)
         going = np.empty((m, k), dtype=bool)
@@ -343,14 +346,15 @@ class SonarLikelihood:
             g -= lo  # (x - x0) / resolution + 1: padded cells, as to_cells
             g *= f._inv
             g += 1.0
-            f.take_cells(g, idx, d32)
-            d[...] = d32
+            np.maximum(g, 0.0, out=g)  # np.clip's arithmetic, one call for x and y
+            np.minimum(g, hi, out=g)
+            f.take_cells(g, idx, d, inside=True)
             np.greater_equal(d, half, out=live)
             np.less(t, zmax, out=going)
             live &= going
-            if not live.any():
+            if not np.count_nonzero(live):
                 break
-            np.subtract(d, res, out=step)
+            np.subtract(d, res64, out=step)
             np.maximum(step, half, out=step)
             np.add(t, step, out=t, where=live)  # a stopped direction keeps its t
         return np.minimum(t, zmax).min(axis=1)

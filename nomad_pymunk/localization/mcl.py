@@ -83,14 +83,19 @@ def effective_sample_size(weights: np.ndarray) -> float:
     return float(1.0 / np.dot(w, w))
 
 
-def estimate(particles: np.ndarray, weights: np.ndarray
+def estimate(particles: np.ndarray, weights: np.ndarray,
+             trig: tuple[np.ndarray, np.ndarray] | None = None
              ) -> tuple[tuple[float, float, float], float, float]:
-    """Weighted mean pose, sqrt(trace of xy covariance) m, circular std of theta rad."""
+    """Weighted mean pose, sqrt(trace of xy covariance) m, circular std of theta rad.
+
+    trig: cos and sin of ``particles[:, 2]`` when the caller has them already (the filter
+    estimates the same particles twice an update); computed here otherwise."""
     w = weights / weights.sum()
     x, y, th = particles[:, 0], particles[:, 1], particles[:, 2]
     mx, my = float(w @ x), float(w @ y)
     var = float(w @ ((x - mx) ** 2 + (y - my) ** 2))
-    cs, sn = float(w @ np.cos(th)), float(w @ np.sin(th))
+    cos_th, sin_th = trig if trig is not None else (np.cos(th), np.sin(th))
+    cs, sn = float(w @ cos_th), float(w @ sin_th)
     R = min(1.0, math.hypot(cs, sn))
     mt = math.atan2(sn, cs)
     s_t = math.sqrt(-2.0 * math.log(R)) if R > 0.0 else math.inf
@@ -133,6 +138,7 @@ class MonteCarloLocalization:
         # Per beam: m and rad moved since its reading last counted (None before the start).
         self._since_d: np.ndarray | None = None
         self._since_a: np.ndarray | None = None
+        self._work = np.empty((6, self.n))  # sample_motion's scratch
 
     def update(self, odom_pose: tuple[float, float, float], ranges: np.ndarray,
                fresh: np.ndarray | None = None) -> Estimate:
@@ -148,7 +154,7 @@ class MonteCarloLocalization:
             self._since_a = np.full(n_beams, math.inf)
         if self._odom is not None:
             inc = odometry_increment(self._odom, odom)
-            sample_motion(self.particles, inc, self.motion, self.rng)
+            sample_motion(self.particles, inc, self.motion, self.rng, self._work)
             self._since_d += math.hypot(inc[0], inc[1])
             self._since_a += abs(inc[2])
         self._odom = odom
@@ -160,8 +166,10 @@ class MonteCarloLocalization:
             due &= np.asarray(fresh, dtype=bool)
         beams = self.model.used(ranges, due)
         rejected = 0
+        th = self.particles[:, 2]
+        trig = (np.cos(th), np.sin(th))  # the same particles are estimated twice below
         if beams.size:
-            prior, _, _ = estimate(self.particles, self.weights)
+            prior, _, _ = estimate(self.particles, self.weights, trig)
             short = self.model.unexpected_short(prior, ranges, beams)
             rejected = int(short.sum())
             beams = beams[~short]
@@ -177,7 +185,7 @@ class MonteCarloLocalization:
         self._since_d[due] = 0.0  # max-range readings too: they were looked at
         self._since_a[due] = 0.0
         ess = effective_sample_size(self.weights)
-        pose, s_xy, s_th = estimate(self.particles, self.weights)
+        pose, s_xy, s_th = estimate(self.particles, self.weights, trig)
         resampled = ess < self.resample_fraction * self.n
         if resampled:
             idx = low_variance_resample(self.weights, self.rng)

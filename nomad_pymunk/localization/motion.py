@@ -90,40 +90,70 @@ def odometry_increment(prev: tuple[float, float, float], cur: tuple[float, float
 
 
 def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
-                  noise: MotionNoise, rng: np.random.Generator) -> None:
+                  noise: MotionNoise, rng: np.random.Generator,
+                  work: np.ndarray | None = None) -> None:
     """Move every particle (N, 3: x m, y m, theta rad, world frame) in place by the robot-
     frame ``increment`` (dx, dy m, dtheta rad), each with its own sampled error.
 
     Per particle: distance error t ~ N(0, sd_t) along the motion, heading error
     r ~ N(0, sd_r); the displacement turns by r / 2 (the heading error accrues along the
     increment, so on average half of it applies to the chord) and the heading by r.
+    ``work``: optional (6, N) float64 scratch (the filter passes one, so that an update
+    allocates nothing but the random draws); the numbers do not depend on it.
     """
     dx, dy, dth = increment
     ds = math.hypot(dx, dy)
     moving = ds > 0.0 or dth != 0.0
     n = particles.shape[0]
     th = particles[:, 2]
-    if moving and noise != _ZERO:
+    if not moving:
+        return
+    if work is None or work.shape != (6, n):
+        work = np.empty((6, n))
+    px, py, qx, qy, c, s = work
+    if noise != _ZERO:
         var_t = (noise.sigma_distance**2 * ds + (noise.scale_error * ds) ** 2
                  + noise.floor_xy**2)
         var_r = (noise.sigma_heading**2 * abs(dth) + noise.sigma_heading_per_m**2 * ds
                  + (noise.heading_bias * ds) ** 2 + noise.floor_theta**2)
         g = rng.standard_normal((2, n))
-        t = g[0] * math.sqrt(var_t)
-        r = g[1] * math.sqrt(var_r)
+        t, r = g
+        t *= math.sqrt(var_t)
+        r *= math.sqrt(var_r)
         ux, uy = (dx / ds, dy / ds) if ds > 0.0 else (1.0, 0.0)
-        px, py = dx + t * ux, dy + t * uy
-        ch, sh = np.cos(0.5 * r), np.sin(0.5 * r)
-        px, py = ch * px - sh * py, sh * px + ch * py
-        c, s = np.cos(th), np.sin(th)
-        particles[:, 0] += c * px - s * py
-        particles[:, 1] += s * px + c * py
-        particles[:, 2] = wrap(th + dth + r)
-    elif moving:
-        c, s = np.cos(th), np.sin(th)
-        particles[:, 0] += c * dx - s * dy
-        particles[:, 1] += s * dx + c * dy
-        particles[:, 2] = wrap(th + dth)
+        np.multiply(t, ux, out=px)  # dx + t ux
+        px += dx
+        np.multiply(t, uy, out=py)  # dy + t uy
+        py += dy
+        np.multiply(r, 0.5, out=c)  # the chord turns by r / 2: (ch, sh) in (c, s)
+        np.sin(c, out=s)
+        np.cos(c, out=c)
+        np.multiply(c, px, out=qx)  # ch px - sh py
+        np.multiply(s, py, out=t)
+        qx -= t
+        np.multiply(s, px, out=qy)  # sh px + ch py
+        np.multiply(c, py, out=t)
+        qy += t
+    else:
+        qx.fill(dx)
+        qy.fill(dy)
+        r = None
+    np.cos(th, out=c)
+    np.sin(th, out=s)
+    np.multiply(c, qx, out=px)  # x += c qx - s qy
+    np.multiply(s, qy, out=py)
+    px -= py
+    particles[:, 0] += px
+    np.multiply(s, qx, out=px)  # y += s qx + c qy
+    np.multiply(c, qy, out=py)
+    px += py
+    particles[:, 1] += px
+    np.add(th, dth, out=px)  # wrap(th + dth + r), as wrap() computes it
+    if r is not None:
+        px += r
+    px += math.pi
+    np.remainder(px, 2.0 * math.pi, out=px)
+    np.subtract(px, math.pi, out=th)
 
 
 _ZERO = MotionNoise.zero()
