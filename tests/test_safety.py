@@ -119,3 +119,61 @@ def test_success_is_the_truth_and_the_belief_is_counted_beside_it() -> None:
     assert s.below_cs == 0  # the doorway run kept the C_s in force
     line = study.table([s])[2]
     assert "| 40.0% (" in line and "| 100.0% |" in line
+
+
+def test_a_recorded_run_writes_the_files_of_a_rerun(tmp_path: Path) -> None:
+    """The worst-run pictures come from the sweep's own records, not a re-run: the run
+    directory written from them is the one ``run_world`` writes (trajectory and events
+    byte for byte, the summary but for its wall time), and so is the summary."""
+    from nomad_pymunk import worldfile
+    from nomad_pymunk.batch.sweep.backends import KEEP
+    from nomad_pymunk.sim import run_world
+
+    over = dict(worldfile.parse_override(s) for s in study.NOISE_SETS)
+    spec = worldfile.load(worldfile.resolve_world("fig3-hidden-extent"), over)
+    summary = study.recording_runner(spec, 5, "fused")
+    kept = summary.pop(KEEP)
+    kept.write(tmp_path / "kept")
+    again = run_world(spec, 5, "fused", tmp_path / "rerun")
+    for name in ("trajectory.csv", "events.jsonl"):
+        assert ((tmp_path / "kept" / name).read_bytes()
+                == (tmp_path / "rerun" / name).read_bytes()), name
+    import json
+
+    def no_wall(d: dict) -> dict:
+        return {k: v for k, v in d.items() if k != "wall_time_s"}
+
+    written = json.loads((tmp_path / "kept" / "summary.json").read_text(encoding="utf-8"))
+    rerun = json.loads((tmp_path / "rerun" / "summary.json").read_text(encoding="utf-8"))
+    assert no_wall(written) == no_wall(rerun)
+    assert no_wall(summary) == no_wall(again) and KEEP not in summary
+
+
+def _cells(index: int, controller: str, margin: float, collisions: int,
+           status: str = "ok") -> dict[str, str]:
+    """A runs.csv row (cells) with what parse_rows reads."""
+    return {"index": str(index), "world": "w", "world_file": "w.toml", "seed": str(index),
+            "controller": controller, "status": status, "error": "", "params": "{}",
+            "extra": "{}", "reached_goal": "true", "end_reason": "goal", "time_s": "1.0",
+            "min_clearance_m": repr(0.5 + margin), "safety_distance_m": "0.5",
+            "collisions": str(collisions), "min_safety_margin_m": repr(margin)}
+
+
+def test_the_worst_keeper_holds_exactly_the_worst_runs() -> None:
+    """Rows in random order, two controllers, ties, an error row: what the keeper still
+    holds at the end is worst_runs' pick per controller, nothing more."""
+    import numpy as np
+
+    rng = np.random.default_rng(3)
+    cells = [_cells(i, ("fused", "switching")[i % 2], float(rng.choice([-0.1, 0.0, 0.2])
+                                                             + rng.normal(0, 0.05)),
+                    int(rng.random() < 0.1), "error" if i == 7 else "ok")
+             for i in range(40)]
+    keeper = study.WorstKeeper(3)
+    for i in rng.permutation(len(cells)):
+        keeper(cells[i], study.Recorded([], 0.0, "goal", {}, 16))
+    rows = study.parse_rows(cells)
+    want = {r.index for c in ("fused", "switching")
+            for r in study.worst_runs([x for x in rows if x.controller == c], 3)}
+    assert set(keeper.recorded) == want and 7 not in want
+    assert study.WorstKeeper(0).recorded == {}

@@ -352,3 +352,39 @@ def test_label_only_adds_a_column_when_given(world: Path) -> None:
     assert named.manifest()["label"] == "A" and named.tasks[0].key == plain.tasks[0].key
     with pytest.raises(UsageError, match="--label"):
         sweep.plan_sweep([str(world)], seeds=1, label="two\nlines")
+
+
+# --------------------------------------------------------------------------- kept data
+
+
+def keeping_runner(spec, seed, controller, out_dir):  # noqa: ANN001 (pool-side test hook)
+    """A real run whose summary also carries (seed, controller) under the KEEP key."""
+    from nomad_pymunk.batch.sweep.backends import KEEP
+    from nomad_pymunk.sim import run_world
+
+    summary = run_world(spec, seed, controller, out_dir)
+    summary[KEEP] = (seed, controller)
+    return summary
+
+
+def test_what_a_runner_keeps_reaches_on_row_and_not_the_file(world: Path,
+                                                            tmp_path: Path) -> None:
+    """A runner's KEEP data travels from the worker to ``on_row`` beside its row, and is no
+    cell of runs.csv: the rows equal those of the plain runner."""
+    kw = dict(seeds=2, grid=["controller.C_OA=0.4,0.5"], controllers=["go-to-goal"])
+    got: list[tuple[str, object]] = []
+    plan = sweep.plan_sweep([str(world)], runner=keeping_runner, **kw)
+    sweep.run_sweep(plan, tmp_path / "kept", workers=2, progress=False, log=lambda m: None,
+                    on_row=lambda row, kept: got.append((row["index"], kept)))
+    by_index = {t.index: t for t in plan.tasks}
+    assert sorted(int(i) for i, _ in got) == list(range(4))
+    assert all(k == (by_index[int(i)].seed, "go-to-goal") for i, k in got)
+    sweep.run_sweep(sweep.plan_sweep([str(world)], **kw), tmp_path / "plain", workers=1,
+                    progress=False, log=lambda m: None)
+
+    def strip(rows: list[dict[str, str]]) -> list[dict[str, str]]:
+        return [{k: v for k, v in r.items() if k != "wall_time_s"} for r in rows]
+
+    assert strip(rows_of(tmp_path / "kept")) == strip(rows_of(tmp_path / "plain"))
+    header = (tmp_path / "kept" / "runs.csv").read_text(encoding="utf-8").splitlines()[0]
+    assert "_kept" not in header

@@ -227,32 +227,114 @@ def shipped_world_paths() -> list[Path]:
     return [p for _, p in sorted(shipped_worlds().items()) if not building_world(p)]
 
 
+@dataclass
+class Recorded:
+    """A finished run held in memory (:func:`recording_runner`): what its run directory
+    holds, so that a worst run is drawn without running it again."""
+
+    ticks: list[tuple[Any, list[dict[str, Any]]]]  # (TickRecord, that tick's events)
+    t: float  # s, the time the run ended
+    end_reason: str
+    summary: dict[str, Any]
+    n_sonar: int
+
+    def write(self, run_dir: Path) -> None:
+        """The run directory ``run_world(spec, seed, controller, run_dir)`` writes: the same
+        RunWriter calls in the same order as ``Simulation.run``, so trajectory.csv and
+        events.jsonl are the same bytes and summary.json differs in wall_time_s only
+        (tests/test_safety.py compares them)."""
+        from ..sim.rundir import RunWriter
+
+        w = RunWriter(run_dir, self.n_sonar)
+        for rec, events in self.ticks:
+            w.tick(rec)
+            for ev in events:
+                w.event(ev)
+        w.event({"type": "end", "t": self.t, "reason": self.end_reason})
+        w.finish(self.summary)
+
+
+def recording_runner(spec: Any, seed: int, controller: str | None,
+                     run_dir: str | None = None) -> dict[str, Any]:
+    """``run_world`` that also hands the run's records back to the planning process (as a
+    :class:`Recorded` under the sweep's KEEP key) when it completes: the study keeps the
+    few that can be among the worst and draws those without re-running them (the re-runs
+    were about a quarter of a small study's wall time; holding the records costs a
+    list append a tick)."""
+    from ..sim import Simulation
+    from .sweep.backends import KEEP
+
+    sim = Simulation(spec, seed, controller)
+    ticks: list[tuple[Any, list[dict[str, Any]]]] = []
+    summary = sim.run(run_dir, on_record=lambda rec, events: ticks.append((rec,
+                                                                           list(events))))
+    if summary.get("complete", True) and run_dir is None:
+        summary[KEEP] = Recorded(ticks, float(sim.t), str(sim.end_reason), dict(summary),
+                                 spec.sonar.count)
+    return summary
+
+
+class WorstKeeper:
+    """The sweep's ``on_row``: of the :class:`Recorded` runs as they arrive, keeps those that
+    can still be among the ``k`` worst of their controller (the order of
+    :func:`worst_runs`) and drops the others at once. ``recorded``: run index -> Recorded.
+    A worst run it does not hold (one from an earlier, resumed invocation) is re-run."""
+
+    def __init__(self, k: int):
+        self.k = int(k)
+        self.recorded: dict[int, Recorded] = {}
+        self._best: dict[str, list[tuple[tuple[float, float, int], int]]] = {}
+
+    def __call__(self, row: dict[str, Any], kept: Any) -> None:
+        if not isinstance(kept, Recorded) or self.k <= 0:
+            return
+        (r,) = parse_rows([row])
+        if r.status != "ok" or math.isnan(r.margin):
+            return
+        best = self._best.setdefault(r.controller, [])
+        best.append(((-r.collisions, r.margin, r.index), r.index))
+        best.sort()
+        self.recorded[r.index] = kept
+        for _, index in best[self.k:]:
+            self.recorded.pop(index, None)
+        del best[self.k:]
+
+
 def run_study(worlds: Sequence[Path | str], seeds: int, controllers: Sequence[str],
               out: Path, workers: int = 2, master_seed: int = 0,
-              sets: Sequence[str] = NOISE_SETS) -> list[RunRow]:
+              sets: Sequence[str] = NOISE_SETS,
+              keeper: WorstKeeper | None = None) -> list[RunRow]:
     """Run the worlds x seeds x controllers through the sweep machinery into
-    ``out/sweep`` (resuming what is there) and return the parsed rows in index order."""
+    ``out/sweep`` (resuming what is there) and return the parsed rows in index order.
+    ``keeper``: hold the worst runs' records in it (see :class:`WorstKeeper`)."""
     from . import sweep
 
     plan = sweep.plan_sweep([str(w) for w in worlds], seeds, (), list(controllers),
-                            list(sets), master_seed)
+                            list(sets), master_seed,
+                            runner=recording_runner if keeper is not None else None)
     outcome = sweep.run_sweep(plan, out / "sweep", workers=workers, progress=False,
-                              log=lambda m: print(m, file=sys.stderr))
+                              log=lambda m: print(m, file=sys.stderr), on_row=keeper)
     if outcome.interrupted:
         raise KeyboardInterrupt
     return parse_rows(sweep.canonical_rows(out / "sweep"))
 
 
-def picture(row: RunRow, out: Path, sets: Sequence[str] = NOISE_SETS) -> Path | None:
-    """Re-run one run (same world, seed, controller: the same bytes) into
-    ``out/worst/INDEX`` and draw it; the PNG path, or None if drawing is unavailable."""
+def picture(row: RunRow, out: Path, sets: Sequence[str] = NOISE_SETS,
+            recorded: Recorded | None = None) -> Path | None:
+    """Write one run's directory ``out/worst/INDEX`` (from ``recorded``, else by re-running
+    it: same world, seed, controller, the same bytes) and draw it; the PNG path, or None
+    if drawing is unavailable."""
     from .. import worldfile
     from ..sim import run_world, rundir
 
     over = dict(worldfile.parse_override(s) for s in sets)
     spec = worldfile.load(worldfile.resolve_world(row.world_file), over)
     run_dir = out / "worst" / f"{row.index:06d}"
-    summary = run_world(spec, row.seed, row.controller, run_dir)
+    if recorded is not None:
+        recorded.write(run_dir)
+        summary = recorded.summary
+    else:
+        summary = run_world(spec, row.seed, row.controller, run_dir)
     if not math.isclose(summary["min_clearance_m"], row.min_clearance_m, abs_tol=1e-9):
         print(f"warning: re-run of run {row.index} gave min clearance "
               f"{summary['min_clearance_m']} != {row.min_clearance_m}", file=sys.stderr)
@@ -270,22 +352,27 @@ def picture(row: RunRow, out: Path, sets: Sequence[str] = NOISE_SETS) -> Path | 
     return png
 
 
-def _picture_task(job: tuple[RunRow, Path, tuple[str, ...]]) -> tuple[int, Path | None]:
-    row, out, sets = job
-    return row.index, picture(row, out, sets)
+def _picture_task(job: tuple[RunRow, Path, tuple[str, ...], Recorded | None]
+                  ) -> tuple[int, Path | None]:
+    row, out, sets, recorded = job
+    return row.index, picture(row, out, sets, recorded)
 
 
 def draw_worst(rows: Sequence[RunRow], out: Path, sets: Sequence[str] = NOISE_SETS,
-               workers: int = 2) -> dict[int, Path | None]:
+               workers: int = 2, recorded: dict[int, Recorded] | None = None
+               ) -> dict[int, Path | None]:
     """:func:`picture` of every row, on ``workers`` forked processes (each re-run and
     drawing is independent and deterministic, so the files are those a serial loop
     writes); ``{run index: PNG or None}``. Serial with one worker, one row, or no fork.
+    ``recorded``: runs held in memory (:class:`WorstKeeper`), written instead of re-run.
 
     Measured (tools/bench.py safety): the 6 worst-run pictures were ~1/4 of a small
-    study's wall time when drawn one after another."""
+    study's wall time when drawn one after another; with re-runs, about a third of it
+    on 2 workers (the worst runs are the long ones), hence ``recorded``."""
     import multiprocessing
 
-    jobs = [(r, out, tuple(sets)) for r in rows]
+    held = recorded or {}
+    jobs = [(r, out, tuple(sets), held.get(r.index)) for r in rows]
     n = min(max(1, workers), len(jobs))
     if n <= 1 or "fork" not in multiprocessing.get_all_start_methods():
         return dict(map(_picture_task, jobs))
@@ -447,11 +534,12 @@ def cmd_safety(args: Any) -> int:
         worlds += shipped_world_paths()
     if not worlds:
         raise UsageError("no worlds: give --kinds, --worlds or --shipped")
+    keeper = WorstKeeper(args.worst)
     rows = run_study(worlds, args.seeds, controllers, args.out, args.workers, args.master_seed,
-                     sets)
+                     sets, keeper)
     worst = [r for c in controllers
              for r in worst_runs([x for x in rows if x.controller == c], args.worst)]
-    pictures = draw_worst(worst, args.out, sets, args.workers)
+    pictures = draw_worst(worst, args.out, sets, args.workers, keeper.recorded)
     report = write_report(rows, args.out, " ".join(["nomad-sim safety",
                                                     *sys.argv[2:]]), pictures,
                           args.worst)

@@ -24,11 +24,16 @@ from ...errors import UsageError
 from .plan import RunTask
 from .store import ID_COLUMNS, SUMMARY_FIELDS, TAIL_COLUMNS, cell, row_params
 
+#: A runner's summary may carry data for the planning process under this key (not a
+#: column): ``execute`` moves it to the row, the driver hands it to ``on_row`` and drops it.
+KEEP = "_kept"
+
 
 def execute(task: RunTask) -> dict[str, Any]:
     """Run one task and return its row (cell strings), or an error row if it raises.
 
-    The row's ``_traceback`` (not a column) carries the traceback of a failed run.
+    The row's ``_traceback`` (not a column) carries the traceback of a failed run, its
+    ``_kept`` (:data:`KEEP`) what the runner returned under that key.
     """
     row = id_cells(task)
     t0 = time.perf_counter()
@@ -38,6 +43,7 @@ def execute(task: RunTask) -> dict[str, Any]:
         if runner is None:
             from ...sim import run_world as runner
         summary = runner(task.spec, task.seed, task.controller, task.run_dir)
+        kept = summary.pop(KEEP, None)
     except Exception as e:  # a failed run is a result, not the end of the sweep
         row.update(status="error", error=cell(error_text(e)),
                    wall_time_s=repr(round(time.perf_counter() - t0, 4)),
@@ -54,6 +60,8 @@ def execute(task: RunTask) -> dict[str, Any]:
         extra=cell(extra) if extra else "",
         wall_time_s=cell(summary.get("wall_time_s")),
     )
+    if kept is not None:
+        row[KEEP] = kept
     return row
 
 

@@ -17,7 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from . import backends
-from .backends import Backend, LocalBackend, error_row, error_text, local_cores
+from .backends import KEEP, Backend, LocalBackend, error_row, error_text, local_cores
 from .plan import IDENTITY, RunTask, SweepPlan
 from .store import MANIFEST, RUNS_CSV, ResultsFile, SweepError, rewrite_sorted
 
@@ -107,10 +107,13 @@ def run_sweep(
     force_new: bool = False,
     retry_errors: bool = False,
     log: Callable[[str], None] | None = None,
+    on_row: Callable[[dict[str, Any], Any], None] | None = None,
 ) -> SweepOutcome:
     """Run every task of ``plan`` not yet in ``out_dir/runs.csv`` and append their rows.
 
     ``backend`` defaults to a :class:`LocalBackend` of ``workers`` processes (all cores).
+    ``on_row(row, kept)`` is called in this process for every row written, with what the
+    task's runner kept (see :data:`~.backends.KEEP`; None if nothing).
     Ctrl-C once: no new runs start, the ones running finish and are written; twice: they
     are abandoned (a rerun does them again).
     """
@@ -137,14 +140,15 @@ def run_sweep(
             done = {r["key"] for r in results.rows}
             todo = [t for t in plan.tasks if t.key not in done]
             return _drive(plan, out, results, todo, len(plan.tasks) - len(todo), backend,
-                          workers, progress, say)
+                          workers, progress, say, on_row)
         finally:
             results.close()
 
 
 def _drive(plan: SweepPlan, out: Path, results: ResultsFile, todo: list[RunTask],
            skipped: int, backend: Backend | None, workers: int | None, progress: bool,
-           say: Callable[[str], None]) -> SweepOutcome:
+           say: Callable[[str], None],
+           on_row: Callable[[dict[str, Any], Any], None] | None = None) -> SweepOutcome:
     total = len(plan.tasks)
     errors = sum(r["status"] != "ok" for r in results.rows)
     t0 = time.perf_counter()
@@ -193,11 +197,14 @@ def _drive(plan: SweepPlan, out: Path, results: ResultsFile, todo: list[RunTask]
                             row = error_row(task, f"worker process died ({n} attempts alone "
                                                   "in a pool; killed, or out of memory?)")
                         tb = row.pop("_traceback", None)
+                        kept = row.pop(KEEP, None)
                         if row["status"] != "ok":
                             errors += 1
                             _write_traceback(out, task, tb or row.get("error", ""))
                         results.append(row)
                         results.rows.append(row)
+                        if on_row is not None:
+                            on_row(row, kept)
                         ran += 1
                         if bar is not None:
                             bar.update(1)
