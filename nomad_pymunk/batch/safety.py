@@ -259,8 +259,9 @@ def recording_runner(spec: Any, seed: int, controller: str | None,
     """``run_world`` that also hands the run's records back to the planning process (as a
     :class:`Recorded` under the sweep's KEEP key) when it completes: the study keeps the
     few that can be among the worst and draws those without re-running them (the re-runs
-    were about a quarter of a small study's wall time; holding the records costs a
-    list append a tick)."""
+    were about a quarter of a small study's wall time; holding the records costs a list
+    append a tick, and sending them to the parent about 35 us a tick of pickling, 2 % to
+    3 % of a run)."""
     from ..sim import Simulation
     from .sweep.backends import KEEP
 
