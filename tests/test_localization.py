@@ -431,3 +431,126 @@ def test_an_unmapped_post_in_a_long_aisle_does_not_drag_the_cloud() -> None:
     err_off, arrived_off = _warehouse_max_error(
         SensorParams(short_margin=math.inf, short_clearance=math.inf))
     assert err_off >= 1.0 and not arrived_off
+
+
+# --------------------------------------------------------------------------- fast paths
+# The hot loops work in reused buffers, in another memory layout and with the clip skipped
+# when every point is on the raster. They must give the numbers of the plain formulation
+# (kept here as the reference) bit for bit: a sweep's results may not depend on them.
+
+
+def _reference_log_likelihood(model: SonarLikelihood, particles: np.ndarray,
+                              ranges: np.ndarray) -> np.ndarray:
+    """The likelihood as first written: (K, N, M) end points, allocated, always clipped."""
+    beams = model.used(ranges, None)
+    p, f = model.params, model.field
+    z = np.asarray(ranges, dtype=float)[beams]
+    ex = ((model._mount[beams, 0] + z * model._ux[beams].T) * f._inv).astype(np.float32)
+    ey = ((model._mount[beams, 1] + z * model._uy[beams].T) * f._inv).astype(np.float32)
+    ex, ey = ex[:, None, :], ey[:, None, :]
+    px, py = f.to_cells(particles[:, 0], particles[:, 1])
+    c = np.cos(particles[:, 2]).astype(np.float32)[None, :, None]
+    s = np.sin(particles[:, 2]).astype(np.float32)[None, :, None]
+    gx = c * ex
+    gx -= s * ey
+    gx += px.astype(np.float32)[None, :, None]
+    gy = s * ex
+    gy += c * ey
+    gy += py.astype(np.float32)[None, :, None]
+    d = f.lookup_cells(gx, gy).min(axis=0).astype(np.float64)
+    sig = p.sigma_hit + p.sigma_rel * z
+    amp = p.z_hit / (math.sqrt(2.0 * math.pi) * sig)
+    lik = amp * np.exp(d * d * (-0.5 / (sig * sig))) + model._floor
+    return p.temper * np.log(lik).sum(axis=1)
+
+
+def _reference_expected_ranges(model: SonarLikelihood, pose: tuple[float, float, float],
+                               beams: np.ndarray) -> np.ndarray:
+    """The sphere-tracing march as first written, through LikelihoodField.lookup."""
+    f, zmax, res = model.field, model.sonar.max_range, model.field.resolution
+    ox, oy, ux, uy = model._cone_ends(pose, beams)
+    t = np.zeros(ux.shape)
+    for _ in range(model.params.march_steps):
+        d = f.lookup(ox + t * ux, oy + t * uy)
+        live = (d >= 0.5 * res) & (t < zmax)
+        if not live.any():
+            break
+        t += np.where(live, np.maximum(d - res, 0.5 * res), 0.0)
+    return np.minimum(t, zmax).min(axis=1)
+
+
+def _clutter_model() -> SonarLikelihood:
+    polys = room(8.0, 6.0) + [rect(2.6, 2.8, 3.0, 3.2), rect(5.0, 1.0, 6.5, 1.3),
+                              rect(1.0, 4.5, 1.2, 5.5)]
+    return SonarLikelihood(LikelihoodField(polys, None, 0.05), SonarGeometry.nomad200())
+
+
+def test_the_likelihood_is_bit_for_bit_the_reference_one_on_and_off_the_raster() -> None:
+    model = _clutter_model()
+    rng = np.random.default_rng(4)
+    paths: list[bool] = []
+    take = model.field.take_cells
+    model.field.take_cells = lambda *a, **k: (paths.append(a[3]), take(*a, **k))[1]
+    short = rng.uniform(0.2, 1.2, 16)  # every end point on the raster: no clip
+    long = rng.uniform(0.2, 6.0, 16)
+    long[[3, 9]] = model.sonar.max_range  # no echo: left out
+    inside = np.column_stack([rng.uniform(1.0, 7.0, 1000), rng.uniform(1.0, 5.0, 1000),
+                              rng.uniform(-math.pi, math.pi, 1000)])
+    off = inside.copy()
+    off[:50, 0] -= 9.0  # some particles far off the map: end points past the border
+    for ranges in (short, long):
+        for particles in (inside, off, inside[:500]):
+            got = model.log_likelihood(particles, ranges)
+            assert np.array_equal(got, _reference_log_likelihood(model, particles, ranges))
+            assert np.isfinite(got).all()
+    assert paths[0] is True and paths.count(False) >= 3  # both paths were taken
+
+
+def test_the_march_is_bit_for_bit_the_reference_march() -> None:
+    model = _clutter_model()
+    rng = np.random.default_rng(5)
+    beams = np.arange(16)
+    for pose in [(0.3, 0.3, 0.0), (4.0, 3.0, 1.0), (7.9, 5.9, -2.5), (3.3, 2.5, 2.0),
+                 (-1.0, 3.0, 0.0)] + [tuple(rng.uniform((0, 0, -3), (8, 6, 3)))
+                                      for _ in range(20)]:
+        got = model.expected_ranges(pose, beams)
+        assert np.array_equal(got, _reference_expected_ranges(model, pose, beams)), pose
+
+
+def _reference_sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
+                             noise: MotionNoise, rng: np.random.Generator) -> None:
+    """sample_motion as first written (allocating its temporaries)."""
+    dx, dy, dth = increment
+    ds = math.hypot(dx, dy)
+    th = particles[:, 2]
+    if (ds > 0.0 or dth != 0.0) and noise != MotionNoise.zero():
+        var_t = noise.sigma_distance**2 * ds + (noise.scale_error * ds) ** 2 + noise.floor_xy**2
+        var_r = (noise.sigma_heading**2 * abs(dth) + noise.sigma_heading_per_m**2 * ds
+                 + (noise.heading_bias * ds) ** 2 + noise.floor_theta**2)
+        g = rng.standard_normal((2, particles.shape[0]))
+        t, r = g[0] * math.sqrt(var_t), g[1] * math.sqrt(var_r)
+        ux, uy = (dx / ds, dy / ds) if ds > 0.0 else (1.0, 0.0)
+        px, py = dx + t * ux, dy + t * uy
+        ch, sh = np.cos(0.5 * r), np.sin(0.5 * r)
+        px, py = ch * px - sh * py, sh * px + ch * py
+        c, s = np.cos(th), np.sin(th)
+        particles[:, 0] += c * px - s * py
+        particles[:, 1] += s * px + c * py
+        particles[:, 2] = localization.wrap(th + dth + r)
+    elif ds > 0.0 or dth != 0.0:
+        c, s = np.cos(th), np.sin(th)
+        particles[:, 0] += c * dx - s * dy
+        particles[:, 1] += s * dx + c * dy
+        particles[:, 2] = localization.wrap(th + dth)
+
+
+def test_sample_motion_is_bit_for_bit_the_reference_with_or_without_its_scratch() -> None:
+    start = np.random.default_rng(6).normal(0.0, 1.0, (700, 3))
+    for noise in (MotionNoise(), MotionNoise.zero()):
+        for inc in [(0.03, 0.001, 0.02), (0.0, 0.0, -0.1), (-0.02, 0.0, 0.0),
+                    (0.0, 0.0, 0.0)]:
+            a, b, c = start.copy(), start.copy(), start.copy()
+            sample_motion(a, inc, noise, np.random.default_rng(1))
+            sample_motion(b, inc, noise, np.random.default_rng(1), np.empty((6, 700)))
+            _reference_sample_motion(c, inc, noise, np.random.default_rng(1))
+            assert np.array_equal(a, c) and np.array_equal(b, c), (noise, inc)
