@@ -549,8 +549,35 @@ def test_sample_motion_is_bit_for_bit_the_reference_with_or_without_its_scratch(
     for noise in (MotionNoise(), MotionNoise.zero()):
         for inc in [(0.03, 0.001, 0.02), (0.0, 0.0, -0.1), (-0.02, 0.0, 0.0),
                     (0.0, 0.0, 0.0)]:
-            a, b, c = start.copy(), start.copy(), start.copy()
+            a, b, c, d = start.copy(), start.copy(), start.copy(), start.copy()
             sample_motion(a, inc, noise, np.random.default_rng(1))
             sample_motion(b, inc, noise, np.random.default_rng(1), np.empty((6, 700)))
+            trig = (np.cos(start[:, 2]), np.sin(start[:, 2]))  # as the filter keeps them
+            sample_motion(d, inc, noise, np.random.default_rng(1), np.empty((6, 700)), trig)
             _reference_sample_motion(c, inc, noise, np.random.default_rng(1))
-            assert np.array_equal(a, c) and np.array_equal(b, c), (noise, inc)
+            assert all(np.array_equal(x, c) for x in (a, b, d)), (noise, inc)
+
+
+def test_the_kept_headings_trig_is_not_used_for_particles_changed_in_place() -> None:
+    """The filter keeps cos/sin of the headings between updates; particles edited in place
+    (a kidnapped robot's test) must not be moved with the stale ones."""
+    field = LikelihoodField(room(8.0, 6.0), None, 0.05)
+    ranges = np.full(16, 6.5)
+    runs = []
+    for kidnap in (False, True):
+        mcl = MonteCarloLocalization(field, SonarGeometry.nomad200(), MotionNoise(), 500,
+                                     (4.0, 3.0, 0.0), (0.05, 0.05), np.random.default_rng(2))
+        mcl.update((0.0, 0.0, 0.0), ranges)
+        mcl.update((0.05, 0.0, 0.01), ranges)
+        if kidnap:
+            mcl.particles[:, 2] += 1.0
+        mcl.update((0.10, 0.0, 0.02), ranges)
+        runs.append(mcl.particles.copy())
+    ref = MonteCarloLocalization(field, SonarGeometry.nomad200(), MotionNoise(), 500,
+                                 (4.0, 3.0, 0.0), (0.05, 0.05), np.random.default_rng(2))
+    ref.update((0.0, 0.0, 0.0), ranges)
+    ref.update((0.05, 0.0, 0.01), ranges)
+    ref.particles[:, 2] += 1.0
+    ref._trig = None  # forget what was kept: compute everything afresh
+    ref.update((0.10, 0.0, 0.02), ranges)
+    assert np.array_equal(runs[1], ref.particles) and not np.array_equal(runs[0], runs[1])

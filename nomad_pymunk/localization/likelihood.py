@@ -406,11 +406,14 @@ class SonarLikelihood:
         return out
 
     def log_likelihood(self, particles: np.ndarray, ranges: np.ndarray,
-                       fresh: np.ndarray | None = None) -> np.ndarray:
+                       fresh: np.ndarray | None = None,
+                       trig: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
         """Tempered log p(scan | pose) for each particle (N,), up to a constant.
 
         particles: (N, 3) x m, y m, theta rad, world frame; ranges: (n,) m from the rim;
-        fresh: (n,) bool or None (all fired). Zeros when no reading carries evidence.
+        fresh: (n,) bool or None (all fired); trig: cos and sin of ``particles[:, 2]`` if
+        the caller has them (the same numbers either way). Zeros when no reading carries
+        evidence.
         """
         beams = self.used(ranges, fresh)
         n = particles.shape[0]
@@ -428,8 +431,9 @@ class SonarLikelihood:
         inside = bool(px.min() - reach >= 1.0 and px.max() + reach <= f.width
                       and py.min() - reach >= 1.0 and py.max() + reach <= f.height)
         th = particles[:, 2]
-        c = np.cos(th).astype(np.float32)
-        s = np.sin(th).astype(np.float32)
+        cos_th, sin_th = trig if trig is not None else (np.cos(th), np.sin(th))
+        c = cos_th.astype(np.float32)
+        s = sin_th.astype(np.float32)
         px = px.astype(np.float32)
         py = py.astype(np.float32)
         # Laid out (K, M, N): every elementwise pass runs along the particles (a long

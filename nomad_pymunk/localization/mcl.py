@@ -139,6 +139,18 @@ class MonteCarloLocalization:
         self._since_d: np.ndarray | None = None
         self._since_a: np.ndarray | None = None
         self._work = np.empty((6, self.n))  # sample_motion's scratch
+        # (headings, their cos, their sin) of the last update: one pair of trig passes an
+        # update serves the motion, the likelihood and both estimates; used only while
+        # the particles still have exactly those headings (checked: 2 us)
+        self._trig: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _headings_trig(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """cos and sin of the particles' headings kept from the last update, if the
+        particles still have those headings (None: compute them)."""
+        t = self._trig
+        if t is None or not np.array_equal(t[0], self.particles[:, 2]):
+            return None
+        return t[1], t[2]
 
     def update(self, odom_pose: tuple[float, float, float], ranges: np.ndarray,
                fresh: np.ndarray | None = None) -> Estimate:
@@ -154,7 +166,8 @@ class MonteCarloLocalization:
             self._since_a = np.full(n_beams, math.inf)
         if self._odom is not None:
             inc = odometry_increment(self._odom, odom)
-            sample_motion(self.particles, inc, self.motion, self.rng, self._work)
+            sample_motion(self.particles, inc, self.motion, self.rng, self._work,
+                          self._headings_trig())
             self._since_d += math.hypot(inc[0], inc[1])
             self._since_a += abs(inc[2])
         self._odom = odom
@@ -167,7 +180,7 @@ class MonteCarloLocalization:
         beams = self.model.used(ranges, due)
         rejected = 0
         th = self.particles[:, 2]
-        trig = (np.cos(th), np.sin(th))  # the same particles are estimated twice below
+        trig = (np.cos(th), np.sin(th))  # the moved headings: for all that follows
         if beams.size:
             prior, _, _ = estimate(self.particles, self.weights, trig)
             short = self.model.unexpected_short(prior, ranges, beams)
@@ -177,7 +190,7 @@ class MonteCarloLocalization:
         if sensed:
             use = np.zeros(n_beams, dtype=bool)
             use[beams] = True
-            ll = self.model.log_likelihood(self.particles, ranges, use)
+            ll = self.model.log_likelihood(self.particles, ranges, use, trig)
             lw = np.log(self.weights) + ll
             lw -= lw.max()
             w = np.exp(lw)
@@ -191,4 +204,6 @@ class MonteCarloLocalization:
             idx = low_variance_resample(self.weights, self.rng)
             self.particles = self.particles[idx]
             self.weights = np.full(self.n, 1.0 / self.n)
+            trig = (trig[0][idx], trig[1][idx])
+        self._trig = (self.particles[:, 2].copy(), *trig)
         return Estimate(pose, s_xy, s_th, ess, bool(sensed), bool(resampled), rejected)

@@ -91,7 +91,8 @@ def odometry_increment(prev: tuple[float, float, float], cur: tuple[float, float
 
 def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
                   noise: MotionNoise, rng: np.random.Generator,
-                  work: np.ndarray | None = None) -> None:
+                  work: np.ndarray | None = None,
+                  trig: tuple[np.ndarray, np.ndarray] | None = None) -> None:
     """Move every particle (N, 3: x m, y m, theta rad, world frame) in place by the robot-
     frame ``increment`` (dx, dy m, dtheta rad), each with its own sampled error.
 
@@ -99,7 +100,9 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
     r ~ N(0, sd_r); the displacement turns by r / 2 (the heading error accrues along the
     increment, so on average half of it applies to the chord) and the heading by r.
     ``work``: optional (6, N) float64 scratch (the filter passes one, so that an update
-    allocates nothing but the random draws); the numbers do not depend on it.
+    allocates nothing but the random draws); ``trig``: cos and sin of the headings before
+    the move, if the caller has them (the filter keeps them from its last estimate). The
+    numbers depend on neither.
     """
     dx, dy, dth = increment
     ds = math.hypot(dx, dy)
@@ -138,8 +141,11 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
         qx.fill(dx)
         qy.fill(dy)
         r = None
-    np.cos(th, out=c)
-    np.sin(th, out=s)
+    if trig is not None:
+        c, s = trig
+    else:
+        np.cos(th, out=c)
+        np.sin(th, out=s)
     np.multiply(c, qx, out=px)  # x += c qx - s qy
     np.multiply(s, qy, out=py)
     px -= py
