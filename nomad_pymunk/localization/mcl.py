@@ -83,14 +83,19 @@ def effective_sample_size(weights: np.ndarray) -> float:
     return float(1.0 / np.dot(w, w))
 
 
-def estimate(particles: np.ndarray, weights: np.ndarray
+def estimate(particles: np.ndarray, weights: np.ndarray,
+             trig: tuple[np.ndarray, np.ndarray] | None = None
              ) -> tuple[tuple[float, float, float], float, float]:
-    """Weighted mean pose, sqrt(trace of xy covariance) m, circular std of theta rad."""
+    """Weighted mean pose, sqrt(trace of xy covariance) m, circular std of theta rad.
+
+    trig: cos and sin of ``particles[:, 2]`` when the caller has them already (the filter
+    estimates the same particles twice an update); computed here otherwise."""
     w = weights / weights.sum()
     x, y, th = particles[:, 0], particles[:, 1], particles[:, 2]
     mx, my = float(w @ x), float(w @ y)
     var = float(w @ ((x - mx) ** 2 + (y - my) ** 2))
-    cs, sn = float(w @ np.cos(th)), float(w @ np.sin(th))
+    cos_th, sin_th = trig if trig is not None else (np.cos(th), np.sin(th))
+    cs, sn = float(w @ cos_th), float(w @ sin_th)
     R = min(1.0, math.hypot(cs, sn))
     mt = math.atan2(sn, cs)
     s_t = math.sqrt(-2.0 * math.log(R)) if R > 0.0 else math.inf
@@ -133,6 +138,19 @@ class MonteCarloLocalization:
         # Per beam: m and rad moved since its reading last counted (None before the start).
         self._since_d: np.ndarray | None = None
         self._since_a: np.ndarray | None = None
+        self._work = np.empty((6, self.n))  # sample_motion's scratch
+        # (headings, their cos, their sin) of the last update: one pair of trig passes an
+        # update serves the motion, the likelihood and both estimates; used only while
+        # the particles still have exactly those headings (checked: 2 us)
+        self._trig: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+
+    def _headings_trig(self) -> tuple[np.ndarray, np.ndarray] | None:
+        """cos and sin of the particles' headings kept from the last update, if the
+        particles still have those headings (None: compute them)."""
+        t = self._trig
+        if t is None or not np.array_equal(t[0], self.particles[:, 2]):
+            return None
+        return t[1], t[2]
 
     def update(self, odom_pose: tuple[float, float, float], ranges: np.ndarray,
                fresh: np.ndarray | None = None) -> Estimate:
@@ -148,7 +166,8 @@ class MonteCarloLocalization:
             self._since_a = np.full(n_beams, math.inf)
         if self._odom is not None:
             inc = odometry_increment(self._odom, odom)
-            sample_motion(self.particles, inc, self.motion, self.rng)
+            sample_motion(self.particles, inc, self.motion, self.rng, self._work,
+                          self._headings_trig())
             self._since_d += math.hypot(inc[0], inc[1])
             self._since_a += abs(inc[2])
         self._odom = odom
@@ -160,8 +179,10 @@ class MonteCarloLocalization:
             due &= np.asarray(fresh, dtype=bool)
         beams = self.model.used(ranges, due)
         rejected = 0
+        th = self.particles[:, 2]
+        trig = (np.cos(th), np.sin(th))  # the moved headings: for all that follows
         if beams.size:
-            prior, _, _ = estimate(self.particles, self.weights)
+            prior, _, _ = estimate(self.particles, self.weights, trig)
             short = self.model.unexpected_short(prior, ranges, beams)
             rejected = int(short.sum())
             beams = beams[~short]
@@ -169,7 +190,7 @@ class MonteCarloLocalization:
         if sensed:
             use = np.zeros(n_beams, dtype=bool)
             use[beams] = True
-            ll = self.model.log_likelihood(self.particles, ranges, use)
+            ll = self.model.log_likelihood(self.particles, ranges, use, trig)
             lw = np.log(self.weights) + ll
             lw -= lw.max()
             w = np.exp(lw)
@@ -177,10 +198,12 @@ class MonteCarloLocalization:
         self._since_d[due] = 0.0  # max-range readings too: they were looked at
         self._since_a[due] = 0.0
         ess = effective_sample_size(self.weights)
-        pose, s_xy, s_th = estimate(self.particles, self.weights)
+        pose, s_xy, s_th = estimate(self.particles, self.weights, trig)
         resampled = ess < self.resample_fraction * self.n
         if resampled:
             idx = low_variance_resample(self.weights, self.rng)
             self.particles = self.particles[idx]
             self.weights = np.full(self.n, 1.0 / self.n)
+            trig = (trig[0][idx], trig[1][idx])
+        self._trig = (self.particles[:, 2].copy(), *trig)
         return Estimate(pose, s_xy, s_th, ess, bool(sensed), bool(resampled), rejected)
