@@ -162,6 +162,9 @@ class NavParams:
 
     route_margin: float = 0.1  # route inflation beyond the radius, m
     route_resolution: float = 0.05  # route grid cell, m
+    # the route's penalty below max(C_s, d_OA) from the map (route.py step 3; 4 before:
+    # tb3-sandbox's pillars then bent the route so that it took 45 s, not 21, or looped)
+    route_clearance_weight: float = 1.0
     pass_radius: float = 0.5  # the next leg begins this near a waypoint, m
     passage_speed: float = 0.2  # speed on a passage leg, m/s
     min_margin: float = 0.1  # C_s in force is never below radius + this, m
@@ -300,7 +303,8 @@ class Navigator:
         if ctx.known_map:
             self.map = RouteMap(ctx.known_map, None, self.radius, self.p.route_margin,
                                 self.p.route_resolution,
-                                preferred_clearance=max(self.c_s, self.d_oa))
+                                preferred_clearance=max(self.c_s, self.d_oa),
+                                clearance_weight=self.p.route_clearance_weight)
         self.waypoints = tuple((float(x), float(y)) for x, y in ctx.waypoints)
         self.target = 0  # index of the next given waypoint (len: the goal)
         self.goal: Point | None = None

@@ -64,6 +64,11 @@ class NavigationSpec(_Spec):
     route_margin: float = Field(0.1, ge=0.0, description="Route inflation beyond the robot "
                                 "radius, m.")
     route_resolution: PositiveM = Field(0.05, le=0.5, description="Route grid cell, m.")
+    route_clearance_weight: float = Field(
+        1.0, ge=0.0, description="The route's cost per metre is 1 + this x ((C - d) / (C - "
+        "r_i))^2 at a distance d from the map below C = max(C_s, d_OA) (r_i: the radius + "
+        "route_margin); 0: the shortest route for the inflated disc."
+    )
     pass_radius: PositiveM = Field(0.5, description="The next leg begins this near a "
                                    "waypoint, m.")
     passage_speed: PositiveM = Field(0.2, description="Speed on a passage (door) leg, m/s.")
