@@ -204,7 +204,8 @@ class ControllerSpec(_Spec):
     )
     plan_max_obstacles: int = Field(
         4, ge=1, description="Planner: at most this many obstacles (echo clusters) are passed "
-        "in one plan, one after another along the start-to-goal line."
+        "in one plan, a side each; every combination of sides is searched (at most "
+        "2^(this - 1) per side of the first, branch and bound)."
     )
     plan_feasible_fraction: float = Field(
         0.5, ge=0.0, description="Planner: a candidate path nearer than this fraction of C_s to "
