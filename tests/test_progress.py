@@ -49,3 +49,31 @@ def test_progress_watch_tells_stuck_from_looping_from_turning_back():
 
     slow = [(0.01 * k, 0.0) for k in range(600)]  # 0.1 m/s: 1.5 m per stuck window
     assert _feed(_watch(), slow) is None
+
+
+class _Circling:
+    """Drives a 0.5 m circle (0.3 m/s, 0.6 rad/s); says it is recovering until ``until`` s."""
+
+    name = "circling"
+
+    def __init__(self, until: float):
+        self.until = until
+
+    def act(self, obs):
+        from nomad_pymunk.control.base import Action
+
+        return Action(0.3, 0.6, recovering=obs.t < self.until)
+
+
+def test_a_run_ends_looping_only_after_the_controller_stops_recovering():
+    """Issue 13, recovery: the harness's looping verdict waits while the controller says it
+    is recovering (recoveries left), then ends the run at once; without that it ends the
+    circling run as soon as the loop test fires (30 s here)."""
+    from helpers import world
+
+    from nomad_pymunk.sim import Simulation
+
+    plain = Simulation(world(), 0, _Circling(until=0.0)).run()
+    assert plain["end_reason"] == "looping" and plain["time_s"] <= 31.0
+    waited = Simulation(world(), 0, _Circling(until=50.0)).run()
+    assert waited["end_reason"] == "looping" and 50.0 <= waited["time_s"] <= 51.0

@@ -73,6 +73,10 @@ class Action:
     safety_distance: the safety distance C_s the controller keeps now, m (nan: the world's
         ``controller.safety_distance``); lowered in a doorway, the clearance metrics judge
         each instant against it.
+    recovering: the controller is recovering from no progress and has recoveries left
+        (the navigator's): the simulator's stuck or looping verdict waits until it is
+        False, so a run ends that way only after the recoveries are spent (the time limit
+        still ends it).
     """
 
     v: float
@@ -83,6 +87,7 @@ class Action:
     done: bool = False
     events: tuple[dict[str, Any], ...] = field(default=())
     safety_distance: float = math.nan
+    recovering: bool = False
 
 
 class Controller(Protocol):

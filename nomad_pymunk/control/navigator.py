@@ -325,6 +325,7 @@ class Navigator:
         self.recoveries = 0
         self._remaining_at_recovery = math.inf
         self._escape: dict[str, Any] | None = None
+        self._recovery_t = -math.inf  # when the last recovery began, s
         self.reroutes = 0
         self._lag_since: float | None = None
         self._last_restart_t = -math.inf
@@ -751,6 +752,7 @@ class Navigator:
         while self.recoveries < min(self.p.max_recoveries, len(ladder)):
             step = ladder[self.recoveries]
             self.recoveries += 1
+            self._recovery_t = obs.t
             ev = {"type": "recovery", "t": t, "reason": why, "action": step,
                   "attempt": self.recoveries}
             if step == "other_side":
@@ -817,7 +819,19 @@ class Navigator:
 
     # ------------------------------------------------------------------ the tick
 
+    def recovering(self, t: float) -> bool:
+        """At time ``t`` (s): an escape is under way, or a recovery began within the last
+        two of its own loop windows (it would have begun the next one by then), and not
+        all of them are spent."""
+        if self.gave_up or self.failed or self.recoveries == 0:
+            return False
+        return self._escape is not None or t - self._recovery_t < 2.0 * self.p.loop_time
+
     def act(self, obs: Observation) -> Action:
+        a = self._act(obs)
+        return dataclasses.replace(a, recovering=True) if self.recovering(obs.t) else a
+
+    def _act(self, obs: Observation) -> Action:
         pose = (float(obs.pose[0]), float(obs.pose[1]))
         events: list[dict[str, Any]] = []
         if self.goal is None:

@@ -164,7 +164,7 @@ class Simulation:
             self.end_reason = "no_route"  # the controller's route planner found none
         elif self.t >= self.spec.sim.time_limit - 1e-9:
             self.end_reason = "time_limit"
-        elif self._no_progress is not None:
+        elif self._no_progress is not None and not action.recovering:
             self.end_reason = self._no_progress.kind
             self.events.append(self._no_progress.event(self.t))
         return rec
