@@ -43,7 +43,7 @@ def test_ear_clip_matches_the_plain_loop_on_star_polygons(seed):
     n = int(rng.integers(8, 120))  # both sides of the vectorised path's threshold
     ang = np.sort(rng.uniform(0.0, 2.0 * math.pi, n))
     rad = rng.uniform(0.3, 2.0, n)
-    poly = [(float(r * math.cos(a)), float(r * math.sin(a))) for a, r in zip(ang, rad)]
+    poly = [(float(r * math.cos(a)), float(r * math.sin(a))) for a, r in zip(ang, rad, strict=True)]
     got = geometry.ear_clip(poly)
     assert got == _plain_ear_clip(poly)
     area = sum(abs(geometry.signed_area(t)) for t in got)
