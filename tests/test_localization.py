@@ -121,7 +121,7 @@ def four_beams() -> SonarGeometry:
 
 def test_true_pose_beats_a_displaced_one_and_survives_an_unmapped_echo() -> None:
     f = LikelihoodField(room(4.0, 4.0, 0.5), None, 0.05)
-    params = SensorParams(cone_rays=1)
+    params = SensorParams(cone_rays=1, temper=0.5)  # one scan of 4 beams, made decisive
     model = SonarLikelihood(f, four_beams(), params)
     parts = np.array([[2.0, 2.0, 0.0], [2.3, 2.0, 0.0]])  # the truth and 0.3 m off in x
     ranges = np.full(4, 2.0 - 0.225)  # from the rim, 2 m from the centre to every wall
@@ -420,17 +420,26 @@ def _warehouse_max_error(sensor: SensorParams | None) -> tuple[float, bool]:
     return s["localization_error_max_m"], s["arrived"]
 
 
+#: The sensor model as it was before issue 13's scattered-room fix: a laser-like floor
+#: (z_rand 0.2), half-tempered scans, a gate switched off whenever half the readings were
+#: unexplained (which in a furnished room is most of the time).
+PEAKED = dict(z_hit=0.8, z_rand=0.2, temper=0.5, short_clearance=0.5, min_explained=0.5)
+
+
 def test_an_unmapped_post_in_a_long_aisle_does_not_drag_the_cloud() -> None:
     """The warehouse aisle (mapped racks 5.7 m apart, their ends out of sonar range) with
     an unmapped pallet, post and cart: a wrong heading lines the post's echo up with a
-    rack's face, and without the gate the cloud follows it, confident and 2 m wrong
-    (measured: max 2.13 m, stops 1.15 m from the goal). With it the filter stays within
-    0.3 m and the robot arrives (measured: max 0.20 m)."""
+    rack's face. The peaked model follows it, confident and 2 m wrong, and the robot does
+    not arrive (measured: max 2.08 m with the gate, 2.50 m without). The default model
+    stays within 0.3 m and arrives, with the gate (measured: max 0.20 m) and even without it
+    (0.18 m): its floor and tempering alone keep one lined-up echo from winning."""
     err, arrived = _warehouse_max_error(None)
     assert err <= 0.3 and arrived
-    err_off, arrived_off = _warehouse_max_error(
-        SensorParams(short_margin=math.inf, short_clearance=math.inf))
-    assert err_off >= 1.0 and not arrived_off
+    no_gate = dict(short_margin=math.inf, short_clearance=math.inf)
+    err_off, arrived_off = _warehouse_max_error(SensorParams(**no_gate))
+    assert err_off <= 0.3 and arrived_off
+    err_peaked, arrived_peaked = _warehouse_max_error(SensorParams(**PEAKED))
+    assert err_peaked >= 1.0 and not arrived_peaked
 
 
 # --------------------------------------------------------------------------- fast paths

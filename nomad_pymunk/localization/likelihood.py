@@ -25,7 +25,11 @@ Mixture, per reading z with end-point distance d (sec. 6.4, eq. 6.33 with table 
 
 and the log-likelihood of a scan is ``temper`` times the sum over the used readings (a
 tempering exponent < 1 is the usual remedy for beams that are not independent, as the
-16 overlapping cones are not; cf. AMCL's ad-hoc combination of beams).
+16 overlapping cones, read again every few centimetres of travel, are not; cf. AMCL's
+ad-hoc combination of beams). Both the floor and the exponent are set for a furnished
+room, where about half the readings come from things the map lacks (see
+:class:`SensorParams`): a likelihood as peaked as a laser's made the filter confident,
+to 2-8 cm, of poses metres wrong.
 
 Frames: the field is in the world (map) frame, m; beam geometry is in the robot frame
 (x forward, y left), m and rad.
@@ -206,37 +210,63 @@ class SonarGeometry:
 class SensorParams:
     """Likelihood-field mixture parameters (defaults and their source).
 
-    z_hit, z_rand: mixture weights (sec. 6.4; 0.8 / 0.2 rather than AMCL's laser 0.95 /
-        0.05 because a sonar meets unmapped clutter and multipath more often).
+    z_hit, z_rand: mixture weights (sec. 6.4). 0.45 / 0.55, far from AMCL's laser 0.95 /
+        0.05: in a furnished room a sonar reading comes from something the map lacks about
+        as often as from a mapped wall (measured on the generated ``scattered`` family: 38 to
+        65 % of the readings integrated came from unmapped furniture), and the floor is what
+        such a reading scores at the true pose. With 0.8 / 0.2 the hit peak stood 100 times
+        above the floor, so a wrong pose that lined one furniture echo up with a wall gained
+        4.6 nats per reading over the truth; now 15 times (2.7 nats).
     sigma_hit, sigma_rel: sigma(z) = sigma_hit + sigma_rel z, m. 5 cm covers the raster
         error (about a quarter to one cell at 5 cm), the 1-inch quantisation (std 0.7 cm)
         and the particle cloud's own spread; 2 % of the range is twice the sonar's 1 %
         range error plus the cone sampling error for point echoes (<= 6.5 % worst case).
     cone_rays: directions sampled across the cone, edges included (see module doc).
-    temper: exponent on the scan likelihood (beams are correlated), 0 < temper <= 1.
+    temper: exponent on the scan likelihood, 0 < temper <= 1. The readings are far from
+        independent: 16 overlapping cones, and the same echoes again every update_min_d
+        (5 cm) of travel, so an update's 8 to 16 readings carry about one reading's worth of
+        new evidence. 0.12 (about 1 / 8, one effective reading per update): at 0.5 the
+        cloud collapsed to a 2 to 8 cm spread around poses 0.5 to 5 m wrong in the
+        ``scattered`` family. Measured with the other defaults, the 95th percentile over
+        runs of the run's p95 error (and the worst run's), for temper 0.5 / 0.25 / 0.12 /
+        0.06: worlds 0-9 with seeds 5 and 6, 1.50 (2.59) / 0.61 (0.77) / 0.44 (0.90) /
+        0.38 (0.39) m; 20 other runs (13 the first filter lost, 7 it did not), - / 0.85
+        (1.04) / 0.35 (0.37) / 0.53 (0.85) m. Below 0.12 there is too little evidence to
+        hold the heading against the furniture echoes that are kept.
     max_slack: a reading within this of max_range counts as "no echo", m.
     short_margin, short_clearance: the unexpected-obstacle gate (see
         :meth:`SonarLikelihood.unexpected_short`), m: a reading at least ``short_margin``
         shorter than the map predicts from the filter's estimate, whose end point is at
-        least ``short_clearance`` from every mapped surface, is left out. 0.75 m and 0.5 m:
-        far beyond the range noise and the cloud's spread, so a wall the estimate is merely
-        a little off from is not mistaken for furniture (measured on the warehouse, seed 0:
-        margins 0.5 to 1.0 m keep it within 0.2 m, 1.25 m or a 0.8 m clearance let it
-        diverge again; the middle of that range is taken); ``math.inf`` turns it off.
+        least ``short_clearance`` from every mapped surface, is left out. 0.75 m: far beyond
+        the range noise and the cloud's spread, so a wall the estimate is merely a little
+        off from is not mistaken for furniture (measured on the warehouse, seed 0, with the
+        earlier peaked model: margins 0.5 to 1.0 m kept it within 0.2 m). 0.2 m of
+        clearance: with 0.5 m, furniture within half a metre of a wall was kept and pulled
+        (in ``scattered`` world 4, seed 3, a third of the furniture echoes kept were such);
+        ``math.inf`` turns the gate off.
+    min_explained: the gate stands down (leaves nothing out) when fewer than this share of
+        the readings end within 2 sigma(z) of a mapped surface as seen from the estimate,
+        a sign that the estimate itself is off. 0 (never), since in a furnished room the
+        sign does not discriminate: with the estimate within 0.25 m of the truth 44 % of
+        the updates had fewer than half explained, against 78 % with it 0.6 m off
+        (``scattered`` worlds 2, 4, 6, 9); at 0.5 the gate was off most of the time and
+        every furniture echo pulled. Recovery rests on the other safeguard: a reading
+        longer than predicted still stands the gate down.
     march_steps: sphere-tracing iterations of the expected range (the march stops short,
         i.e. conservatively, on a beam that grazes a surface for longer).
     """
 
-    z_hit: float = 0.8
-    z_rand: float = 0.2
+    z_hit: float = 0.45
+    z_rand: float = 0.55
     sigma_hit: float = 0.05
     sigma_rel: float = 0.02
     cone_rays: int = 5
-    temper: float = 0.5
+    temper: float = 0.12
     max_slack: float = 1e-6
     short_margin: float = 0.75
-    short_clearance: float = 0.5
+    short_clearance: float = 0.2
     march_steps: int = 48
+    min_explained: float = 0.0
 
     def __post_init__(self) -> None:
         if not (self.z_hit > 0.0 and self.z_rand > 0.0):
@@ -248,6 +278,8 @@ class SensorParams:
             raise ValueError(f"cone_rays must be >= 1, got {self.cone_rays}")
         if not 0.0 < self.temper <= 1.0:
             raise ValueError(f"temper must be in (0, 1], got {self.temper}")
+        if not 0.0 <= self.min_explained <= 1.0:
+            raise ValueError(f"min_explained must be in [0, 1], got {self.min_explained}")
         if not (self.short_margin > 0.0 and self.short_clearance > 0.0):
             raise ValueError("short_margin and short_clearance must be > 0 m (math.inf: no "
                              "unexpected-obstacle gate)")
@@ -375,9 +407,10 @@ class SonarLikelihood:
         cone) is at least ``short_clearance`` from every mapped surface. Only the beams
         passing the cheap clearance test are marched. Nothing is left out when the
         estimate itself looks wrong, since the readings that would correct it then look
-        short too: when fewer than half of ``beams`` end within 2 sigma(z) of a mapped
-        surface, or when a marched reading is at least ``short_margin`` LONGER than
-        predicted (an echo from beyond a mapped surface, which no obstacle explains).
+        short too: when fewer than ``min_explained`` of ``beams`` end within 2 sigma(z) of
+        a mapped surface (the default 0 never stands down on this count), or when a
+        marched reading is at least ``short_margin`` LONGER than predicted (an echo from
+        beyond a mapped surface, which no obstacle explains).
         """
         p = self.params
         beams = np.asarray(beams, dtype=np.intp)
@@ -392,7 +425,7 @@ class SonarLikelihood:
         # beyond 2 sigma(z) of every mapped surface) is itself off, and then the readings
         # that would correct it look short too: gating them would lock the error in.
         explained = clear <= 2.0 * (p.sigma_hit + p.sigma_rel * z)
-        if 2 * int(explained.sum()) < beams.size:
+        if int(explained.sum()) < p.min_explained * beams.size:
             return out
         cand = np.flatnonzero(clear >= p.short_clearance)
         if cand.size:

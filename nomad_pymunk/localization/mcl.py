@@ -4,7 +4,8 @@ Each :meth:`MonteCarloLocalization.update` takes the odometry pose and the sonar
 one control tick:
 
 1. predict: the odometry increment since the last call, in the robot frame, moves every
-   particle with sampled noise (:mod:`.motion`);
+   particle with sampled noise and its own systematic scale error and heading bias, drawn
+   once at the start and carried through resampling (:mod:`.motion`);
 2. weight: the weights are multiplied by the cone-aware likelihood field
    (:mod:`.likelihood`) of the readings that are due: fired this tick, and the robot has
    moved ``update_min_d`` m or turned ``update_min_a`` rad since that beam's reading last
@@ -32,7 +33,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from .likelihood import LikelihoodField, SensorParams, SonarGeometry, SonarLikelihood
-from .motion import MotionNoise, odometry_increment, sample_motion
+from .motion import MotionNoise, draw_systematic, odometry_increment, sample_motion
 
 MIN_PARTICLES, MAX_PARTICLES = 500, 2000
 
@@ -115,7 +116,8 @@ class MonteCarloLocalization:
                  n_particles: int, start: tuple[float, float, float],
                  start_sigma: tuple[float, float], rng: np.random.Generator,
                  sensor: SensorParams | None = None, resample_fraction: float = 0.5,
-                 update_min_d: float = 0.05, update_min_a: float = math.radians(5.0)):
+                 update_min_d: float = 0.05, update_min_a: float = math.radians(5.0),
+                 per_particle_systematic: bool = True):
         if not (isinstance(n_particles, int | np.integer)
                 and MIN_PARTICLES <= n_particles <= MAX_PARTICLES):
             raise ValueError(f"n_particles must be an integer from {MIN_PARTICLES} to "
@@ -134,6 +136,10 @@ class MonteCarloLocalization:
         g = rng.standard_normal((self.n, 3))
         self.particles = np.asarray(start, dtype=float)[None, :] + g * (sxy, sxy, sth)
         self.weights = np.full(self.n, 1.0 / self.n)
+        # (2, N): each particle's scale error and heading bias (rad/m), or None: the white-
+        # noise approximation of the systematic terms (see motion.py)
+        self.systematic = (draw_systematic(motion, self.n, rng) if per_particle_systematic
+                           else None)
         self._odom: tuple[float, float, float] | None = None
         # Per beam: m and rad moved since its reading last counted (None before the start).
         self._since_d: np.ndarray | None = None
@@ -167,7 +173,7 @@ class MonteCarloLocalization:
         if self._odom is not None:
             inc = odometry_increment(self._odom, odom)
             sample_motion(self.particles, inc, self.motion, self.rng, self._work,
-                          self._headings_trig())
+                          self._headings_trig(), self.systematic)
             self._since_d += math.hypot(inc[0], inc[1])
             self._since_a += abs(inc[2])
         self._odom = odom
@@ -203,6 +209,8 @@ class MonteCarloLocalization:
         if resampled:
             idx = low_variance_resample(self.weights, self.rng)
             self.particles = self.particles[idx]
+            if self.systematic is not None:
+                self.systematic = self.systematic[:, idx]
             self.weights = np.full(self.n, 1.0 / self.n)
             trig = (trig[0][idx], trig[1][idx])
         self._trig = (self.particles[:, 2].copy(), *trig)

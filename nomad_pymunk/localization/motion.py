@@ -13,6 +13,16 @@ so they enter as extra spread proportional to the increment: std ``|e| ds`` and 
 (``systematic`` scales them). This is sample_motion_model_odometry (Probabilistic Robotics,
 table 5.6) with its alpha terms replaced by these variances, sampled in the robot frame.
 
+A systematic error drawn afresh every increment averages out: after L m in n increments
+its heading spread is |b| L / sqrt(n), not the |b| L the odometry really drifts by (0.1 rad
+after 11 m at the default 0.5 deg/m, against 0.006 rad modelled at 10 Hz and 0.3 m/s).
+So the filter gives each particle its own systematic errors instead, drawn once from the
+same spreads (:func:`draw_systematic`; the robot knows the error's size, not its value)
+and applied coherently, ``t += e_i ds`` and ``r += b_i ds`` every increment: the cloud's
+heading then spreads as the odometry drifts, and the particles whose b_i the sonar
+confirms survive resampling with their b_i (the filter estimates the bias, as an augmented
+state). Passing them to :func:`sample_motion` drops the white-noise terms they replace.
+
 Frames: odometry poses are in the odometry frame; their increment, expressed in the robot
 frame of the earlier pose, is applied to every particle in its own frame (world frame).
 """
@@ -89,10 +99,21 @@ def odometry_increment(prev: tuple[float, float, float], cur: tuple[float, float
     return c * gx + s * gy, -s * gx + c * gy, dth
 
 
+def draw_systematic(noise: MotionNoise, n: int, rng: np.random.Generator) -> np.ndarray:
+    """Per-particle systematic errors (2, n): row 0 the scale error e_i (fraction), row 1
+    the heading bias b_i (rad per m), each normal with the spread ``noise`` states (see the
+    module doc)."""
+    g = rng.standard_normal((2, n))
+    g[0] *= noise.scale_error
+    g[1] *= noise.heading_bias
+    return g
+
+
 def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
                   noise: MotionNoise, rng: np.random.Generator,
                   work: np.ndarray | None = None,
-                  trig: tuple[np.ndarray, np.ndarray] | None = None) -> None:
+                  trig: tuple[np.ndarray, np.ndarray] | None = None,
+                  systematic: np.ndarray | None = None) -> None:
     """Move every particle (N, 3: x m, y m, theta rad, world frame) in place by the robot-
     frame ``increment`` (dx, dy m, dtheta rad), each with its own sampled error.
 
@@ -102,7 +123,10 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
     ``work``: optional (6, N) float64 scratch (the filter passes one, so that an update
     allocates nothing but the random draws); ``trig``: cos and sin of the headings before
     the move, if the caller has them (the filter keeps them from its last estimate). The
-    numbers depend on neither.
+    numbers depend on neither. ``systematic``: the particles' own scale errors and heading
+    biases (2, N) from :func:`draw_systematic`, applied as ``e_i ds`` along the motion and
+    ``b_i ds`` in heading in place of the white-noise spreads ``noise.scale_error`` and
+    ``noise.heading_bias`` (None: those spreads, drawn afresh per increment).
     """
     dx, dy, dth = increment
     ds = math.hypot(dx, dy)
@@ -115,14 +139,20 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
         work = np.empty((6, n))
     px, py, qx, qy, c, s = work
     if noise != _ZERO:
-        var_t = (noise.sigma_distance**2 * ds + (noise.scale_error * ds) ** 2
+        white = systematic is None
+        var_t = (noise.sigma_distance**2 * ds + white * (noise.scale_error * ds) ** 2
                  + noise.floor_xy**2)
         var_r = (noise.sigma_heading**2 * abs(dth) + noise.sigma_heading_per_m**2 * ds
-                 + (noise.heading_bias * ds) ** 2 + noise.floor_theta**2)
+                 + white * (noise.heading_bias * ds) ** 2 + noise.floor_theta**2)
         g = rng.standard_normal((2, n))
         t, r = g
         t *= math.sqrt(var_t)
         r *= math.sqrt(var_r)
+        if systematic is not None:  # t += e_i ds, r += b_i ds (qx, qy: scratch here)
+            np.multiply(systematic[0], ds, out=qx)
+            t += qx
+            np.multiply(systematic[1], ds, out=qy)
+            r += qy
         ux, uy = (dx / ds, dy / ds) if ds > 0.0 else (1.0, 0.0)
         np.multiply(t, ux, out=px)  # dx + t ux
         px += dx
