@@ -389,9 +389,9 @@ def test_expected_range_and_the_unexpected_obstacle_gate_by_hand_geometry() -> N
     pose = (2.0, 2.0, 0.0)
     exp = model.expected_ranges(pose, np.array([0, 4, 8]))
     np.testing.assert_allclose(exp, [1.775, 1.775, 1.775], atol=0.06)  # one cell
-    ranges = np.full(16, 1.775)
+    ranges = model.expected_ranges(pose, np.arange(16))  # the map's own scan
     ranges[0] = 0.8  # a box 1 m in front: ends 0.975 m short of the wall
-    ranges[4] = 1.5  # 0.275 m short: within short_margin, a wall the estimate is off from
+    ranges[4] = 1.575  # 0.2 m short: within short_margin, a wall the estimate is off from
     short = model.unexpected_short(pose, ranges, np.arange(16))
     assert short.tolist() == [True] + [False] * 15
     # The estimate 1 m off: most readings end in open floor, so nothing is left out.

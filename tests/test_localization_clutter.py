@@ -47,12 +47,12 @@ def _scattered_run(seed: int, sensor: SensorParams | None = None,
 
 @pytest.mark.parametrize("seed", [1, 3, 4])
 def test_mcl_keeps_the_pose_among_unmapped_furniture(seed: int) -> None:
-    """The issue's bounds hold on each run (measured: p95 0.25-0.31 m, max 0.28-0.34 m) and the
+    """The issue's bounds hold on each run (measured: p95 0.20-0.21 m, max 0.21-0.24 m) and the
     robot arrives."""
     s = _scattered_run(seed)
     assert s["localization_error_median_m"] <= 0.15
     assert s["localization_error_p95_m"] <= 0.4
-    assert s["localization_error_max_m"] <= 0.8
+    assert s["localization_error_max_m"] <= 0.6
     assert s["arrived"]
 
 

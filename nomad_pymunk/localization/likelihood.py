@@ -227,23 +227,33 @@ class SensorParams:
         (5 cm) of travel, so an update's 8 to 16 readings carry about one reading's worth of
         new evidence. 0.12 (about 1 / 8, one effective reading per update): at 0.5 the
         cloud collapsed to a 2 to 8 cm spread around poses 0.5 to 5 m wrong in the
-        ``scattered`` family. Measured with the other defaults, the 95th percentile over
-        runs of the run's p95 error (and the worst run's), for temper 0.5 / 0.25 / 0.12 /
-        0.06: worlds 0-9 with seeds 5 and 6, 1.50 (2.59) / 0.61 (0.77) / 0.44 (0.90) /
-        0.38 (0.39) m; 20 other runs (13 the first filter lost, 7 it did not), - / 0.85
-        (1.04) / 0.35 (0.37) / 0.53 (0.85) m. Below 0.12 there is too little evidence to
-        hold the heading against the furniture echoes that are kept.
+        ``scattered`` family. Measured with the other defaults (short_margin then 0.75),
+        the 95th percentile over runs of the run's p95 error (and the worst run's), for
+        temper 0.5 / 0.25 / 0.12 / 0.06: worlds 0-9 with seeds 5 and 6, 1.50 (2.59) / 0.61
+        (0.77) / 0.44 (0.90) / 0.38 (0.39) m; 20 other runs (13 the first filter lost, 7 it
+        did not), - / 0.85 (1.04) / 0.35 (0.37) / 0.53 (0.85) m. Below 0.12 there is too
+        little evidence to hold the heading against the furniture echoes that are kept.
     max_slack: a reading within this of max_range counts as "no echo", m.
     short_margin, short_clearance: the unexpected-obstacle gate (see
         :meth:`SonarLikelihood.unexpected_short`), m: a reading at least ``short_margin``
         shorter than the map predicts from the filter's estimate, whose end point is at
-        least ``short_clearance`` from every mapped surface, is left out. 0.75 m: far beyond
-        the range noise and the cloud's spread, so a wall the estimate is merely a little
-        off from is not mistaken for furniture (measured on the warehouse, seed 0, with the
-        earlier peaked model: margins 0.5 to 1.0 m kept it within 0.2 m). 0.2 m of
-        clearance: with 0.5 m, furniture within half a metre of a wall was kept and pulled
-        (in ``scattered`` world 4, seed 3, a third of the furniture echoes kept were such);
-        ``math.inf`` turns the gate off.
+        least ``short_clearance`` from every mapped surface, is left out. 0.3 m: beyond the
+        range noise and the cloud's usual spread (about 0.1 m), so a wall the estimate is
+        merely a little off from is not taken for furniture, yet short enough to catch
+        furniture standing half a metre in front of a wall, whose echoes, kept at 0.75 m,
+        pulled the estimate 0.8 m towards the wall (``scattered`` world 9, seed 5). The
+        95th percentile over runs of the run's p95 error (worst run) for margins 0.75 /
+        0.5 / 0.35 / 0.3 / 0.25 m: worlds 0-9 with seeds 5 and 6, 0.44 (0.90) / 0.34
+        (0.37) / 0.28 (0.33) / 0.24 (0.28) / 0.20 (0.26) m; the 20 other runs, 0.35 (0.37)
+        / 0.38 (0.66) / 0.26 (0.29) / 0.22 (0.24) / 0.23 (0.24) m; the shipped warehouse,
+        tb3-sandbox and office (seeds 0-3) and generated corridor and maze-lite (worlds
+        0-1, seeds 0-4) alike at 0.75 and 0.25 (p95 within 0.02 m). 0.2 m of clearance:
+        with 0.5 m, furniture within half a metre of a wall was kept and pulled (in
+        ``scattered`` world 4, seed 3, a third of the furniture echoes kept were such).
+        A margin below the estimate's error can lock it in (walls then look like
+        furniture); what stands the gate down then is a reading ``short_margin`` longer
+        than predicted, which the walls on the other side give. ``math.inf`` turns the
+        gate off.
     min_explained: the gate stands down (leaves nothing out) when fewer than this share of
         the readings end within 2 sigma(z) of a mapped surface as seen from the estimate,
         a sign that the estimate itself is off. 0 (never), since in a furnished room the
@@ -263,7 +273,7 @@ class SensorParams:
     cone_rays: int = 5
     temper: float = 0.12
     max_slack: float = 1e-6
-    short_margin: float = 0.75
+    short_margin: float = 0.3
     short_clearance: float = 0.2
     march_steps: int = 48
     min_explained: float = 0.0
