@@ -23,6 +23,7 @@ from nomad_pymunk.localization import (
     SensorParams,
     SonarGeometry,
     SonarLikelihood,
+    draw_systematic,
     effective_sample_size,
     estimate,
     low_variance_resample,
@@ -230,6 +231,72 @@ def test_motion_noise_spread_matches_the_odometry_error_model() -> None:
     assert parts[:, 2].std() == pytest.approx(sd_r, rel=0.05)
     # Half the heading error turns the chord: lateral std = ds sin(sd_r / 2) to first order.
     assert parts[:, 1].std() == pytest.approx(ds * sd_r / 2, rel=0.05)
+
+
+def test_per_particle_systematic_errors_spread_the_cloud_as_the_odometry_drifts() -> None:
+    """10 m straight in 100 increments, only the systematic terms (1 % scale, 0.5 deg/m
+    bias): drawn per particle once, the heading spread is |b| L (0.087 rad) and the
+    distance spread |e| L (0.1 m), as the odometry's own error grows; drawn afresh every
+    increment they average out to a tenth of that (|b| L / sqrt(100))."""
+    noise = MotionNoise(0.0, 0.0, 0.0, 0.01, math.radians(0.5), 0.0, 0.0)
+    n, L, k = 20000, 10.0, 100
+    rng = np.random.default_rng(5)
+    sysm = draw_systematic(noise, n, rng)
+    assert sysm.shape == (2, n)
+    coherent, white = np.zeros((n, 3)), np.zeros((n, 3))
+    for _ in range(k):
+        sample_motion(coherent, (L / k, 0.0, 0.0), noise, rng, systematic=sysm)
+        sample_motion(white, (L / k, 0.0, 0.0), noise, rng)
+    b = math.radians(0.5)
+    assert coherent[:, 2].std() == pytest.approx(b * L, rel=0.05)
+    assert coherent[:, 2].std() > 8.0 * white[:, 2].std()
+    assert white[:, 2].std() == pytest.approx(b * L / math.sqrt(k), rel=0.05)
+    # The distance: e_i L along a path the bias bends by at most 5 deg.
+    along = np.hypot(coherent[:, 0], coherent[:, 1])
+    assert along.std() == pytest.approx(0.01 * L, rel=0.05)
+    # Each particle's heading is its own bias times the distance (no other noise here).
+    np.testing.assert_allclose(coherent[:, 2], sysm[1] * L, atol=1e-9)
+
+
+def test_resampling_carries_each_particles_systematic_errors() -> None:
+    f = LikelihoodField(room(4.0, 4.0), None, 0.05)
+    mcl = MonteCarloLocalization(f, SonarGeometry.nomad200(), MotionNoise(), 500,
+                                 (2.0, 2.0, 0.0), (0.1, 0.1), np.random.default_rng(2))
+    assert mcl.systematic is not None
+    kept = mcl.systematic[:, 7].copy()
+    mcl.weights = np.full(500, 1e-12)
+    mcl.weights[7] = 1.0  # one particle holds the belief: every copy is of it
+    est = mcl.update((2.0, 2.0, 0.0), np.full(16, 6.5))  # max range: nothing sensed
+    assert est.resampled and not est.sensed
+    np.testing.assert_array_equal(mcl.systematic, np.repeat(kept[:, None], 500, axis=1))
+    assert (mcl.particles == mcl.particles[0]).all()
+    off = MonteCarloLocalization(f, SonarGeometry.nomad200(), MotionNoise(), 500,
+                                 (2.0, 2.0, 0.0), (0.1, 0.1), np.random.default_rng(2),
+                                 per_particle_systematic=False)
+    assert off.systematic is None
+    np.testing.assert_array_equal(off.particles, MonteCarloLocalization(
+        f, SonarGeometry.nomad200(), MotionNoise(), 500, (2.0, 2.0, 0.0), (0.1, 0.1),
+        np.random.default_rng(2)).particles)  # drawn after the start cloud: same cloud
+
+
+def test_min_explained_stands_the_gate_down_only_when_asked() -> None:
+    """Furniture all round: 10 of 16 beams read a box 0.8 m away, the estimate is the
+    truth. The default gate leaves those 10 out; asked to stand down when fewer than half
+    the readings are explained (the earlier rule), it keeps all of them: in a furnished
+    room that rule turned the gate off just when it was needed."""
+    f = LikelihoodField(room(4.0, 4.0), None, 0.05)
+    model = SonarLikelihood(f, SonarGeometry.nomad200())
+    pose = (2.0, 2.0, 0.0)
+    ranges = model.expected_ranges(pose, np.arange(16))
+    boxed = np.isin(np.arange(16) % 8, (1, 2, 3, 5, 6))  # beams 0, 4, 7, 8, 12, 15 see walls
+    ranges[boxed] = 0.8
+    assert boxed.sum() == 10
+    short = model.unexpected_short(pose, ranges, np.arange(16))
+    np.testing.assert_array_equal(short, boxed)
+    half = SonarLikelihood(f, SonarGeometry.nomad200(), SensorParams(min_explained=0.5))
+    assert not half.unexpected_short(pose, ranges, np.arange(16)).any()
+    with pytest.raises(ValueError, match="min_explained"):
+        SensorParams(min_explained=1.5)
 
 
 # --------------------------------------------------------------------------- resampling

@@ -16,7 +16,7 @@ from .mcl import (
     estimate,
     low_variance_resample,
 )
-from .motion import MotionNoise, odometry_increment, sample_motion, wrap
+from .motion import MotionNoise, draw_systematic, odometry_increment, sample_motion, wrap
 
 __all__ = [
     "Estimate",
@@ -26,6 +26,7 @@ __all__ = [
     "SensorParams",
     "SonarGeometry",
     "SonarLikelihood",
+    "draw_systematic",
     "effective_sample_size",
     "estimate",
     "low_variance_resample",
