@@ -139,11 +139,12 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
         work = np.empty((6, n))
     px, py, qx, qy, c, s = work
     if noise != _ZERO:
-        white = systematic is None
-        var_t = (noise.sigma_distance**2 * ds + white * (noise.scale_error * ds) ** 2
-                 + noise.floor_xy**2)
+        # the systematic terms as white noise, unless each particle carries its own
+        e2, b2 = ((noise.scale_error * ds) ** 2, (noise.heading_bias * ds) ** 2
+                  ) if systematic is None else (0.0, 0.0)
+        var_t = noise.sigma_distance**2 * ds + e2 + noise.floor_xy**2
         var_r = (noise.sigma_heading**2 * abs(dth) + noise.sigma_heading_per_m**2 * ds
-                 + white * (noise.heading_bias * ds) ** 2 + noise.floor_theta**2)
+                 + b2 + noise.floor_theta**2)
         g = rng.standard_normal((2, n))
         t, r = g
         t *= math.sqrt(var_t)
