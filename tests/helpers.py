@@ -43,3 +43,29 @@ class Scripted:
     def act(self, obs: Observation) -> Action:
         self.seen.append(obs)
         return Action(self.v, self.omega)
+
+
+#: The sensor model as it was before issue 13's scattered-room fix: a laser-like floor
+#: (z_rand 0.2), half-tempered scans, a gate switched off whenever half the readings were
+#: unexplained (which in a furnished room is most of the time).
+PEAKED_SENSOR = dict(z_hit=0.8, z_rand=0.2, temper=0.5, short_clearance=0.5,
+                     min_explained=0.5)
+
+
+def rebuild_mcl(sim: Any, spec: worldfile.WorldSpec, seed: int, **kw: Any) -> None:
+    """Replace ``sim``'s Monte Carlo filter by one with other settings (``kw``: ``sensor``,
+    ``per_particle_systematic``), on the same field, motion model, start and random stream
+    (the run's third child of ``SeedSequence(seed)``, as sim/loop.py spawns them)."""
+    import math
+
+    import numpy as np
+
+    from nomad_pymunk.localization import MonteCarloLocalization
+
+    old = sim.localizer.mcl
+    assert old is not None
+    loc = spec.localization
+    sim.localizer.mcl = MonteCarloLocalization(
+        old.model.field, old.model.sonar, old.motion, loc.particles, sim.robot.pose,
+        (loc.start_sigma_xy, math.radians(loc.start_sigma_theta_deg)),
+        np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2]), **kw)

@@ -12,6 +12,7 @@ import sys
 import numpy as np
 import pytest
 import shapely
+from helpers import PEAKED_SENSOR, rebuild_mcl
 
 import nomad_pymunk.localization as localization
 from nomad_pymunk import worldfile
@@ -476,21 +477,11 @@ def _warehouse_max_error(sensor: SensorParams | None) -> tuple[float, bool]:
     spec = worldfile.load(worldfile.resolve_world("warehouse"))
     sim = Simulation(spec, 0)
     if sensor is not None:  # the same filter and seed stream, another sensor model
-        old = sim.localizer.mcl
-        assert old is not None
-        loc = spec.localization
-        sim.localizer.mcl = MonteCarloLocalization(
-            old.model.field, old.model.sonar, old.motion, loc.particles, sim.robot.pose,
-            (loc.start_sigma_xy, math.radians(loc.start_sigma_theta_deg)),
-            np.random.default_rng(np.random.SeedSequence(0).spawn(3)[2]), sensor=sensor)
+        rebuild_mcl(sim, spec, 0, sensor=sensor)
     s = sim.run()
     return s["localization_error_max_m"], s["arrived"]
 
 
-#: The sensor model as it was before issue 13's scattered-room fix: a laser-like floor
-#: (z_rand 0.2), half-tempered scans, a gate switched off whenever half the readings were
-#: unexplained (which in a furnished room is most of the time).
-PEAKED = dict(z_hit=0.8, z_rand=0.2, temper=0.5, short_clearance=0.5, min_explained=0.5)
 
 
 def test_an_unmapped_post_in_a_long_aisle_does_not_drag_the_cloud() -> None:
@@ -505,7 +496,7 @@ def test_an_unmapped_post_in_a_long_aisle_does_not_drag_the_cloud() -> None:
     no_gate = dict(short_margin=math.inf, short_clearance=math.inf)
     err_off, arrived_off = _warehouse_max_error(SensorParams(**no_gate))
     assert err_off <= 0.3 and arrived_off
-    err_peaked, arrived_peaked = _warehouse_max_error(SensorParams(**PEAKED))
+    err_peaked, arrived_peaked = _warehouse_max_error(SensorParams(**PEAKED_SENSOR))
     assert err_peaked >= 1.0 and not arrived_peaked
 
 

@@ -13,18 +13,12 @@ arrived). The truth only scores here; the filter never sees it.
 
 from __future__ import annotations
 
-import math
-
-import numpy as np
 import pytest
+from helpers import PEAKED_SENSOR, rebuild_mcl
 
 from nomad_pymunk.authoring.generate import generate
-from nomad_pymunk.localization import MonteCarloLocalization, SensorParams
+from nomad_pymunk.localization import SensorParams
 from nomad_pymunk.sim import Simulation
-
-#: The sensor model and motion model as first written (see likelihood.SensorParams for
-#: each value's measurement).
-PEAKED = dict(z_hit=0.8, z_rand=0.2, temper=0.5, short_clearance=0.5, min_explained=0.5)
 
 
 def _scattered_run(seed: int, sensor: SensorParams | None = None,
@@ -34,14 +28,8 @@ def _scattered_run(seed: int, sensor: SensorParams | None = None,
     spec = generate("scattered", 0, 4)
     sim = Simulation(spec, seed)
     if sensor is not None or not per_particle_systematic:
-        old = sim.localizer.mcl
-        assert old is not None
-        loc = spec.localization
-        sim.localizer.mcl = MonteCarloLocalization(
-            old.model.field, old.model.sonar, old.motion, loc.particles, sim.robot.pose,
-            (loc.start_sigma_xy, math.radians(loc.start_sigma_theta_deg)),
-            np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2]), sensor=sensor,
-            per_particle_systematic=per_particle_systematic)
+        rebuild_mcl(sim, spec, seed, sensor=sensor,
+                    per_particle_systematic=per_particle_systematic)
     return sim.run()
 
 
@@ -59,6 +47,6 @@ def test_mcl_keeps_the_pose_among_unmapped_furniture(seed: int) -> None:
 def test_the_peaked_model_loses_the_pose_in_the_same_room() -> None:
     """The same run with the sensor and motion models as first written: metres wrong (so
     the test above can fail, and it is the models that make the difference)."""
-    s = _scattered_run(1, SensorParams(**PEAKED), per_particle_systematic=False)
+    s = _scattered_run(1, SensorParams(**PEAKED_SENSOR), per_particle_systematic=False)
     assert s["localization_error_p95_m"] >= 2.0
     assert not s["arrived"]
