@@ -147,7 +147,6 @@ def _overlapping_neighbours(bearings: tuple[float, ...], fov: float
     return tuple(out)
 
 
-
 def _face_foot(r_near: float, r_far: float, edge: float, half: float, turret: float,
                margin: float = 0.0) -> float | None:
     """Where a flat face lies that two overlapping beams both read (m, rad), or None when a

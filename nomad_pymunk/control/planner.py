@@ -25,7 +25,7 @@ the frame, the obstacle clusters and the via points in :mod:`.viapoints`.
   above/below, generalised). *Hysteresis*: a combination that passes an obstacle on
   another side than the path being driven passed it is taken only if it costs less than
   ``1 - tie`` times the best one that keeps those sides (``side_changes`` in the plan
-  event names the obstacles whose side changed). The event reports the two candidates for
+  event counts the obstacles whose side changed). The event reports the two candidates for
   the first obstacle, each with its sides.
 * **Choice** (a departure): the paper keeps the cheaper side. Here a feasible side whose
   clearance is at least ``C_s - clear_slack`` wins over one that is not, whatever the costs
@@ -213,9 +213,11 @@ class _PlanProblem:
         side first, until none is left or ``max_obstacles`` are planned. Branch and bound:
         a natural spline through more knots never bends less (it minimises
         ``integral f''^2`` over the curves through its knots), so a branch whose cost already
-        reaches the best feasible combination's is cut. Returns the best combination and
-        the best one keeping the sides of ``passed`` (None if there is none), each as
-        (infeasible, cost 1/m, sides, spline, knots, clearance m)."""
+        reaches the best feasible combination's is cut. (That superset argument holds up
+        to :meth:`fit` dropping knots closer than 0.1 m in x, which can make a
+        deeper branch bend a little less; the cut is then slightly too eager.) Returns the
+        best combination and the best one keeping the sides of ``passed`` (None if there
+        is none), each as (infeasible, cost 1/m, sides, spline, knots, clearance m)."""
         ok = self.prm.feasible_frac * self.prm.c_s
         best: list[tuple | None] = [None, None]  # overall, keeping the sides of ``passed``
 
