@@ -15,11 +15,15 @@ import shapely
 from scipy import ndimage
 from scipy.sparse import csr_matrix
 
+from ..raster import centres_covered
+
 Point = tuple[float, float]
 Bounds = tuple[Point, Point]
 
-#: The 8-neighbourhood, one direction of each pair: (d_row, d_col) = (d_y, d_x) in cells.
-STEPS: tuple[tuple[int, int], ...] = ((0, 1), (1, 0), (1, 1), (1, -1))
+#: The 8-neighbourhood, (d_row, d_col) = (d_y, d_x) in cells, in ascending order of the
+#: flat index offset ``d_row * cols + d_col`` (the column order of a CSR row).
+NEIGHBOURS: tuple[tuple[int, int], ...] = (
+    (-1, -1), (-1, 0), (-1, 1), (0, -1), (0, 1), (1, -1), (1, 0), (1, 1))
 
 
 def grid_shape(bounds: Bounds, res: float) -> tuple[int, int]:
@@ -48,9 +52,7 @@ def raster(g: shapely.Geometry, corner: Point, res: float, shape: tuple[int, int
         return out
     xs = x0 + (np.arange(j0, j1) + 0.5) * res
     ys = y0 + (np.arange(i0, i1) + 0.5) * res
-    gx, gy = np.meshgrid(xs, ys)
-    shapely.prepare(g)
-    out[i0:i1, j0:j1] = shapely.intersects_xy(g, gx, gy)
+    out[i0:i1, j0:j1] = centres_covered(g, xs, ys)  # = shapely.intersects_xy, by rows
     perimeter = g.length
     if thin and (perimeter == 0.0 or 2.0 * g.area / perimeter < 2.0 * res):
         line = shapely.segmentize(g.boundary if g.area > 0 else g, 0.5 * res)
@@ -86,23 +88,39 @@ def clearance_cost(d: np.ndarray | float, inflation: float, preferred: float,
 
 def build_graph(free: np.ndarray, cell_cost: np.ndarray, res: float) -> csr_matrix:
     """The 8-connected graph of the ``free`` cells (flat index ``i * cols + j``), both
-    directions, edge weight = mean cost of its two cells x step length (m)."""
+    directions, edge weight = mean cost of its two cells x step length (m).
+
+    Built straight in canonical CSR form (per row, columns ascending, no duplicates): the
+    arrays scipy's ``csr_matrix((w, (src, dst)))`` gives after its sort, bit for bit (the
+    weight of a pair is the same expression either way round), without the sort."""
     ny, nx = free.shape
-    idx = np.arange(ny * nx, dtype=np.int64).reshape(ny, nx)
-    src, dst, wts = [], [], []
-    for di, dj in STEPS:
-        a = (slice(0, ny - di), slice(max(0, -dj), nx - max(0, dj)))
-        b = (slice(di, ny), slice(max(0, dj), nx + min(0, dj)))
-        ok = free[a] & free[b]
-        w = 0.5 * (cell_cost[a][ok] + cell_cost[b][ok]) * (math.hypot(di, dj) * res)
-        ia, ib = idx[a][ok], idx[b][ok]
-        src += [ia, ib]
-        dst += [ib, ia]
-        wts += [w, w]
-    n = ny * nx
-    return csr_matrix(
-        (np.concatenate(wts), (np.concatenate(src), np.concatenate(dst))), shape=(n, n)
-    )
+    n, m = ny * nx, len(NEIGHBOURS)
+    ok = np.zeros((ny, nx, m), dtype=bool)  # (cell, neighbour): a CSR row's entries in order
+    wts = np.empty((m, ny, nx))
+    for k, (di, dj) in enumerate(NEIGHBOURS):
+        # the cells (i, j) whose neighbour (i + di, j + dj) is on the grid
+        here = (slice(max(0, -di), ny - max(0, di)), slice(max(0, -dj), nx - max(0, dj)))
+        there = (slice(max(0, di), ny + min(0, di)), slice(max(0, dj), nx + min(0, dj)))
+        ok[here + (k,)] = free[here] & free[there]
+        # 0.5 (c_a + c_b) x step: the sum is the same either way round
+        np.add(cell_cost[here], cell_cost[there], out=wts[k][here])
+        wts[k][here] *= 0.5
+        wts[k][here] *= math.hypot(di, dj) * res
+    ok = ok.reshape(n * m)
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(_count_per_cell(ok, m), out=indptr[1:])
+    offsets = np.array([di * nx + dj for di, dj in NEIGHBOURS], dtype=np.int64)
+    idx_dtype = np.int32 if n * m < 2**31 else np.int64
+    targets = (np.arange(n, dtype=idx_dtype)[:, None] + offsets.astype(idx_dtype)).reshape(-1)
+    data = np.moveaxis(wts, 0, -1).reshape(n * m)[ok]
+    return csr_matrix((data, targets[ok], indptr.astype(idx_dtype)), shape=(n, n))
+
+
+def _count_per_cell(ok: np.ndarray, m: int) -> np.ndarray:
+    """How many of each cell's ``m`` consecutive booleans in ``ok`` are set."""
+    if m == 8 and hasattr(np, "bitwise_count"):  # numpy >= 2: one popcount per 8 bytes
+        return np.bitwise_count(ok.view(np.uint64))
+    return ok.reshape(-1, m).sum(1)
 
 
 def without_out_edges(graph: csr_matrix, cells: np.ndarray) -> csr_matrix:

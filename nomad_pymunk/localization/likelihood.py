@@ -43,9 +43,9 @@ from dataclasses import dataclass
 
 import numpy as np
 from scipy import ndimage
-from skimage import draw
 
 from ..control.base import Observation
+from ..raster import fill_like_skimage
 
 Polygon = Sequence[tuple[float, float]]
 
@@ -95,8 +95,7 @@ class LikelihoodField:
             # Pixel coordinates with cell centres on the integers.
             c = (p[:, 0] - x0) / resolution - 0.5
             r = (p[:, 1] - y0) / resolution - 0.5
-            rr, cc = draw.polygon(r, c, shape=occ.shape)
-            occ[rr, cc] = True
+            fill_like_skimage(occ, r, c)  # = skimage.draw.polygon, scanned by rows
             rr, cc = _outline_cells(r + 0.5, c + 0.5, occ.shape)
             occ[rr, cc] = True
         self.occupied = occ
