@@ -8,14 +8,29 @@ replayed through the filter with the sensor update forced on every tick
 It runs twice: with the unexpected-obstacle gate (the default; it marches the few beams
 that read short along the distance field) and without it, to show what the gate costs.
 
+Then whole mapped-world runs (``--runs`` for these alone): each shipped world with a map
+(warehouse, tb3-sandbox) in a fresh process, timed around ``Simulation(spec, 0, "fused")``
+and ``run()`` after the world file is loaded, as a ``nomad-sim run`` spends it (the lazy
+imports of the controller's modules count as set-up). Printed: the set-up split into the
+likelihood field, the route grid, the walls (the pymunk world), the sonar ring and the
+rest; the real-time factor of the loop alone and of the whole run (set-up included, target
+>= 50x), and their ratio, all from the same run; the world file's load (the map import,
+cached per file) is shown apart.
+
     PYTHONPATH=. python tools/bench_mcl.py [--particles 1000] [--ticks 600] [--repeat 3]
+    PYTHONPATH=. python tools/bench_mcl.py --runs [--seed 0] [--before /path/to/old/tree]
 """
 
 from __future__ import annotations
 
 import argparse
+import json
 import math
+import os
+import subprocess
+import sys
 import time
+from pathlib import Path
 
 import numpy as np
 
@@ -31,6 +46,43 @@ from nomad_pymunk.localization import (
 from nomad_pymunk.sim import Simulation
 
 TARGET_S = 2e-3
+#: Whole mapped-world runs: target real-time factor with the set-up included.
+TARGET_RTF = 50.0
+ROOT = Path(__file__).resolve().parent.parent
+MAPPED_WORLDS = ("warehouse", "tb3-sandbox")
+
+#: One run in a fresh process: constructors timed by wrapping them (the wrapper costs one
+#: perf_counter pair per call, a handful of calls).
+RUN_ONE = r"""
+import json, sys, time
+from nomad_pymunk import worldfile
+from nomad_pymunk.sim import Simulation, sonar, world
+from nomad_pymunk.localization import likelihood
+from nomad_pymunk.worldfile import resolve_world
+parts = {}
+def timed(cls, name):
+    init = cls.__init__
+    def wrapper(self, *a, **k):
+        t = time.perf_counter()
+        init(self, *a, **k)
+        parts[name] = parts.get(name, 0.0) + time.perf_counter() - t
+    cls.__init__ = wrapper
+timed(likelihood.LikelihoodField, "field")
+timed(world.World, "walls")
+timed(sonar.SonarRing, "sonar")
+t0 = time.perf_counter()
+spec = worldfile.load(resolve_world(sys.argv[1]))
+t1 = time.perf_counter()
+import nomad_pymunk.control.route as route  # imported here only to wrap it: timed as set-up
+timed(route.RouteMap, "route")
+sim = Simulation(spec, int(sys.argv[2]), "fused")
+t2 = time.perf_counter()
+sim.run()
+t3 = time.perf_counter()
+parts["setup"] = t2 - t1
+print(json.dumps({"load": t1 - t0, "run": t3 - t2, "sim_t": sim.t, "end": sim.end_reason,
+                  **parts}))
+"""
 
 
 def rect(x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float]]:
@@ -108,15 +160,66 @@ def bench(particles: int, ticks: int, repeat: int, label: str,
     print(f"  ratio to the 2 ms target: mean {mean / TARGET_S:.2f}  p99 {p99 / TARGET_S:.2f}")
 
 
+def run_once(tree: Path, name: str, seed: int) -> dict[str, float | str]:
+    """One whole run of world ``name`` with the code of ``tree``, in a fresh process."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    out = subprocess.run([sys.executable, "-c", RUN_ONE, name, str(seed)], env=env, cwd=tree,
+                         check=True, capture_output=True, text=True).stdout
+    return json.loads(out.splitlines()[-1])
+
+
+def describe(label: str, r: dict) -> tuple[float, float]:
+    """Print one run's set-up split and real-time factors; return (set-up s, whole x)."""
+    setup, run, t = r["setup"], r["run"], r["sim_t"]
+    rest = setup - sum(r.get(k, 0.0) for k in ("field", "route", "walls", "sonar"))
+    loop_x, whole_x = t / run, t / (setup + run)
+    print(f"  {label}: {t:.1f} s simulated, end {r['end']}; set-up {setup:.3f} s = field "
+          f"{r.get('field', 0.0):.3f} + route grid {r.get('route', 0.0):.3f} + walls "
+          f"{r['walls']:.3f} + sonar {r['sonar']:.3f} + rest (imports, controller, "
+          f"particles) {rest:.3f}; loop {run:.3f} s; world file load {r['load']:.3f} s")
+    print(f"    real-time factor: loop {loop_x:.0f}x, whole run {whole_x:.0f}x "
+          f"(whole / loop {whole_x / loop_x:.2f}; set-up = {setup / run:.2f} x the loop); "
+          f"whole run / the {TARGET_RTF:.0f}x target: {whole_x / TARGET_RTF:.2f}")
+    return setup, whole_x
+
+
+def whole_runs(seed: int, before: Path | None, repeat: int) -> None:
+    """Real-time factor of whole mapped-world runs, with and without the set-up; with
+    ``before``, the same runs of that tree interleaved, and the ratios."""
+    print(f"whole runs, fused controller, MCL, seed {seed}, each in a fresh process "
+          f"(best of {repeat} by whole-run time):")
+    for name in MAPPED_WORLDS:
+        best: dict[str, dict] = {}
+        for _ in range(repeat):
+            for label, tree in (("before", before), ("this tree", ROOT)):
+                if tree is None:
+                    continue
+                r = run_once(tree, name, seed)
+                if label not in best or (r["setup"] + r["run"]
+                                         < best[label]["setup"] + best[label]["run"]):
+                    best[label] = r
+        got = {label: describe(f"{name}, {label}", r) for label, r in best.items()}
+        if "before" in got:
+            (s0, x0), (s1, x1) = got["before"], got["this tree"]
+            print(f"    {name}: set-up {s0 / s1:.1f}x shorter, whole run {x1 / x0:.2f}x "
+                  f"faster than before")
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--particles", type=int, default=1000)
     ap.add_argument("--ticks", type=int, default=600)
     ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--runs", action="store_true", help="only the whole mapped-world runs")
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--before", type=Path, help="also run this tree (e.g. a main checkout)")
+    ap.add_argument("--run-repeat", type=int, default=1, help="runs per world and tree")
     a = ap.parse_args()
-    bench(a.particles, a.ticks, a.repeat, "unexpected-obstacle gate on (the default)")
-    bench(a.particles, a.ticks, a.repeat, "gate off",
-          SensorParams(short_margin=math.inf, short_clearance=math.inf))
+    if not a.runs:
+        bench(a.particles, a.ticks, a.repeat, "unexpected-obstacle gate on (the default)")
+        bench(a.particles, a.ticks, a.repeat, "gate off",
+              SensorParams(short_margin=math.inf, short_clearance=math.inf))
+    whole_runs(a.seed, a.before, a.run_repeat)
 
 
 if __name__ == "__main__":
