@@ -22,8 +22,9 @@ plan), never the furniture.
 Steps (built once per map by :class:`RouteMap`, then :meth:`RouteMap.plan` per route):
 
 1. Raster: a cell is occupied when its centre lies in (or on) a mapped polygon
-   (``shapely.intersects_xy``); a polygon thinner than two cells (2 area / perimeter) also
-   occupies every cell its boundary passes, so thin walls stay closed. The bounds are a wall.
+   (``shapely.intersects_xy``'s answer, found by row scans: :func:`..raster.centres_covered`);
+   a polygon thinner than two cells (2 area / perimeter) also occupies every cell its
+   boundary passes, so thin walls stay closed. The bounds are a wall.
 2. Signed distance field ``sdf`` (m, robot centre to the nearest mapped surface, negative
    inside): ``scipy.ndimage.distance_transform_edt`` of the free and of the occupied cells,
    each minus half a cell (the surface lies between a free and an occupied centre), so the

@@ -112,7 +112,7 @@ def build_graph(free: np.ndarray, cell_cost: np.ndarray, res: float) -> csr_matr
     offsets = np.array([di * nx + dj for di, dj in NEIGHBOURS], dtype=np.int64)
     idx_dtype = np.int32 if n * m < 2**31 else np.int64
     targets = (np.arange(n, dtype=idx_dtype)[:, None] + offsets.astype(idx_dtype)).reshape(-1)
-    data = np.moveaxis(wts, 0, -1).reshape(n * m)[ok]
+    data = np.moveaxis(wts, 0, -1)[ok.reshape(ny, nx, m)]
     return csr_matrix((data, targets[ok], indptr.astype(idx_dtype)), shape=(n, n))
 
 

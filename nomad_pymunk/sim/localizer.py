@@ -54,8 +54,9 @@ def known_map(spec: WorldSpec) -> tuple[Polygon, ...]:
 
 
 #: Likelihood fields by (map polygons, resolution): a sweep worker runs the same world many
-#: times (seeds, controllers) and the field is read-only. Building it is most of a mapped
-#: world's set-up (1.6 s of 3 s for warehouse.toml); kept for the last few maps only.
+#: times (seeds, controllers) and the field is read-only. Building it took 1.6 s of a
+#: mapped world's 3 s set-up (warehouse.toml) before the polygons were scanned by rows
+#: (:mod:`..raster`); now about 0.05 s. Kept for the last few maps only.
 _FIELDS: OrderedDict[tuple[tuple[Polygon, ...], float], LikelihoodField] = OrderedDict()
 _FIELDS_KEPT = 4
 
