@@ -59,29 +59,29 @@ from nomad_pymunk import worldfile
 from nomad_pymunk.sim import Simulation, sonar, world
 from nomad_pymunk.localization import likelihood
 from nomad_pymunk.worldfile import resolve_world
+cpu, wall = time.process_time, time.perf_counter
 parts = {}
 def timed(cls, name):
     init = cls.__init__
     def wrapper(self, *a, **k):
-        t = time.perf_counter()
+        t = cpu()
         init(self, *a, **k)
-        parts[name] = parts.get(name, 0.0) + time.perf_counter() - t
+        parts[name] = parts.get(name, 0.0) + cpu() - t
     cls.__init__ = wrapper
 timed(likelihood.LikelihoodField, "field")
 timed(world.World, "walls")
 timed(sonar.SonarRing, "sonar")
-t0 = time.perf_counter()
+t0 = wall()
 spec = worldfile.load(resolve_world(sys.argv[1]))
-t1 = time.perf_counter()
+t1, c1 = wall(), cpu()
 import nomad_pymunk.control.route as route  # imported here only to wrap it: timed as set-up
 timed(route.RouteMap, "route")
 sim = Simulation(spec, int(sys.argv[2]), "fused")
-t2 = time.perf_counter()
+t2, c2 = wall(), cpu()
 sim.run()
-t3 = time.perf_counter()
-parts["setup"] = t2 - t1
-print(json.dumps({"load": t1 - t0, "run": t3 - t2, "sim_t": sim.t, "end": sim.end_reason,
-                  **parts}))
+t3, c3 = wall(), cpu()
+print(json.dumps({"load": t1 - t0, "setup": t2 - t1, "run": t3 - t2, "setup_cpu": c2 - c1,
+                  "run_cpu": c3 - c2, "sim_t": sim.t, "end": sim.end_reason, **parts}))
 """
 
 
@@ -169,25 +169,30 @@ def run_once(tree: Path, name: str, seed: int) -> dict[str, float | str]:
 
 
 def describe(label: str, r: dict) -> tuple[float, float]:
-    """Print one run's set-up split and real-time factors; return (set-up s, whole x)."""
-    setup, run, t = r["setup"], r["run"], r["sim_t"]
-    rest = setup - sum(r.get(k, 0.0) for k in ("field", "route", "walls", "sonar"))
-    loop_x, whole_x = t / run, t / (setup + run)
-    print(f"  {label}: {t:.1f} s simulated, end {r['end']}; set-up {setup:.3f} s = field "
-          f"{r.get('field', 0.0):.3f} + route grid {r.get('route', 0.0):.3f} + walls "
+    """Print one run's set-up split and real-time factors; return (set-up CPU s, whole x
+    in CPU time)."""
+    t = r["sim_t"]
+    rest = r["setup_cpu"] - sum(r.get(k, 0.0) for k in ("field", "route", "walls", "sonar"))
+    print(f"  {label}: {t:.1f} s simulated, end {r['end']}; set-up CPU {r['setup_cpu']:.3f} s "
+          f"= field {r.get('field', 0.0):.3f} + route grid {r.get('route', 0.0):.3f} + walls "
           f"{r['walls']:.3f} + sonar {r['sonar']:.3f} + rest (imports, controller, "
-          f"particles) {rest:.3f}; loop {run:.3f} s; world file load {r['load']:.3f} s")
-    print(f"    real-time factor: loop {loop_x:.0f}x, whole run {whole_x:.0f}x "
-          f"(whole / loop {whole_x / loop_x:.2f}; set-up = {setup / run:.2f} x the loop); "
-          f"whole run / the {TARGET_RTF:.0f}x target: {whole_x / TARGET_RTF:.2f}")
-    return setup, whole_x
+          f"particles) {rest:.3f}; loop CPU {r['run_cpu']:.3f} s; world file load "
+          f"{r['load']:.3f} s wall")
+    for clock, setup, run in (("wall", r["setup"], r["run"]),
+                              ("CPU", r["setup_cpu"], r["run_cpu"])):
+        loop_x, whole_x = t / run, t / (setup + run)
+        print(f"    real-time factor by {clock} time: loop {loop_x:.0f}x, whole run "
+              f"{whole_x:.0f}x (whole / loop {whole_x / loop_x:.2f}); whole run / the "
+              f"{TARGET_RTF:.0f}x target: {whole_x / TARGET_RTF:.2f}")
+    return r["setup_cpu"], t / (r["setup_cpu"] + r["run_cpu"])
 
 
 def whole_runs(seed: int, before: Path | None, repeat: int) -> None:
     """Real-time factor of whole mapped-world runs, with and without the set-up; with
     ``before``, the same runs of that tree interleaved, and the ratios."""
     print(f"whole runs, fused controller, MCL, seed {seed}, each in a fresh process "
-          f"(best of {repeat} by whole-run time):")
+          f"(best of {repeat} by whole-run CPU time; on a shared machine the CPU time, what "
+          f"the run itself spends, is the steadier figure):")
     for name in MAPPED_WORLDS:
         best: dict[str, dict] = {}
         for _ in range(repeat):
@@ -195,14 +200,14 @@ def whole_runs(seed: int, before: Path | None, repeat: int) -> None:
                 if tree is None:
                     continue
                 r = run_once(tree, name, seed)
-                if label not in best or (r["setup"] + r["run"]
-                                         < best[label]["setup"] + best[label]["run"]):
+                if label not in best or (r["setup_cpu"] + r["run_cpu"]
+                                         < best[label]["setup_cpu"] + best[label]["run_cpu"]):
                     best[label] = r
         got = {label: describe(f"{name}, {label}", r) for label, r in best.items()}
         if "before" in got:
             (s0, x0), (s1, x1) = got["before"], got["this tree"]
-            print(f"    {name}: set-up {s0 / s1:.1f}x shorter, whole run {x1 / x0:.2f}x "
-                  f"faster than before")
+            print(f"    {name}: set-up CPU {s0 / s1:.1f}x shorter, whole run {x1 / x0:.2f}x "
+                  f"faster than before (CPU time)")
 
 
 def main() -> None:
