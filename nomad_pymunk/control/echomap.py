@@ -38,7 +38,7 @@ def place_echoes(
     turret_radius: float, max_range: float, fov: float, fresh: np.ndarray | None = None,
     map_range: float = 3.0, same_abs: float = 0.03, same_rel: float = 0.02,
     spread: bool = False, range_sigma: float = 0.0, range_quantum: float = 0.0,
-    face_margin: float = 0.02,
+    face_margin: float = 0.02, hedge_step: float = 0.0,
 ) -> tuple[np.ndarray, ...]:
     """Echo points (k, 2) in the odometry frame and their ranges (k,), m; with ``spread``
     also their lateral uncertainty (k,), m (see below).
@@ -68,6 +68,16 @@ def place_echoes(
     at ``range_i`` from the transducer on the turret rim. Readings at max range, beyond
     ``map_range`` or not fresh are skipped.
 
+    *Face hypotheses* (``hedge_step`` > 0, a departure): when two beams read the same and
+    one point in their overlap explains them, a flat face may explain them too (with noise
+    on, any face read head-on near the overlap; with an exact sonar, one whose foot is a few
+    degrees off it, fig6's box). Then the nearer beam's cone also gets the face the two
+    readings give as they are (its foot by :func:`_face_foot` with no margin, up to the
+    overlap's edge), as points at its range every ``hedge_step`` m, inside what the
+    longer-reading neighbours leave. They are returned apart (three more arrays: points
+    (h, 2), ranges (h,) and the overlap's lateral uncertainty (h,), m): they are not
+    echoes, and the planner uses them for its first plan only (:class:`.planner.Planner`).
+
     The lateral uncertainty is ``range_i * tan(w)``, ``w`` half the angular width of what is
     left: a lone beam whose neighbours read longer keeps the 15 deg between their cones
     (``w`` = 7.5 deg, 0.38 m at 2.9 m), an echo in the overlap of two cones the 7.5 deg
@@ -88,6 +98,9 @@ def place_echoes(
     out: list[tuple[float, float]] = []
     rng: list[float] = []
     sig: list[float] = []
+    hyp: list[tuple[float, float]] = []
+    hyp_r: list[float] = []
+    hyp_s: list[float] = []
     for i in range(n):
         ri = r[i]
         if not (valid[i] and fr[i] and ri <= map_range):
@@ -95,6 +108,8 @@ def place_echoes(
         lo, hi = -half, half
         guess = False
         w_face = 0.0  # > 0: placed on a face, with an overlap's uncertainty (rad)
+        xlo, xhi = -half, half  # what the longer-reading neighbours leave (rad)
+        hedge: tuple[float, ...] | None = None  # face hypothesis: foot, edge, width, rad
         if n >= 3:
             tol = same_abs + same_rel * ri
             for j, edge, pos in neighbours[i]:
@@ -108,8 +123,14 @@ def place_echoes(
                     w_face = 0.5 * (half - abs(edge))
                 elif abs(diff) <= tol:  # the same echo: in the overlap
                     lo, hi = (max(lo, edge), hi) if pos else (lo, min(hi, edge))
+                    if hedge_step > 0.0 and diff >= 0.0:  # we are the nearer beam
+                        foot = _face_foot(ri, r[j], edge, half, turret_radius)
+                        if foot is not None:
+                            sgn = 1.0 if pos else -1.0
+                            hedge = (foot * sgn, abs(edge) * sgn, 0.5 * (half - abs(edge)))
                 elif diff > tol:  # j would have seen it: not in the overlap
                     lo, hi = (lo, min(hi, edge)) if pos else (max(lo, edge), hi)
+                    xlo, xhi = (xlo, min(xhi, edge)) if pos else (max(xlo, edge), xhi)
                 else:  # j's nearer surface runs on into our cone: our edge toward j
                     lo, hi = (max(lo, half), hi) if pos else (lo, min(hi, -half))
                     guess = True
@@ -123,9 +144,33 @@ def place_echoes(
                     y + turret_radius * math.sin(a) + ri * math.sin(a + off)))
         rng.append(ri)
         sig.append(ri * math.tan(w))
-    if not out:
-        return (np.zeros((0, 2)), np.zeros(0)) + ((np.zeros(0),) if spread else ())
-    return (np.array(out), np.array(rng)) + ((np.array(sig),) if spread else ())
+        if hedge is not None:
+            ox, oy = x + turret_radius * math.cos(a), y + turret_radius * math.sin(a)
+            for psi in _hedge_angles(hedge, xlo, xhi, ri, hedge_step):
+                hyp.append((ox + ri * math.cos(a + psi), oy + ri * math.sin(a + psi)))
+                hyp_r.append(ri)
+                hyp_s.append(ri * math.tan(hedge[2]))
+    res = ((np.array(out), np.array(rng)) if out else (np.zeros((0, 2)), np.zeros(0)))
+    if spread:
+        res += (np.array(sig),)
+    if hedge_step > 0.0:
+        res += (np.array(hyp).reshape(-1, 2), np.array(hyp_r), np.array(hyp_s))
+    return res
+
+
+def _hedge_angles(hedge: tuple[float, ...], xlo: float, xhi: float, r: float,
+                  step: float) -> list[float]:
+    """Angles off the axis (rad) of the face hypotheses from the foot ``hedge[0]`` toward
+    the overlap's edge ``hedge[1]`` (both signed, rad), every ``step`` m at range ``r`` (m),
+    within [xlo, xhi] (rad); the edge itself is left out (the overlap echo is there)."""
+    foot, edge = hedge[0], hedge[1]
+    a0, a1 = max(min(foot, edge), xlo), min(max(foot, edge), xhi)
+    if a1 <= a0:
+        return []
+    k = max(1, math.ceil(r * (a1 - a0) / step))
+    start = a0 if foot <= edge else a1
+    d = (a1 - a0) / k if foot <= edge else -(a1 - a0) / k
+    return [start + q * d for q in range(k)]
 
 
 @functools.lru_cache(maxsize=8)

@@ -135,6 +135,7 @@ class PlanParams:
     echo_same_abs: float = 0.03  # two beams read the same echo within this + rel * range, m
     echo_same_rel: float = 0.02
     echo_face_margin: float = 0.02  # a face, not one point: longer by this + the noise, m
+    echo_hedge_step: float = 0.15  # face hypotheses every this along the arc, m; 0: none
     carve_tol_abs: float = 0.05  # carve a cell nearer than a reading by this + rel * reach, m
     carve_tol_rel: float = 0.03
 
@@ -408,6 +409,7 @@ class Planner:
     pending: str | None = None
     plans: int = 0
     _samples: np.ndarray = field(init=False)
+    _hyp: tuple[np.ndarray, ...] | None = field(init=False, default=None)
     _sample_s: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -424,12 +426,14 @@ class Planner:
     def update(self, obs: Observation, s_ref: float) -> tuple[Path | None, list[dict[str, Any]]]:
         """Map this scan, and plan or replan if it calls for it."""
         x, y, _ = obs.pose
-        pts, rng, sig = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
-                                     obs.max_range, obs.fov, obs.fresh, self.map_range,
-                                     self.prm.echo_same_abs, self.prm.echo_same_rel,
-                                     spread=True, range_sigma=obs.range_sigma,
-                                     range_quantum=obs.range_quantum,
-                                     face_margin=self.prm.echo_face_margin)
+        step = self.prm.echo_hedge_step
+        placed = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
+                              obs.max_range, obs.fov, obs.fresh, self.map_range,
+                              self.prm.echo_same_abs, self.prm.echo_same_rel, spread=True,
+                              range_sigma=obs.range_sigma, range_quantum=obs.range_quantum,
+                              face_margin=self.prm.echo_face_margin, hedge_step=step)
+        pts, rng, sig = placed[:3]
+        self._hyp = placed[3:] if step > 0.0 else None
         if len(pts) == 0:
             new = pts
         else:
@@ -488,8 +492,16 @@ class Planner:
         return None, events
 
     def _plan(self, x: float, y: float) -> Plan | None:
-        return plan(self.echo_map.points(), (x, y), self.goal, self.prm,
-                    self.echo_map.sigmas(), self.side,
+        pts, sig = self.echo_map.points(), self.echo_map.sigmas()
+        # The first plan also goes round this scan's face hypotheses (place_echoes): it is
+        # made from the first scans of the obstacle, when a head-on face and a pole read
+        # alike. Later plans use echoes only: with the hypotheses in every plan, 29 of 32
+        # noisy runs of fig3, box, fig6 and several kept every plan off the faces heard
+        # (first plans only: 25; none: 16) but fig6's noisy fused run came within d_OA and
+        # the paper's switching claim there fell to 1.17x (measured, issue 11).
+        if self.side is None and self._hyp is not None and len(self._hyp[1]):
+            pts, sig = np.vstack([pts, self._hyp[0]]), np.concatenate([sig, self._hyp[2]])
+        return plan(pts, (x, y), self.goal, self.prm, sig, self.side,
                     self._samples if self.side is not None else None)
 
     def _adopt(self, p: Plan, t: float, reason: str, events: list[dict[str, Any]]

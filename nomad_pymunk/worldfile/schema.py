@@ -263,6 +263,12 @@ class ControllerSpec(_Spec):
         "sonar's noise (3 sigma and its resolution): 0.02 m covers round poles up to 0.2 m "
         "across 0.8-3.2 m (measured at most 0.017 m). Large values turn it off."
     )
+    echo_hedge_step: float = Field(
+        0.15, ge=0.0, description="Echo placement: when two beams' same reading may be a "
+        "point or a flat face, the nearer beam's cone also gets face hypotheses (points the "
+        "planner plans around, never echoes that trigger a replan) this far apart along the "
+        "arc from the farthest foot the readings allow to the overlap, m; 0 turns it off."
+    )
     carve_tol_abs: float = Field(
         0.05, ge=0.0, description="Echo map: a cell in a fresh beam's cone nearer than its "
         "reading by more than this plus carve_tol_rel times the reach is deleted, m."
