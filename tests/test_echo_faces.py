@@ -120,3 +120,56 @@ def test_round_poles_are_never_taken_for_faces(seed):
     pts, base = _first_scan({"circle": {"center": [dist * math.cos(ang), dist * math.sin(ang)],
                                         "radius": rad}})
     np.testing.assert_array_equal(pts, base)
+
+
+# ----------------------------------------------------------------------- face hypotheses
+
+
+def _hyp(r: np.ndarray, **kw: float) -> tuple[np.ndarray, ...]:
+    """place_echoes with face hypotheses every 0.15 m, from (0, 0) heading 0."""
+    return place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True,
+                        hedge_step=0.15, **kw)
+
+
+@pytest.mark.parametrize("psi_deg", [0.0, 2.0, 4.0])
+def test_an_ambiguous_pair_gets_the_face_its_readings_give(psi_deg):
+    """With the default noise a face with its foot psi off beam 0's axis (toward beam 1)
+    reads as one point in the overlap: the echoes go to the bisector as before, and the
+    hypotheses run along beam 0's arc from that face's foot (by hand: the angle whose
+    reading of the face ``_far`` gives beam 1's range) to the overlap's edge, 0.15 m
+    apart or closer, all at beam 0's range from its transducer."""
+    psi = math.radians(psi_deg)
+    r0 = 2.8
+    r = _ranges(b0=r0, b1=_far(r0, psi))
+    pts, rng, sig, hyp, hyp_r, hyp_s = _hyp(r, range_sigma=0.01, range_quantum=0.0254)
+    assert pts[:, 1] == pytest.approx(2 * [pts[0, 1]], abs=0.12)  # both near the bisector
+    assert len(hyp) >= 2 and np.all(hyp_r == r0)
+    ang = np.arctan2(hyp[:, 1] - 0.0, hyp[:, 0] - R)  # off beam 0's axis, from its rim
+    assert ang[0] == pytest.approx(psi, abs=1e-6)  # the foot first
+    assert np.all(np.diff(ang) > 0) and ang[-1] < EDGE  # toward the edge, the edge left out
+    assert np.all(np.diff(ang) * r0 <= 0.15 + 1e-9)
+    assert np.hypot(hyp[:, 0] - R, hyp[:, 1]) == pytest.approx(np.full(len(hyp), r0))
+    assert hyp_s == pytest.approx(r0 * math.tan(math.radians(3.75)))  # an overlap's
+
+
+def test_a_longer_reading_neighbour_bounds_the_hypotheses():
+    """A foot beyond the other neighbour's cone edge (beam 15 reads longer, so nothing is in
+    its cone) is cut there: the hypotheses start at -7.5 deg."""
+    r0 = 2.8
+    r = _ranges(b0=r0, b1=_far(r0, math.radians(-11.0)))
+    r[1] = min(r[1], r0 + 0.03 + 0.02 * r0)  # still "the same" for the overlap rule
+    *_, hyp, _, _ = _hyp(r, range_sigma=0.01, range_quantum=0.0254)
+    ang = np.arctan2(hyp[:, 1], hyp[:, 0] - R)
+    assert ang.min() >= -EDGE - 1e-9
+
+
+def test_no_hypotheses_for_a_point_the_farther_beam_or_when_turned_off():
+    """Equal readings fit one point only (no face gives them: _face_foot is None), the
+    farther beam gets none, and ``hedge_step = 0`` returns the three arrays of before."""
+    assert len(_hyp(_ranges(b0=2.0, b1=2.0))[3]) == 0
+    r = _ranges(b0=2.8, b1=_far(2.8, math.radians(3.0)))
+    pts, rng, sig, hyp, hyp_r, _ = _hyp(r, range_sigma=0.01, range_quantum=0.0254)
+    assert np.all(hyp_r == 2.8)  # beam 0's only
+    plain = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True,
+                         range_sigma=0.01, range_quantum=0.0254)
+    assert len(plain) == 3 and np.array_equal(plain[0], pts)

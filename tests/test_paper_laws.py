@@ -9,9 +9,10 @@ default (``oa_tangent = 0``, eq. (3)). Noise off, seed 0.
 On the Nomad 200 body here (30 deg/s^2 steering acceleration) those laws collide or do not
 arrive in fig2b, fig3, fig5, fig6 and `several`; on a body whose steering follows the
 command at once (steering acceleration 1e6 deg/s^2, rate limit 90 deg/s) the same laws reach
-the goals of fig2b, fig3, fig5 and `several` without touching anything, and circle fig6's
-box without touching it. Measured (the end verdicts of sim/progress.py), as of commit
-e992c1f and then with head-on faces placed at their foot (issue 11, echo_face_margin):
+the goals of all five without touching anything. Measured (the end verdicts of
+sim/progress.py), as of commit e992c1f, then with head-on faces placed at their foot
+(issue 11, echo_face_margin), then with the first plan also going round the face
+hypotheses (issue 11, echo_hedge_step; where a cell is blank it did not change):
 
 =================  ==========================================  ===========================
 world              real body (30 deg/s^2)                       ideal steering
@@ -21,20 +22,21 @@ fig3-hidden-ext.   looping at 31.0 s, 1 collision;              goal, 57.6 s, cl
                    then looping at 40.0 s, no collision, 0.35   then goal, 43.8 s, 0.754 m
 fig5-worst-case    looping at 30.0 s, 3 collisions              goal, 31.4 s, clear 0.610 m
 fig6-noisy         looping at 31.0 s, 2 collisions;             goal, 43.2 s, clear 0.816 m;
-                   then looping at 49.0 s, no collision, 0.34   then looping at 38.0 s (it
-                                                                circles the box), 0.713 m
+                   then looping at 49.0 s, no collision, 0.34;  then looping at 38.0 s (it
+                   then looping at 34.0 s, 1 collision          circles the box), 0.713 m;
+                                                                then goal, 48.6 s, 0.726 m
 several            looping at 39.0 s, no collision, 0.26 m;     goal, 62.9 s, clear 0.679 m;
                    then looping at 38.0 s, 0.35 m               then goal, 57.5 s, 0.742 m
 =================  ==========================================  ===========================
 
-With ideal steering in fig6 the unshaped laws pass the box above, then leave the plan at
-its far corner and circle the box clockwise (down its far side, back below it to x = 2.7 m)
-until the looping verdict; no plan crosses the box (tests/test_plans_respect_echoes.py).
-The shaping terms' defaults arrive in every one of these worlds (tests/test_paper_claims.py).
+Before the face hypotheses, fig6's first plan (t = 3.9 s) ran 0.18 m from the foot of the
+box's face, which reads like a pole there; with ideal steering the unshaped laws then left
+the plan at the box's far corner and circled it until the looping verdict. The shaping
+terms' defaults arrive in every one of these worlds (tests/test_paper_claims.py).
 
 (Not part of the claim: fig2a and point-obstacle arrive on both bodies; box loops on the
-real body at 34.0 s without a collision, and with ideal steering loops at a 90 deg/s rate
-but arrives at 45 deg/s, clear 0.362 m.)
+real body, at 34.0 s and now 30.0 s, without a collision, and with ideal steering loops at
+a 90 deg/s rate (35.0 s now), clear 0.705 m.)
 """
 
 from __future__ import annotations
@@ -70,12 +72,7 @@ def test_the_paper_laws_fail_on_the_slow_steering_body(world):
     assert s["collisions"] >= 1 or not s["reached_goal"], s["end_reason"]
 
 
-#: fig6 with ideal steering circles its box since faces are placed at their foot (above).
-_FIG6 = pytest.param("fig6-noisy", marks=pytest.mark.xfail(
-    strict=True, reason="the unshaped laws circle fig6's box with ideal steering"))
-
-
-@pytest.mark.parametrize("world", [w if w != "fig6-noisy" else _FIG6 for w in WORLDS])
+@pytest.mark.parametrize("world", WORLDS)
 def test_the_paper_laws_arrive_with_ideal_steering(world):
     s = run(world, ideal=True)
     assert s["reached_goal"] and s["end_reason"] == "goal"

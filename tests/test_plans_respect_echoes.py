@@ -13,6 +13,11 @@ the plan where it would lie in the world.
 Seen on fig3-hidden-extent before issue 11's fix: the first scan placed the box's head-on
 face on the overlap bisector of the two beams that read it (y = 0.54 m, where its foot is
 at y = 0), and the first plan ("below", cost 0) was a straight line through the box.
+
+Measured over seeds 0-7 with noise on, in fig3, box, fig6-noisy and several (32 runs): a
+plan crossed a heard surface in 16 runs with the overlap rule and the face rule alone, in 7
+with the face hypotheses in the first plan (the default), in 3 with them in every plan
+(control/planner.py says why not).
 """
 
 from __future__ import annotations
@@ -76,14 +81,17 @@ def _heard(outline: np.ndarray, rec, bearings: np.ndarray, fov: float, turret: f
 
 
 @cache
-def chosen_plans(world: str, noise: bool, seed: int, face_margin: float | None = None
-                 ) -> list[tuple]:
+def chosen_plans(world: str, noise: bool, seed: int, face_margin: float | None = None,
+                 hedge_step: float | None = None) -> list[tuple]:
     """Every adopted plan of a fused run as (time s, kind, world-frame LineString, the true
     echo points heard so far grown by the robot radius: a shapely geometry, m).
-    ``face_margin`` overrides ``controller.echo_face_margin`` (m)."""
+    ``face_margin`` and ``hedge_step`` override ``controller.echo_face_margin`` and
+    ``controller.echo_hedge_step`` (m)."""
     over = {"sonar.noise": noise, "odometry.noise": noise}
     if face_margin is not None:
         over["controller.echo_face_margin"] = face_margin
+    if hedge_step is not None:
+        over["controller.echo_hedge_step"] = hedge_step
     spec = load(resolve_world(world), over)
     sim = Simulation(spec, seed, "fused")
     outline = _outline_samples(spec)
@@ -113,26 +121,18 @@ def _through(plans: list[tuple]) -> list[tuple]:
             for t, kind, line, heard in plans if line.intersects(heard)]
 
 
-# fig6-noisy is shipped with noise on; with an exact sonar its first plan (t = 3.9 s) still
-# runs 0.18 m from the foot of the face: the two beams read 2.638 and 2.650 m, 6 mm more
-# than one point in their overlap would give, which a round pole up to 0.2 m across also
-# gives (up to 17 mm), so the first scan cannot tell that face from a pole and places it in
-# the overlap (control/echomap.py place_echoes, echo_face_margin). Strict: a fix makes it
+# The first plan goes round the face hypotheses, later plans do not: with noise on, a replan
+# made from the echoes alone can still run through a face read head-on near its end
+# (`box`: seeds 1, 3, 4 and 6 of 0-7, each the replan at t = 0.5 s). Strict: a fix makes it
 # XPASS and the marker must go.
-_FIG6_EXACT = pytest.param("fig6-noisy", False, 0, marks=pytest.mark.xfail(
-    strict=True, reason="a face 3.6 deg off a beam's axis reads like a pole at first"))
-
-
-# With the default noise (1 %, 1 in) a face and a pole are not told apart from one scan at
-# all (place_echoes), so a face read head-on near its end still gets a first plan through it
-# that a replan repairs: `box` in 4 of seeds 0-4, fig3 with noise in 4 of 5. Strict.
-_NOISY_FACE = pytest.param("box", True, 0, marks=pytest.mark.xfail(
-    strict=True, reason="with noise on a head-on face is placed as a point: open"))
+_NOISY_REPLAN = pytest.param("box", True, 1, marks=pytest.mark.xfail(
+    strict=True, reason="with noise on a replan can still cross a head-on face: open"))
 
 
 @pytest.mark.parametrize("world, noise, seed", [
-    ("fig3-hidden-extent", False, 0), _FIG6_EXACT, _NOISY_FACE, ("several", False, 0),
-    *[(w, True, s) for w in ("fig6-noisy", "several") for s in (0, 1)]])
+    *[(w, False, 0) for w in ("fig3-hidden-extent", "fig6-noisy", "box", "several")],
+    *[(w, True, s) for w in ("fig3-hidden-extent", "box", "fig6-noisy", "several")
+      for s in (0, 2)], ("fig3-hidden-extent", True, 1), _NOISY_REPLAN])
 def test_no_chosen_plan_crosses_a_surface_already_heard(world, noise, seed):
     plans = chosen_plans(world, noise, seed)
     assert plans, "the run made no plan"
@@ -142,10 +142,21 @@ def test_no_chosen_plan_crosses_a_surface_already_heard(world, noise, seed):
 
 def test_without_the_face_rule_the_first_plan_of_fig3_runs_through_the_box():
     """The check fails on the bug it was written for: with faces never told from points
-    (``echo_face_margin`` huge, the overlap rule alone), fig3's first plan is the straight
-    line "below" through the head-on face."""
-    bad = _through(chosen_plans("fig3-hidden-extent", False, 0, face_margin=1e6))
+    (``echo_face_margin`` huge, no face hypotheses: the overlap rule alone), fig3's first
+    plan is the straight line "below" through the head-on face."""
+    bad = _through(chosen_plans("fig3-hidden-extent", False, 0, face_margin=1e6,
+                                hedge_step=0.0))
     assert bad and bad[0][:2] == (0.0, "plan") and bad[0][2] > 0.4, bad
+
+
+@pytest.mark.parametrize("world, seed", [("fig3-hidden-extent", 1), ("fig6-noisy", None)])
+def test_without_the_face_hypotheses_a_first_plan_runs_through_a_face(world, seed):
+    """The hypotheses are what keeps these first plans off the face: fig3 with noise on
+    (the face and a pole read alike), fig6 with an exact sonar (its face 3.6 deg off a
+    beam's axis reads like a pole: 2.638 and 2.650 m)."""
+    noise = seed is not None
+    bad = _through(chosen_plans(world, noise, seed or 0, hedge_step=0.0))
+    assert bad and bad[0][1] == "plan" and bad[0][2] > 0.3, bad
 
 
 def test_the_check_sees_a_plan_through_a_box():
