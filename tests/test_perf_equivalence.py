@@ -111,6 +111,23 @@ def test_concave_pieces_are_those_of_convex_pieces() -> None:
     assert len(cached) >= 2
 
 
+def test_concave_pieces_do_not_depend_on_what_else_is_imported() -> None:
+    """The pieces are the ear-clipped triangles, tiling the outline exactly, whether or not
+    the process has imported ``pymunk.autogeometry`` (whose convex decomposition, once tried
+    first here, would give other pieces, and so other bytes, when something imported it)."""
+    import shapely
+
+    import nomad_pymunk.geometry as geometry
+
+    poly = [tuple(v) for v in WORLD["obstacle"][0]["polygon"]]
+    before = world.convex_pieces(poly)
+    import pymunk.autogeometry  # noqa: F401
+
+    assert world.convex_pieces(poly) == before == geometry.ear_clip(geometry.ccw(poly))
+    union = shapely.union_all([shapely.Polygon(p) for p in before])
+    assert union.symmetric_difference(shapely.Polygon(poly)).area < 1e-9
+
+
 def test_query_result_views_read_the_c_structs() -> None:
     """The memoryviews the sonar reads hits through sit on cffi's own structs: after a
     query, [1], [2] are the hit point and [3], [4] the normal (m, world frame)."""

@@ -160,21 +160,15 @@ def _convex_pieces_of(poly: tuple[tuple[float, float], ...]
 
 
 def convex_pieces(poly: list[tuple[float, float]]) -> list[list[tuple[float, float]]]:
-    """Exact convex decomposition of a simple concave polygon.
+    """Exact convex decomposition of a simple concave polygon: its ear-clipped triangles
+    (:func:`.geometry.ear_clip`), counter-clockwise.
 
-    Uses pymunk's ``convex_decomposition`` and checks that the pieces cover the polygon's
-    area; falls back to ear-clipped triangles (always exact) if they do not.
+    (This once tried ``pymunk.autogeometry.convex_decomposition`` first, but that module was
+    never imported, so the call always failed and every run used the triangles; a process
+    that imported it would have built other shapes for the same world. The dead branch is
+    gone and the shapes are what every run has had.)
     """
-    pts = geometry.ccw(poly)
-    area = geometry.signed_area(pts)
-    try:
-        pieces = pymunk.autogeometry.convex_decomposition(pts + [pts[0]], 0.0)
-        out = [[(v.x, v.y) for v in p[:-1]] for p in pieces]
-        if abs(sum(abs(geometry.signed_area(p)) for p in out) - area) <= 1e-9 * max(1.0, area):
-            return out
-    except Exception:  # pymunk asserts on degenerate input; the triangulation is exact
-        pass
-    return geometry.ear_clip(pts)
+    return geometry.ear_clip(geometry.ccw(poly))
 
 
 def bounds_shapes(body: pymunk.Body, lo: tuple[float, float], hi: tuple[float, float],
