@@ -474,14 +474,17 @@ def test_expected_range_and_the_unexpected_obstacle_gate_by_hand_geometry() -> N
 
 def _warehouse_max_error(sensor: SensorParams | None) -> tuple[float, bool]:
     """Closed-loop run of the shipped warehouse, seed 0, with the given sensor model:
-    (max localisation error m, arrived)."""
-    spec = worldfile.load(worldfile.resolve_world("warehouse"))
+    (max localisation error m, arrived). Without the planner's face hypotheses: the line the
+    robot takes down the aisle decides whether the post's echo lines up with a rack's face,
+    and with them (issue 11) it takes another, where the peaked model holds too (measured,
+    seeds 0-3: max 0.19-0.28 m, all arrive)."""
+    spec = worldfile.load(worldfile.resolve_world("warehouse"),
+                          {"controller.echo_hedge_step": 0.0})
     sim = Simulation(spec, 0)
     if sensor is not None:  # the same filter and seed stream, another sensor model
         rebuild_mcl(sim, spec, 0, sensor=sensor)
     s = sim.run()
     return s["localization_error_max_m"], s["arrived"]
-
 
 
 
