@@ -531,6 +531,7 @@ _FED = {
     "echo_same_abs": ("prm.echo_same_abs", 0.04, 0.04),
     "echo_same_rel": ("prm.echo_same_rel", 0.03, 0.03),
     "echo_face_margin": ("prm.echo_face_margin", 0.03, 0.03),
+    "echo_hedge_step": ("prm.echo_hedge_step", 0.2, 0.2),
     "carve_tol_abs": ("prm.carve_tol_abs", 0.06, 0.06),
     "carve_tol_rel": ("prm.carve_tol_rel", 0.04, 0.04),
     "echo_vague_ratio": ("echo_map.vague_ratio", 0.4, 0.4),
