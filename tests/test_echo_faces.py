@@ -173,3 +173,30 @@ def test_no_hypotheses_for_a_point_the_farther_beam_or_when_turned_off():
     plain = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True,
                          range_sigma=0.01, range_quantum=0.0254)
     assert len(plain) == 3 and np.array_equal(plain[0], pts)
+
+
+def test_a_beam_between_two_that_read_the_same_is_on_its_axis_and_not_vague():
+    """A face across three cones read head-on: beams 15, 0 and 1 read the same. One point
+    cannot be in both of beam 0's overlaps, a surface across its cone can: its echo goes on
+    its axis (3 m ahead of its transducer) with an overlap's lateral uncertainty,
+    r tan(3.75 deg), not the whole cone's r tan(15 deg) of a guess."""
+    r = _ranges(b0=3.0, b1=3.01, b15=3.01)  # 10 mm: a point, for the face rule
+    pts, rng, sig = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True)
+    k = int(np.argmin(rng))
+    assert pts[k] == pytest.approx([R + 3.0, 0.0], abs=1e-12)
+    assert sig[k] == pytest.approx(3.0 * math.tan(math.radians(3.75)))
+
+
+def test_equal_readings_get_the_face_half_a_quantum_gives():
+    """Two equal readings (the 1 in rounding can hide a difference of up to one quantum):
+    with noise on, the hypotheses are the face whose farther reading is half a quantum
+    longer (by hand, the foot where ``_far`` gives r + 0.0127 m); without the quantum (an
+    exact sonar) equal readings are one point, and get none."""
+    r0, q = 2.794, 0.0254
+    r = _ranges(b0=r0, b1=r0)
+    *_, hyp, _, _ = _hyp(r, range_sigma=0.01, range_quantum=q)
+    foot = _face_foot(r0, r0 + 0.5 * q, EDGE, HALF, R)
+    assert foot is not None and _far(r0, foot) == pytest.approx(r0 + 0.5 * q, abs=1e-6)
+    got = [a for a in np.arctan2(hyp[:, 1], hyp[:, 0] - R) if a < EDGE]  # beam 0's own
+    assert got[0] == pytest.approx(foot, abs=1e-9)
+    assert len(_hyp(r)[3]) == 0

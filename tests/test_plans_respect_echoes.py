@@ -14,10 +14,10 @@ Seen on fig3-hidden-extent before issue 11's fix: the first scan placed the box'
 face on the overlap bisector of the two beams that read it (y = 0.54 m, where its foot is
 at y = 0), and the first plan ("below", cost 0) was a straight line through the box.
 
-Measured over seeds 0-7 with noise on, in fig3, box, fig6-noisy and several (32 runs): a
-plan crossed a heard surface in 16 runs with the overlap rule and the face rule alone, in 7
-with the face hypotheses in the first plan (the default), in 3 with them in every plan
-(control/planner.py says why not).
+Measured with noise on, in fig3, box, fig6-noisy and several: a plan crossed a heard surface
+in 16 of 32 runs (seeds 0-7) and 4 of 32 (seeds 8-15) with the overlap rule and the face rule
+alone; in 0 and 2 with the face hypotheses in the first plan and the echo of a beam whose
+two neighbours read the same on its axis (control/echomap.py place_echoes, the defaults).
 """
 
 from __future__ import annotations
@@ -121,18 +121,17 @@ def _through(plans: list[tuple]) -> list[tuple]:
             for t, kind, line, heard in plans if line.intersects(heard)]
 
 
-# The first plan goes round the face hypotheses, later plans do not: with noise on, a replan
-# made from the echoes alone can still run through a face read head-on near its end
-# (`box`: seeds 1, 3, 4 and 6 of 0-7, each the replan at t = 0.5 s). Strict: a fix makes it
-# XPASS and the marker must go.
-_NOISY_REPLAN = pytest.param("box", True, 1, marks=pytest.mark.xfail(
-    strict=True, reason="with noise on a replan can still cross a head-on face: open"))
+# Open: in `several` with noise on, seeds 12 and 14 of 8-15, replans made mid-run from the
+# echoes alone still cut a heard surface (seed 14: 0.08 m into the L block's grown outline at
+# t = 8.1 s). Strict: a fix makes it XPASS and the marker must go.
+_NOISY_REPLAN = pytest.param("several", True, 14, marks=pytest.mark.xfail(
+    strict=True, reason="with noise on a mid-run replan can still cut a heard surface"))
 
 
 @pytest.mark.parametrize("world, noise, seed", [
     *[(w, False, 0) for w in ("fig3-hidden-extent", "fig6-noisy", "box", "several")],
     *[(w, True, s) for w in ("fig3-hidden-extent", "box", "fig6-noisy", "several")
-      for s in (0, 2)], ("fig3-hidden-extent", True, 1), _NOISY_REPLAN])
+      for s in (0, 1)], ("fig3-hidden-extent", True, 6), ("box", True, 3), _NOISY_REPLAN])
 def test_no_chosen_plan_crosses_a_surface_already_heard(world, noise, seed):
     plans = chosen_plans(world, noise, seed)
     assert plans, "the run made no plan"

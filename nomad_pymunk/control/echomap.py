@@ -65,18 +65,24 @@ def place_echoes(
       point is then at the cone's edge toward j.
 
     The echo goes at the middle of what is left (on the axis if the constraints conflict),
-    at ``range_i`` from the transducer on the turret rim. Readings at max range, beyond
-    ``map_range`` or not fresh are skipped.
+    at ``range_i`` from the transducer on the turret rim. Both neighbours reading the same
+    is such a conflict for one point but what a surface across the three cones gives (a
+    face or a wall read head-on): its echo goes on the axis with an overlap's uncertainty,
+    not as a guess (else the two overlap echoes beside it replace it as vague, and a plan
+    can thread between them through the face: `box` with noise on, seeds 1, 3, 4, 6).
+    Readings at max range, beyond ``map_range`` or not fresh are skipped.
 
     *Face hypotheses* (``hedge_step`` > 0, a departure): when two beams read the same and
     one point in their overlap explains them, a flat face may explain them too (with noise
     on, any face read head-on near the overlap; with an exact sonar, one whose foot is a few
     degrees off it, fig6's box). Then the nearer beam's cone also gets the face the two
     readings give as they are (its foot by :func:`_face_foot` with no margin, up to the
-    overlap's edge), as points at its range every ``hedge_step`` m, inside what the
-    longer-reading neighbours leave. They are returned apart (three more arrays: points
-    (h, 2), ranges (h,) and the overlap's lateral uncertainty (h,), m): they are not
-    echoes, and the planner uses them for its first plan only (:class:`.planner.Planner`).
+    overlap's edge; two equal readings are taken half a quantum apart, the mean of what the
+    rounding hides when the farther is the longer), as points at its range every
+    ``hedge_step`` m, inside what the longer-reading neighbours leave. They are returned
+    apart (three more arrays: points (h, 2), ranges (h,) and the overlap's lateral
+    uncertainty (h,), m): they are not echoes, and the planner uses them for its first
+    plan only (:class:`.planner.Planner`).
 
     The lateral uncertainty is ``range_i * tan(w)``, ``w`` half the angular width of what is
     left: a lone beam whose neighbours read longer keeps the 15 deg between their cones
@@ -107,6 +113,7 @@ def place_echoes(
             continue
         lo, hi = -half, half
         guess = False
+        same = 0  # neighbours that read the same
         w_face = 0.0  # > 0: placed on a face, with an overlap's uncertainty (rad)
         xlo, xhi = -half, half  # what the longer-reading neighbours leave (rad)
         hedge: tuple[float, ...] | None = None  # face hypothesis: foot, edge, width, rad
@@ -123,8 +130,11 @@ def place_echoes(
                     w_face = 0.5 * (half - abs(edge))
                 elif abs(diff) <= tol:  # the same echo: in the overlap
                     lo, hi = (max(lo, edge), hi) if pos else (lo, min(hi, edge))
+                    same += 1
                     if hedge_step > 0.0 and diff >= 0.0:  # we are the nearer beam
-                        foot = _face_foot(ri, r[j], edge, half, turret_radius)
+                        # equal readings: the rounding hides up to a quantum; half of it
+                        far = r[j] + (0.5 * range_quantum if diff == 0.0 else 0.0)
+                        foot = _face_foot(ri, far, edge, half, turret_radius)
                         if foot is not None:
                             sgn = 1.0 if pos else -1.0
                             hedge = (foot * sgn, abs(edge) * sgn, 0.5 * (half - abs(edge)))
@@ -137,6 +147,8 @@ def place_echoes(
         off = 0.5 * (lo + hi) if lo <= hi else 0.0
         if w_face and lo <= hi:  # as well placed as an overlap echo (it may be a pole)
             w = w_face
+        elif same == 2 and not guess:  # in both overlaps: a surface across the cone
+            w = 0.5 * (half - abs(neighbours[i][0][1]))
         else:
             w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
         a = th + b[i]

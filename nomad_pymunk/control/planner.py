@@ -495,10 +495,9 @@ class Planner:
         pts, sig = self.echo_map.points(), self.echo_map.sigmas()
         # The first plan also goes round this scan's face hypotheses (place_echoes): it is
         # made from the first scans of the obstacle, when a head-on face and a pole read
-        # alike. Later plans use echoes only: with the hypotheses in every plan, 29 of 32
-        # noisy runs of fig3, box, fig6 and several kept every plan off the faces heard
-        # (first plans only: 25; none: 16) but fig6's noisy fused run came within d_OA and
-        # the paper's switching claim there fell to 1.17x (measured, issue 11).
+        # alike. Later plans use echoes only: with the hypotheses in every plan fig6's noisy
+        # fused run came within d_OA and the paper's switching claim there fell to 1.17x
+        # (measured, issue 11; tests/test_plans_respect_echoes.py has the counts).
         if self.side is None and self._hyp is not None and len(self._hyp[1]):
             pts, sig = np.vstack([pts, self._hyp[0]]), np.concatenate([sig, self._hyp[2]])
         return plan(pts, (x, y), self.goal, self.prm, sig, self.side,
