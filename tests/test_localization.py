@@ -12,7 +12,7 @@ import sys
 import numpy as np
 import pytest
 import shapely
-from helpers import PEAKED_SENSOR, rebuild_mcl
+from helpers import rebuild_mcl
 
 import nomad_pymunk.localization as localization
 from nomad_pymunk import worldfile
@@ -472,36 +472,35 @@ def test_expected_range_and_the_unexpected_obstacle_gate_by_hand_geometry() -> N
         SensorParams(short_margin=0.0)
 
 
-def _warehouse_max_error(sensor: SensorParams | None) -> tuple[float, bool]:
-    """Closed-loop run of the shipped warehouse, seed 0, with the given sensor model:
-    (max localisation error m, arrived). Without the planner's face hypotheses: the line the
-    robot takes down the aisle decides whether the post's echo lines up with a rack's face,
-    and with them (issue 11) it takes another, where the peaked model holds too (measured,
-    seeds 0-3: max 0.19-0.28 m, all arrive)."""
-    spec = worldfile.load(worldfile.resolve_world("warehouse"),
-                          {"controller.echo_hedge_step": 0.0})
-    sim = Simulation(spec, 0)
+def _warehouse_max_error(sensor: SensorParams | None, seed: int = 0) -> tuple[float, bool]:
+    """Closed-loop run of the shipped warehouse with the given sensor model:
+    (max localisation error m, arrived)."""
+    spec = worldfile.load(worldfile.resolve_world("warehouse"))
+    sim = Simulation(spec, seed)
     if sensor is not None:  # the same filter and seed stream, another sensor model
-        rebuild_mcl(sim, spec, 0, sensor=sensor)
+        rebuild_mcl(sim, spec, seed, sensor=sensor)
     s = sim.run()
     return s["localization_error_max_m"], s["arrived"]
 
 
-
-def test_an_unmapped_post_in_a_long_aisle_does_not_drag_the_cloud() -> None:
+@pytest.mark.parametrize("seed", [0, 1])
+def test_an_unmapped_post_in_a_long_aisle_does_not_drag_the_cloud(seed: int) -> None:
     """The warehouse aisle (mapped racks 5.7 m apart, their ends out of sonar range) with
-    an unmapped pallet, post and cart: a wrong heading lines the post's echo up with a
-    rack's face. The peaked model follows it, confident and 2 m wrong, and the robot does
-    not arrive (measured: max 2.08 m with the gate, 2.50 m without). The default model
-    stays within 0.3 m and arrives, with the gate (measured: max 0.20 m) and even without it
-    (0.18 m): its floor and tempering alone keep one lined-up echo from winning."""
-    err, arrived = _warehouse_max_error(None)
+    an unmapped pallet, post and cart, where a wrong heading can line the post's echo up
+    with a rack's face. The default model stays within 0.3 m and arrives, with the gate
+    (measured: max 0.17 m, seeds 0 and 1) and even without it (0.22-0.23 m): its floor and
+    tempering alone keep one lined-up echo from winning.
+
+    The peaked model (tests/helpers.py PEAKED_SENSOR) was 2.08 m wrong here and did not
+    arrive, on the line the robot took down the aisle before issue 11's echo placement
+    changes; on the line it takes since, it holds too (0.17-0.27 m, seeds 0-2), so its
+    failure is pinned where it still happens, among furniture
+    (tests/test_localization_clutter.py)."""
+    err, arrived = _warehouse_max_error(None, seed)
     assert err <= 0.3 and arrived
     no_gate = dict(short_margin=math.inf, short_clearance=math.inf)
-    err_off, arrived_off = _warehouse_max_error(SensorParams(**no_gate))
+    err_off, arrived_off = _warehouse_max_error(SensorParams(**no_gate), seed)
     assert err_off <= 0.3 and arrived_off
-    err_peaked, arrived_peaked = _warehouse_max_error(SensorParams(**PEAKED_SENSOR))
-    assert err_peaked >= 1.0 and not arrived_peaked
 
 
 # --------------------------------------------------------------------------- fast paths
