@@ -24,6 +24,8 @@ from __future__ import annotations
 
 import functools
 import math
+import os
+from typing import Any
 
 import numpy as np
 
@@ -225,6 +227,21 @@ def _face_foot(r_near: float, r_far: float, edge: float, half: float, turret: fl
     return 0.5 * (lo + hi)
 
 
+@functools.cache
+def accelerator() -> Any | None:
+    """The compiled kernels of :mod:`.echojit` (numba) that :class:`EchoMap` uses for its
+    per-scan tests, or None: numba not installed, or ``NOMAD_PYMUNK_JIT=0`` in the
+    environment. Same results bit for bit either way (tests/test_echojit.py); imported on
+    the first echo map, not with the package."""
+    if os.environ.get("NOMAD_PYMUNK_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
+        return None
+    try:
+        from . import echojit
+    except ImportError:  # numba is an optional extra ('fast')
+        return None
+    return echojit
+
+
 class EchoMap:
     """A bounded grid of echo points in the odometry frame (cells of ``cell`` m, at most
     ``capacity`` of them; when full, the farthest quarter from the robot is dropped).
@@ -265,6 +282,7 @@ class EchoMap:
         self._reach_max = 0.0  # at least the largest reach of any cell, m
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
+        self._jit = accelerator()  # compiled per-scan tests (same results), or None
 
     def __len__(self) -> int:
         return int(self._alive[: self._n].sum())
@@ -421,6 +439,12 @@ class EchoMap:
         1e-9, far above the rounding) cannot pass, nor a cell that is that far from every
         echo; the costly lateral distance is taken only for the pairs that pass the rest."""
         n, k = self._n, len(rng)
+        if self._jit is not None:  # the same tests compiled (numba), same pairs, same order
+            ec, ep, rc, rp = self._jit.scan_pairs(
+                self._dr[:n], self._alive[:n], self._sig[:n], self._reach[:n], self._cx[:n],
+                self._cy[:n], pts, rng, sg, np.array(dist, dtype=float), self.vague_ratio,
+                self.tan_half, self.cell, self._reach_max)
+            return (ec.tolist(), ep.tolist()), (rc.tolist(), rp.tolist())
         none: tuple[list[int], list[int]] = ([], [0] * (k + 1))
         if not n or not k:
             return none, none
@@ -513,11 +537,24 @@ class EchoMap:
         short = reach - tol_abs - tol_rel * reach  # (b,) a cell in the cone nearer is carved, m
         x, y, th = obs.pose
         n = self._n
+        limit = min(self.map_range + obs.turret_radius, float(short.max()))
+        if self._jit is not None:  # the same tests compiled (numba); the angle by numpy
+            near, ox, oy = self._jit.carve_near(self._cx[:n], self._cy[:n], self._alive[:n],
+                                                self._best[:n], x, y, obs.turret_radius,
+                                                limit, self._dr[:n])
+            self._dr_from = (x, y)
+            if near.size == 0:
+                return 0
+            axis = th + np.asarray(obs.bearings, dtype=float)[beams]
+            kill = self._jit.carve_through(near, np.arctan2(oy, ox), self._dr[:n], axis, short,
+                                           0.5 * obs.fov)
+            self._alive[kill] = False
+            return int(kill.size)
         cx, cy = self._cx[:n] - x, self._cy[:n] - y  # dead cells' values are never used
         dc = self._distances((x, y), cx, cy)
         # exact prefilter: a carved cell is nearer than some beam's ``short``, so than the
         # largest; the others need no angles
-        near = (self._alive[:n] & (dc < min(self.map_range + obs.turret_radius, short.max()))
+        near = (self._alive[:n] & (dc < limit)
                 & (self._best[:n] + obs.turret_radius > dc)).nonzero()[0]
         if near.size == 0:
             return 0
