@@ -82,17 +82,40 @@ def scan_pairs(dr: np.ndarray, alive: np.ndarray, sig: np.ndarray, reach: np.nda
 
 
 @_jit
-def carve_near(cxa: np.ndarray, cya: np.ndarray, alive: np.ndarray, best: np.ndarray,
-               x: float, y: float, turret: float, limit: float, dr: np.ndarray
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: float,
+               tol_abs: float, tol_rel: float, map_range: float, cxa: np.ndarray,
+               cya: np.ndarray, alive: np.ndarray, best: np.ndarray, x: float, y: float,
+               dr: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray,
+                                        np.ndarray, np.ndarray]:
     """The first half of :meth:`.echomap.EchoMap.carve` over ``n`` cells (the map's arrays
-    sliced to its ``n``): every cell's distance from (x, y) written into ``dr`` (m), and
-    the cells alive, nearer than ``limit`` (m) and seen only from farther than they are now
-    (``best + turret > distance``), with their offsets from (x, y), m."""
+    sliced to its ``n``): the beams that carve (fresh, an echo) and their ``short`` (m);
+    if there are any (else False and nothing written), every cell's distance from (x, y)
+    written into ``dr`` (m), and the cells alive, nearer than the largest ``short`` and the
+    map range, and seen only from farther than they are now, with their offsets from
+    (x, y), m. Returns (any beam, cells, offsets x, offsets y, beams, short)."""
+    nb = ranges.size
+    beams = np.empty(nb, np.int64)
+    short = np.empty(nb)
+    no_echo = max_range - 1e-6
+    b = 0
+    for i in range(nb):
+        if fresh[i] and ranges[i] < no_echo:
+            reach = ranges[i] + turret
+            beams[b] = i
+            short[b] = reach - tol_abs - tol_rel * reach
+            b += 1
     n = cxa.size
     near = np.empty(n, np.int64)
     ox = np.empty(n)
     oy = np.empty(n)
+    if b == 0:
+        return False, near[:0], ox[:0], oy[:0], beams[:0], short[:0]
+    limit = map_range + turret
+    smax = short[0]
+    for i in range(1, b):
+        smax = max(smax, short[i])
+    if smax < limit:  # Python's min(limit, smax)
+        limit = smax
     m = 0
     for i in range(n):
         dx, dy = cxa[i] - x, cya[i] - y
@@ -101,24 +124,128 @@ def carve_near(cxa: np.ndarray, cya: np.ndarray, alive: np.ndarray, best: np.nda
         if alive[i] and d < limit and best[i] + turret > d:
             near[m], ox[m], oy[m] = i, dx, dy
             m += 1
-    return near[:m], ox[:m], oy[:m]
+    return True, near[:m], ox[:m], oy[:m], beams[:b], short[:b]
 
 
 @_jit
-def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, axis: np.ndarray,
-                  short: np.ndarray, half_fov: float) -> np.ndarray:
-    """The second half of :meth:`.echomap.EchoMap.carve`: the cells of ``near`` (their
-    bearings ``ang`` from the robot, rad, numpy's arctan2; distances ``dr``, m) inside some
-    beam's cone (axes ``axis``, rad) nearer than that beam's ``short`` (m)."""
-    kill = np.empty(near.size, np.int64)
+def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, th: float,
+                  bearings: np.ndarray, beams: np.ndarray, short: np.ndarray,
+                  half_fov: float, alive: np.ndarray) -> int:
+    """The second half of :meth:`.echomap.EchoMap.carve`: delete (``alive`` False) the
+    cells of ``near`` (their bearings ``ang`` from the robot, rad, by numpy's arctan2;
+    distances ``dr``, m) that lie inside a carving beam's cone (axes ``th + bearings``,
+    rad) nearer than that beam's ``short`` (m); returns how many."""
     m = 0
     two_pi = 2.0 * np.pi
     for q in range(near.size):
         d = dr[near[q]]
-        for b in range(axis.size):
-            da = abs(np.remainder(ang[q] - axis[b] + np.pi, two_pi) - np.pi)
+        for b in range(beams.size):
+            axis = th + bearings[beams[b]]
+            da = abs(np.remainder(ang[q] - axis + np.pi, two_pi) - np.pi)
             if da < half_fov and d < short[b]:
-                kill[m] = near[q]
+                alive[near[q]] = False
                 m += 1
                 break
-    return kill[:m]
+    return m
+
+
+@_jit
+def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
+             sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+             reach: np.ndarray, dr: np.ndarray, n: int, pts: np.ndarray, rng: np.ndarray,
+             sg: np.ndarray, dist: np.ndarray, slot: np.ndarray, group: np.ndarray,
+             rx: float, ry: float, vague_ratio: float, tan_half: float, cell: float,
+             reach_max: float) -> tuple[int, float, int, np.ndarray, np.ndarray]:
+    """:meth:`.echomap.EchoMap._add_scan` on the map's arrays (whole capacity, written in
+    place; ``n`` cells in use): the scan's pair tests (:func:`scan_pairs`), then its echoes
+    in order, each skipped if explained, else stored into its cell (:meth:`_insert` and
+    :meth:`_store`'s arithmetic), then replacing. The dictionary from cell keys to slots
+    stays in Python: ``slot`` (k,) is echo j's cell's slot, -1 for a key not in the map,
+    and ``group`` (k,) the first echo of the scan with the same new key. ``rx, ry``: the
+    robot, m. Returns the new ``n``, the new reach bound, the cells replaced, the echoes
+    that opened an empty cell (q, 2) and, per cell opened at ``n`` and beyond, the echo
+    whose key it has."""
+    ec, ep, rc, rp = scan_pairs(dr[:n], alive[:n], sig[:n], reach[:n], cx[:n], cy[:n], pts,
+                                rng, sg, dist, vague_ratio, tan_half, cell, reach_max)
+    k = rng.size
+    cap = w.size
+    stored = np.zeros(cap, np.bool_)  # in the scan's ``now``: stored into by this scan
+    dead = np.zeros(cap, np.bool_)  # deleted by this scan and not stored since
+    changed = np.zeros(cap, np.bool_)
+    now = np.empty(k, np.int64)  # the cells stored into, in order
+    n_now = 0
+    alloc = np.full(k, -1, np.int64)  # per group leader: the slot it opened
+    opened = np.empty(k, np.int64)
+    new = np.empty((k, 2))
+    q = 0
+    n0 = n
+    replaced = 0
+    inv = 1.0 / cell
+    for j in range(k):
+        px, py, r, s, dj = pts[j, 0], pts[j, 1], rng[j], sg[j], dist[j]
+        skip = False
+        for e in range(ep[j], ep[j + 1]):
+            if not changed[ec[e]]:
+                skip = True  # explained by a cell the scan has not changed
+                break
+        if skip:
+            continue
+        if n_now:
+            vs, tol, arc = vague_ratio * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
+            for t in range(n_now):
+                c = now[t]
+                if (sig[c] <= vs and abs(dr[c] - dj) <= tol
+                        and math.hypot(cx[c] - px, cy[c] - py) <= arc and not dead[c]):
+                    skip = True  # explained by a cell this scan stored into
+                    break
+            if skip:
+                continue
+        # _insert
+        wj = 1.0 / (r * r + 0.01)
+        i = slot[j]
+        if i < 0:
+            g = group[j]
+            i = alloc[g]
+            if i < 0:
+                i = n
+                n += 1
+                alloc[g] = i
+                opened[i - n0] = j
+        if not alive[i]:  # a key not in the map, or a cell deleted since
+            alive[i] = True
+            new[q, 0], new[q, 1] = px, py
+            q += 1
+            tw, twx, twy, tb, ts = wj, wj * px, wj * py, r, s
+        else:
+            tw, twx, twy = w[i] + wj, wx[i] + wj * px, wy[i] + wj * py
+            tb, ts = min(best[i], r), min(sig[i], s)
+        # _store
+        ccx, ccy = twx / tw, twy / tw
+        w[i], wx[i], wy[i], best[i], sig[i], cx[i], cy[i] = tw, twx, twy, tb, ts, ccx, ccy
+        rch = max(ts, tb * tan_half) + 2.0 * cell
+        reach[i] = rch
+        if rch > reach_max:
+            reach_max = rch
+        dr[i] = math.hypot(ccx - rx, ccy - ry)
+        if not stored[i]:
+            stored[i] = True
+            now[n_now] = i
+            n_now += 1
+        dead[i] = False
+        changed[i] = True
+        # replacing: the cells the scan has not changed, then those it stored into
+        for e in range(rp[j], rp[j + 1]):
+            c = rc[e]
+            if not changed[c]:
+                alive[c] = False
+                dead[c] = True
+                changed[c] = True
+                replaced += 1
+        for t in range(n_now):
+            c = now[t]
+            if (c != i and vague_ratio * sig[c] >= s
+                    and math.hypot(cx[c] - px, cy[c] - py) <= reach[c] and not dead[c]):
+                alive[c] = False
+                dead[c] = True
+                replaced += 1
+    return n, reach_max, replaced, new[:q], opened[:n - n0]

@@ -439,12 +439,6 @@ class EchoMap:
         1e-9, far above the rounding) cannot pass, nor a cell that is that far from every
         echo; the costly lateral distance is taken only for the pairs that pass the rest."""
         n, k = self._n, len(rng)
-        if self._jit is not None:  # the same tests compiled (numba), same pairs, same order
-            ec, ep, rc, rp = self._jit.scan_pairs(
-                self._dr[:n], self._alive[:n], self._sig[:n], self._reach[:n], self._cx[:n],
-                self._cy[:n], pts, rng, sg, np.array(dist, dtype=float), self.vague_ratio,
-                self.tan_half, self.cell, self._reach_max)
-            return (ec.tolist(), ep.tolist()), (rc.tolist(), rp.tolist())
         none: tuple[list[int], list[int]] = ([], [0] * (k + 1))
         if not n or not k:
             return none, none
@@ -485,6 +479,8 @@ class EchoMap:
         pl = pts.tolist()
         rl, sl = rng.tolist(), sg.tolist()
         dist = [math.hypot(px - robot[0], py - robot[1]) for px, py in pl]
+        if self._jit is not None:
+            return self._add_scan_jit(pl, pts, rng, robot, sg, dist)
         (ec, ep), (rc, rp) = self._scan_pairs(pts, rng, sg, dist)
         vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
         hypot = self._hypot
@@ -520,6 +516,34 @@ class EchoMap:
             self.replaced += len(kill)
         return np.array(new).reshape(-1, 2)
 
+    def _add_scan_jit(self, pl: list[list[float]], pts: np.ndarray, rng: np.ndarray,
+                      robot: tuple[float, float], sg: np.ndarray, dist: list[float]
+                      ) -> np.ndarray:
+        """:meth:`_add_scan` by the compiled kernel (:func:`.echojit.add_scan`), the cell
+        keys and the key -> slot dictionary kept here: each echo's key and slot (-1: a key
+        not in the map; the echoes of one new key share the first one's slot)."""
+        inv = 1.0 / self.cell
+        floor = math.floor
+        keys = [(floor(px * inv), floor(py * inv)) for px, py in pl]
+        slots, group, first = [], [], {}
+        for j, key in enumerate(keys):
+            i = self._slot.get(key)
+            slots.append(-1 if i is None else i)
+            group.append(j if i is not None else first.setdefault(key, j))
+        n0 = self._n
+        n, self._reach_max, replaced, new, opened = self._jit.add_scan(
+            self._w, self._wx, self._wy, self._best, self._sig, self._alive, self._cx,
+            self._cy, self._reach, self._dr, n0, pts, rng, sg, np.array(dist, dtype=float),
+            np.array(slots, dtype=np.int64), np.array(group, dtype=np.int64),
+            float(robot[0]), float(robot[1]), self.vague_ratio, self.tan_half, self.cell,
+            self._reach_max)
+        for i, j in enumerate(opened.tolist(), start=n0):
+            self._slot[keys[j]] = i
+            self._keys.append(keys[j])
+        self._n = n
+        self.replaced += replaced
+        return new
+
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
         """Delete cells that this scan shows are empty. A reading is the nearest echo in the
         beam's cone, so a cell inside a fresh beam's cone nearer than the reading
@@ -529,6 +553,8 @@ class EchoMap:
         specular miss. Returns how many cells were deleted."""
         if self._n == 0:
             return 0
+        if self._jit is not None:
+            return self._carve_jit(obs, tol_abs, tol_rel)
         r = np.asarray(obs.ranges, dtype=float)
         beams = (np.asarray(obs.fresh, dtype=bool) & (r < obs.max_range - 1e-6)).nonzero()[0]
         if beams.size == 0:
@@ -537,24 +563,11 @@ class EchoMap:
         short = reach - tol_abs - tol_rel * reach  # (b,) a cell in the cone nearer is carved, m
         x, y, th = obs.pose
         n = self._n
-        limit = min(self.map_range + obs.turret_radius, float(short.max()))
-        if self._jit is not None:  # the same tests compiled (numba); the angle by numpy
-            near, ox, oy = self._jit.carve_near(self._cx[:n], self._cy[:n], self._alive[:n],
-                                                self._best[:n], x, y, obs.turret_radius,
-                                                limit, self._dr[:n])
-            self._dr_from = (x, y)
-            if near.size == 0:
-                return 0
-            axis = th + np.asarray(obs.bearings, dtype=float)[beams]
-            kill = self._jit.carve_through(near, np.arctan2(oy, ox), self._dr[:n], axis, short,
-                                           0.5 * obs.fov)
-            self._alive[kill] = False
-            return int(kill.size)
         cx, cy = self._cx[:n] - x, self._cy[:n] - y  # dead cells' values are never used
         dc = self._distances((x, y), cx, cy)
         # exact prefilter: a carved cell is nearer than some beam's ``short``, so than the
         # largest; the others need no angles
-        near = (self._alive[:n] & (dc < limit)
+        near = (self._alive[:n] & (dc < min(self.map_range + obs.turret_radius, short.max()))
                 & (self._best[:n] + obs.turret_radius > dc)).nonzero()[0]
         if near.size == 0:
             return 0
@@ -565,6 +578,26 @@ class EchoMap:
         kill = near[through.any(axis=1)]
         self._alive[kill] = False
         return int(kill.size)
+
+    def _carve_jit(self, obs: Observation, tol_abs: float, tol_rel: float) -> int:
+        """:meth:`carve` by the compiled kernels (:func:`.echojit.carve_near`,
+        :func:`.echojit.carve_through`), the cells' bearings by numpy's ``arctan2`` between
+        them (the kernels' would be the C library's, not always the same float)."""
+        n, jit = self._n, self._jit
+        x, y, th = obs.pose
+        dr = self._dr[:n]
+        any_beam, near, ox, oy, beams, short = jit.carve_near(
+            np.asarray(obs.ranges, dtype=float), np.asarray(obs.fresh, dtype=bool),
+            obs.max_range, obs.turret_radius, tol_abs, tol_rel, self.map_range,
+            self._cx[:n], self._cy[:n], self._alive[:n], self._best[:n], x, y, dr)
+        if not any_beam:
+            return 0
+        self._dr_from = (x, y)
+        if near.size == 0:
+            return 0
+        return jit.carve_through(near, np.arctan2(oy, ox), dr, th,
+                                 np.asarray(obs.bearings, dtype=float), beams, short,
+                                 0.5 * obs.fov, self._alive[:n])
 
     def _evict(self, robot: tuple[float, float]) -> None:
         pts_all = np.column_stack([self._wx[: self._n], self._wy[: self._n]])
