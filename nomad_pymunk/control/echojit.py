@@ -180,7 +180,6 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
     q = 0
     n0 = n
     replaced = 0
-    inv = 1.0 / cell
     for j in range(k):
         px, py, r, s, dj = pts[j, 0], pts[j, 1], rng[j], sg[j], dist[j]
         skip = False
