@@ -24,11 +24,10 @@ from __future__ import annotations
 
 import functools
 import math
-import os
-from typing import Any
 
 import numpy as np
 
+from . import jit
 from .base import Observation
 
 # --------------------------------------------------------------------------- echo placement
@@ -227,21 +226,6 @@ def _face_foot(r_near: float, r_far: float, edge: float, half: float, turret: fl
     return 0.5 * (lo + hi)
 
 
-@functools.cache
-def accelerator() -> Any | None:
-    """The compiled kernels of :mod:`.echojit` (numba) that :class:`EchoMap` uses for its
-    per-scan tests, or None: numba not installed, or ``NOMAD_PYMUNK_JIT=0`` in the
-    environment. Same results bit for bit either way (tests/test_echojit.py); imported on
-    the first echo map, not with the package."""
-    if os.environ.get("NOMAD_PYMUNK_JIT", "1").strip().lower() in ("0", "false", "no", "off"):
-        return None
-    try:
-        from . import echojit
-    except ImportError:  # numba is an optional extra ('fast')
-        return None
-    return echojit
-
-
 class EchoMap:
     """A bounded grid of echo points in the odometry frame (cells of ``cell`` m, at most
     ``capacity`` of them; when full, the farthest quarter from the robot is dropped).
@@ -282,7 +266,7 @@ class EchoMap:
         self._reach_max = 0.0  # at least the largest reach of any cell, m
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
-        self._jit = accelerator()  # compiled per-scan tests (same results), or None
+        self._jit = jit.kernels()  # compiled per-scan loops (same results), or None
 
     def __len__(self) -> int:
         return int(self._alive[: self._n].sum())
@@ -519,7 +503,7 @@ class EchoMap:
     def _add_scan_jit(self, pl: list[list[float]], pts: np.ndarray, rng: np.ndarray,
                       robot: tuple[float, float], sg: np.ndarray, dist: list[float]
                       ) -> np.ndarray:
-        """:meth:`_add_scan` by the compiled kernel (:func:`.echojit.add_scan`), the cell
+        """:meth:`_add_scan` by the compiled kernel (:func:`.kernels.add_scan`), the cell
         keys and the key -> slot dictionary kept here: each echo's key and slot (-1: a key
         not in the map; the echoes of one new key share the first one's slot)."""
         inv = 1.0 / self.cell
@@ -580,8 +564,8 @@ class EchoMap:
         return int(kill.size)
 
     def _carve_jit(self, obs: Observation, tol_abs: float, tol_rel: float) -> int:
-        """:meth:`carve` by the compiled kernels (:func:`.echojit.carve_near`,
-        :func:`.echojit.carve_through`), the cells' bearings by numpy's ``arctan2`` between
+        """:meth:`carve` by the compiled kernels (:func:`.kernels.carve_near`,
+        :func:`.kernels.carve_through`), the cells' bearings by numpy's ``arctan2`` between
         them (the kernels' would be the C library's, not always the same float)."""
         n, jit = self._n, self._jit
         x, y, th = obs.pose

@@ -13,6 +13,8 @@ from typing import Any
 
 import numpy as np
 
+from . import jit
+
 
 def to_local(pts: np.ndarray, origin: tuple[float, float], theta: float) -> np.ndarray:
     """Odometry-frame points (n, 2), m -> the start-goal frame of a plan whose origin is
@@ -29,6 +31,9 @@ def upper_hull(pts: np.ndarray) -> np.ndarray:
         return pts.reshape(0, 2)
     order = np.lexsort((-pts[:, 1], pts[:, 0]))
     s = pts[order]
+    compiled = jit.kernels()
+    if compiled is not None:  # the same chain compiled (numba): the same vertices
+        return compiled.upper_chain(np.ascontiguousarray(s[:, 0]), np.ascontiguousarray(s[:, 1]))
     hx: list[float] = []  # the chain's vertices, x and y apart (a faster loop, same floats)
     hy: list[float] = []
     last_x = None

@@ -1,19 +1,23 @@
-"""Optional compiled kernels for the echo map's hot loops (:mod:`.echomap`), with numba.
+"""Optional compiled kernels for the controller's hot loops, with numba: the echo map's
+per-scan insertion and carving (:mod:`.echomap`) and the convex-hull chain of the via
+points (:mod:`.viapoints`).
 
-The echo map's per-scan tests run over a few hundred cells and a dozen echoes: numpy's
-per-call overhead, not the arithmetic, is their cost. When `numba <https://numba.pydata.org>`_
-is installed (``pip install 'nomad-pymunk[fast]'``) these kernels do the same tests in one
-compiled call each; without it :class:`.echomap.EchoMap` runs its numpy code (what CI
-runs). The two give the same floats bit for bit: the kernels do the same IEEE operations
-in the same order (``+ - * /``, ``abs``, ``min``/``max`` and the C library's ``hypot``,
-which numpy's ``np.hypot`` calls too); numpy's ``arctan2`` is not the C library's (it has
-its own SIMD version), so the one angle :meth:`.echomap.EchoMap.carve` needs is still taken
-by numpy. tests/test_echojit.py compares both paths when numba is present.
+These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
+numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost.
+When `numba <https://numba.pydata.org>`_ is installed (``pip install '.[fast]'``) and
+``NOMAD_PYMUNK_JIT`` is not ``0``, :func:`.jit.kernels` hands this module to the callers,
+which then run these kernels in place of their numpy / Python code (the code CI runs).
+The two give the same floats bit for bit: the kernels do the same IEEE operations in the
+same order (``+ - * /``, ``abs``, ``min`` / ``max``, comparisons and the C library's
+``hypot``, which numpy's ``np.hypot`` and Python's complex ``abs`` call too). Python's
+``math.hypot`` (another algorithm) and numpy's ``arctan2`` (its own SIMD version) are not
+the C library's, so the values they give are computed by the callers and passed in.
+tests/test_kernels.py compares both paths when numba is present.
 
-This module imports numba: :func:`.echomap.accelerator` imports it only when numba is
-installed and ``NOMAD_PYMUNK_JIT`` is not ``0`` (the numpy path then runs even with numba
-installed). numba compiles the kernels on their first call and caches them beside this
-file (or in its user cache when that is read-only).
+This module imports numba; :func:`.jit.kernels` imports it on first use only. numba
+compiles each kernel on its first call and caches it beside this file (or in its user
+cache when that is read-only): the first call in a process costs numba's start-up, about
+0.5-1 s.
 """
 
 from __future__ import annotations
@@ -248,3 +252,34 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
                 dead[c] = True
                 replaced += 1
     return n, reach_max, replaced, new[:q], opened[:n - n0]
+
+
+@_jit
+def upper_chain(sx: np.ndarray, sy: np.ndarray) -> np.ndarray:
+    """The monotone chain of :func:`.viapoints.upper_hull` over points already sorted by
+    x, then by y falling (``sx``, ``sy``, m): the upper hull's vertices (m, 2), the same
+    cross products and the same pops."""
+    n = sx.size
+    hx = np.empty(n)
+    hy = np.empty(n)
+    m = 0
+    last_x = 0.0
+    for q in range(n):
+        px, py = sx[q], sy[q]
+        if q > 0 and px == last_x:  # of points with equal x only the first (highest)
+            continue
+        last_x = px
+        while m >= 2:
+            ax, ay, bx, by = hx[m - 2], hy[m - 2], hx[m - 1], hy[m - 1]
+            if (bx - ax) * (py - ay) - (by - ay) * (px - ax) >= 0.0:  # b not above a->p
+                m -= 1
+            else:
+                break
+        hx[m] = px
+        hy[m] = py
+        m += 1
+    out = np.empty((m, 2))
+    for i in range(m):
+        out[i, 0] = hx[i]
+        out[i, 1] = hy[i]
+    return out

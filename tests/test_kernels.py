@@ -1,8 +1,8 @@
-"""The echo map's optional compiled kernels (:mod:`nomad_pymunk.control.echojit`, numba)
-against its numpy code: the same cells, sums, caches, carved cells and returned echoes, bit
-for bit, and the same run. Skipped where numba is not installed (CI installs '.[test]'
-only, so there the numpy path is what every other test runs); the switch itself is tested
-everywhere."""
+"""The controller's optional compiled kernels (:mod:`nomad_pymunk.control.kernels`, numba)
+against the numpy / Python code they stand in for: the echo map's cells, sums, caches,
+carved cells and returned echoes, the via points' hulls, and a whole run, bit for bit.
+Skipped where numba is not installed (CI installs '.[test]' only, so there the numpy path
+is what every other test runs); the switch itself is tested everywhere."""
 
 from __future__ import annotations
 
@@ -12,37 +12,41 @@ import numpy as np
 import pytest
 from test_echomap import _scans, _state
 
-from nomad_pymunk.control import echomap
+from nomad_pymunk.control import jit, viapoints
 from nomad_pymunk.control.base import Observation
 from nomad_pymunk.control.echomap import EchoMap, place_echoes
 
 
 def _pair() -> tuple[EchoMap, EchoMap]:
     """A map on the compiled kernels and one on numpy, else alike."""
-    pytest.importorskip("numba")
-    from nomad_pymunk.control import echojit
-
     a, b = EchoMap(), EchoMap()
-    a._jit, b._jit = echojit, None
+    a._jit, b._jit = _compiled(), None
     return a, b
 
 
+def _compiled():  # noqa: ANN202 (the kernels module)
+    pytest.importorskip("numba")
+    from nomad_pymunk.control import kernels
+
+    return kernels
+
+
 def test_the_switch_turns_the_kernels_off(monkeypatch: pytest.MonkeyPatch) -> None:
-    echomap.accelerator.cache_clear()
+    jit.kernels.cache_clear()
     try:
         monkeypatch.setenv("NOMAD_PYMUNK_JIT", "0")
-        assert echomap.accelerator() is None
+        assert jit.kernels() is None
         assert EchoMap()._jit is None
-        echomap.accelerator.cache_clear()
+        jit.kernels.cache_clear()
         monkeypatch.setenv("NOMAD_PYMUNK_JIT", "1")
         try:
             import numba  # noqa: F401
         except ImportError:
-            assert echomap.accelerator() is None  # the numpy path, numba absent
+            assert jit.kernels() is None  # the numpy path, numba absent
         else:
-            assert echomap.accelerator() is not None
+            assert jit.kernels() is not None
     finally:
-        echomap.accelerator.cache_clear()
+        jit.kernels.cache_clear()
 
 
 @pytest.mark.parametrize("seed", range(6))
@@ -103,10 +107,50 @@ def test_a_run_is_the_same_with_and_without_the_kernels(monkeypatch: pytest.Monk
             sim.events.clear()
         return out + [sim.end_reason]
 
-    echomap.accelerator.cache_clear()
+    jit.kernels.cache_clear()
     monkeypatch.delenv("NOMAD_PYMUNK_JIT", raising=False)
-    assert echomap.accelerator() is not None
+    assert jit.kernels() is not None
     with_jit = run()
-    monkeypatch.setattr(echomap, "accelerator", lambda: None)
-    assert EchoMap()._jit is None
-    assert with_jit == run()
+    monkeypatch.setenv("NOMAD_PYMUNK_JIT", "0")
+    jit.kernels.cache_clear()
+    try:
+        assert EchoMap()._jit is None
+        assert with_jit == run()
+    finally:
+        monkeypatch.delenv("NOMAD_PYMUNK_JIT")
+        jit.kernels.cache_clear()
+
+
+def _with(k: object, monkeypatch: pytest.MonkeyPatch, fn, *args):  # noqa: ANN001, ANN202
+    """``fn(*args)`` with :func:`jit.kernels` giving ``k`` (the kernels or None)."""
+    with monkeypatch.context() as m:
+        m.setattr(jit, "kernels", lambda: k)
+        return fn(*args)
+
+
+@pytest.mark.parametrize("seed", range(5))
+def test_compiled_hull_is_pythons(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Random clouds, clouds on a coarse grid (equal x, collinear runs) and a collinear
+    row with a repeated point: the same vertices, bit for bit."""
+    k = _compiled()
+    rng = np.random.default_rng(seed)
+    clouds = [rng.normal(0.0, 1.0, (n, 2)) for n in (1, 2, 3, 10, 200)]
+    clouds += [np.round(rng.uniform(-1.0, 1.0, (n, 2)), 1) for n in (5, 50, 400)]
+    clouds.append(np.array([[0.0, 0.0], [1.0, 0.0], [2.0, 0.0], [1.0, 0.0], [3.0, 0.0]]))
+    for c in clouds:
+        ours = _with(k, monkeypatch, viapoints.upper_hull, c)
+        ref = _with(None, monkeypatch, viapoints.upper_hull, c)
+        assert ours.shape == ref.shape and ours.tobytes() == ref.tobytes()
+
+
+def test_compiled_via_points_are_pythons(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The via points of random clusters on both sides (the hulls of echoes dilated by
+    arcs): the same points, bit for bit."""
+    k = _compiled()
+    rng = np.random.default_rng(11)
+    for _ in range(40):
+        cluster = rng.normal((2.0, 0.2), 0.3, (int(rng.integers(1, 30)), 2))
+        for side in ("above", "below"):
+            ours = _with(k, monkeypatch, viapoints.via_points, cluster, 4.0, 0.5, side)
+            ref = _with(None, monkeypatch, viapoints.via_points, cluster, 4.0, 0.5, side)
+            assert ours.shape == ref.shape and ours.tobytes() == ref.tobytes()
