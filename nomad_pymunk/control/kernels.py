@@ -283,3 +283,42 @@ def upper_chain(sx: np.ndarray, sy: np.ndarray) -> np.ndarray:
         out[i, 0] = hx[i]
         out[i, 1] = hy[i]
     return out
+
+
+@_jit
+def _hull_of(px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """:func:`.viapoints.upper_hull` of the points (px, py), m: ``np.lexsort((-py, px))``'s
+    permutation (two stable sorts, the minor key first), then :func:`upper_chain`."""
+    o1 = np.argsort(-py, kind="mergesort")
+    o2 = np.argsort(px[o1], kind="mergesort")
+    order = o1[o2]
+    return upper_chain(px[order], py[order])
+
+
+@_jit
+def via_hull(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
+             x_min: float) -> np.ndarray:
+    """The taut string of :func:`.viapoints.via_points` before its simplification: the
+    upper hull of the start, the goal and the upper hull's vertices of ``cluster`` (n, 2;
+    y times ``sign``) dilated by ``ring`` (the arc's offsets, numpy's cos and sin, m) and
+    kept with x in (x_min, length - x_min); the same points in the same order, m."""
+    n = cluster.shape[0]
+    cx = np.empty(n)
+    cy = np.empty(n)
+    for i in range(n):
+        cx[i] = cluster[i, 0] * 1.0
+        cy[i] = cluster[i, 1] * sign
+    core = _hull_of(cx, cy)
+    k, a = core.shape[0], ring.shape[0]
+    ax = np.empty(2 + k * a)
+    ay = np.empty(2 + k * a)
+    ax[0], ay[0], ax[1], ay[1] = 0.0, 0.0, length, 0.0
+    m = 2
+    for i in range(k):
+        for j in range(a):
+            x = core[i, 0] + ring[j, 0]
+            if x > x_min and x < length - x_min:
+                ax[m] = x
+                ay[m] = core[i, 1] + ring[j, 1]
+                m += 1
+    return _hull_of(ax[:m], ay[:m])

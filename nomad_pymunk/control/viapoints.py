@@ -8,6 +8,7 @@ Everything here serves to place the knots of a candidate spline, hence the name.
 
 from __future__ import annotations
 
+import functools
 import math
 from typing import Any
 
@@ -73,6 +74,16 @@ def simplify_chain(chain: np.ndarray, tol: float) -> np.ndarray:
     return np.array(pts).reshape(-1, 2)
 
 
+@functools.lru_cache(maxsize=8)
+def _ring(n_arc: int, c_s: float) -> np.ndarray:
+    """The ``n_arc`` offsets (m) that dilate a hull vertex by a half circle of radius
+    ``c_s`` above it, from angle 0 to pi, (n_arc, 2); shared (read-only)."""
+    ang = np.linspace(0.0, math.pi, n_arc)
+    ring = np.column_stack([np.cos(ang), np.sin(ang)]) * c_s
+    ring.setflags(write=False)
+    return ring
+
+
 def via_points(cluster: np.ndarray, length: float, c_s: float, side: str,
                n_arc: int = 9, x_min: float = 0.1, simplify: float = 0.04) -> np.ndarray:
     """Via points (k, 2), m, in the start-goal frame for passing a cluster of echoes (n, 2;
@@ -88,14 +99,18 @@ def via_points(cluster: np.ndarray, length: float, c_s: float, side: str,
     sampling rather than how far the path must deviate.
     """
     sign = 1.0 if side == "above" else -1.0
-    c = cluster * np.array([1.0, sign])
-    core = upper_hull(c)
-    ang = np.linspace(0.0, math.pi, n_arc)
-    ring = np.column_stack([np.cos(ang), np.sin(ang)]) * c_s
-    dil = (core[:, None, :] + ring[None, :, :]).reshape(-1, 2)
-    dil = dil[(dil[:, 0] > x_min) & (dil[:, 0] < length - x_min)]
-    allp = np.vstack([[[0.0, 0.0], [length, 0.0]], dil])
-    hull = upper_hull(allp)
+    compiled = jit.kernels()
+    if compiled is not None:  # the same hulls compiled (numba): the same points
+        hull = compiled.via_hull(np.ascontiguousarray(cluster, dtype=float), sign,
+                                 _ring(n_arc, c_s), length, x_min)
+    else:
+        c = cluster * np.array([1.0, sign])
+        core = upper_hull(c)
+        ring = _ring(n_arc, c_s)
+        dil = (core[:, None, :] + ring[None, :, :]).reshape(-1, 2)
+        dil = dil[(dil[:, 0] > x_min) & (dil[:, 0] < length - x_min)]
+        allp = np.vstack([[[0.0, 0.0], [length, 0.0]], dil])
+        hull = upper_hull(allp)
     if simplify > 0.0:
         hull = simplify_chain(hull, simplify)
     inner = hull[1:-1]
