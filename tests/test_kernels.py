@@ -154,3 +154,37 @@ def test_compiled_via_points_are_pythons(monkeypatch: pytest.MonkeyPatch) -> Non
             ours = _with(k, monkeypatch, viapoints.via_points, cluster, 4.0, 0.5, side)
             ref = _with(None, monkeypatch, viapoints.via_points, cluster, 4.0, 0.5, side)
             assert ours.shape == ref.shape and ours.tobytes() == ref.tobytes()
+
+
+def _plan_digest(p: object) -> str:
+    if p is None:
+        return "None"
+    return repr((p.chosen, p.obstacles, p.tentative,
+                 [(c.side, c.cost, c.clearance, c.feasible, c.knots.tobytes(), c.sides,
+                   c.changes, c.path) for c in p.candidates]))
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_plans_are_pythons(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """Plans around random clusters of echoes (one to five obstacles, some across the
+    line, some vague), from a driven path or none: the same candidates, costs,
+    clearances, knots and paths, bit for bit (hulls, via points and clearances compiled);
+    and above the size limit the KD tree is used, the same floats again."""
+    from nomad_pymunk.control.planner import PlanParams, plan
+
+    k = _compiled()
+    rng = np.random.default_rng(seed)
+    prm = PlanParams()
+    for trial in range(30):
+        n_obs = int(rng.integers(1, 6))
+        centres = np.column_stack([rng.uniform(0.8, 5.0, n_obs), rng.normal(0.0, 0.4, n_obs)])
+        per = int(rng.integers(3, 40)) if trial % 10 else 200  # some above the size limit
+        pts = np.concatenate([c + rng.normal(0.0, 0.15, (per, 2)) for c in centres])
+        sig = rng.uniform(0.0, 0.3, len(pts))
+        start = (float(rng.normal(0.0, 0.1)), float(rng.normal(0.0, 0.1)))
+        driven = (np.column_stack([np.linspace(0.0, 6.0, 50), 0.6 * np.sin(np.linspace(
+            0.0, 3.0, 50))]) if trial % 2 else None)
+        args = (pts, start, (6.0, 0.0), prm, sig, "above" if trial % 3 else None, driven)
+        ours = _with(k, monkeypatch, plan, *args)
+        ref = _with(None, monkeypatch, plan, *args)
+        assert _plan_digest(ours) == _plan_digest(ref)

@@ -1,6 +1,6 @@
 """Optional compiled kernels for the controller's hot loops, with numba: the echo map's
 per-scan insertion and carving (:mod:`.echomap`) and the convex-hull chain of the via
-points (:mod:`.viapoints`).
+points (:mod:`.viapoints`), and the planner's clearance of a candidate (:mod:`.planner`).
 
 These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
 numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost.
@@ -322,3 +322,41 @@ def via_hull(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
                 ay[m] = core[i, 1] + ring[j, 1]
                 m += 1
     return _hull_of(ax[:m], ay[:m])
+
+
+#: Above this many echoes :func:`spline_clearance` (all pairs) gives way to the KD tree.
+CLEARANCE_MAX_ECHOES = 512
+
+
+@_jit
+def spline_clearance(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.ndarray,
+                     pts: np.ndarray) -> tuple[np.ndarray, float]:
+    """:meth:`.planner._PlanProblem.score`: the natural spline (knots ``kx``, coefficients
+    ``c`` (4, n - 1), :class:`.spline.NaturalSpline`) sampled at ``sx`` (its floats: the
+    same piece, the same sum of powers), and the least distance from a ``scored`` sample
+    to the echoes ``pts`` (k, 2), m (inf if none is scored). The KD tree's nearest
+    distance is ``sqrt((0 + dx^2) + dy^2)`` of the nearest pair (scipy's squared distance,
+    then its root), and the least root is the root of the least square, so taking all
+    pairs gives the same float."""
+    n, pieces = sx.size, c.shape[1]
+    samp = np.empty((n, 2))
+    best = np.inf
+    for q in range(n):
+        x = sx[q]
+        # np.searchsorted(kx, x, side="right") - 1, clipped to the pieces
+        i = 0
+        while i < kx.size and kx[i] <= x:
+            i += 1
+        i = min(max(i - 1, 0), pieces - 1)
+        t = x - kx[i]
+        t2 = t * t
+        y = ((0.0 + c[3, i]) + c[2, i] * t) + c[1, i] * t2 + c[0, i] * (t2 * t)
+        samp[q, 0] = x
+        samp[q, 1] = y
+        if scored[q]:
+            for j in range(pts.shape[0]):
+                dx, dy = x - pts[j, 0], y - pts[j, 1]
+                d2 = (0.0 + dx * dx) + dy * dy
+                if d2 < best:
+                    best = d2
+    return samp, math.sqrt(best) if best < np.inf else np.inf

@@ -50,6 +50,7 @@ from typing import Any
 
 import numpy as np
 
+from . import jit
 from .base import Observation
 from .echomap import EchoMap, place_echoes
 from .spline import NaturalSpline, bending_cost, natural_spline, spline_path
@@ -147,7 +148,7 @@ class _PlanProblem:
     their KD tree, the abscissae at which a candidate is sampled, and the via points of
     each cluster and side, computed when first asked for."""
 
-    __slots__ = ("prm", "length", "labels", "tree", "reach", "members", "sx", "scored",
+    __slots__ = ("prm", "length", "loc", "labels", "tree", "reach", "members", "sx", "scored",
                  "_vias")
 
     def __init__(self, loc: np.ndarray, labels: np.ndarray, tree: Any, length: float,
@@ -156,6 +157,7 @@ class _PlanProblem:
         ``tree`` their KD tree; ``length`` the start-goal distance, m."""
         self.prm = prm
         self.length = length
+        self.loc = loc
         self.labels = labels
         self.tree = tree
         self.reach = prm.c_s + prm.margin  # an obstacle this near the path blocks it, m
@@ -193,6 +195,9 @@ class _PlanProblem:
         """The spline's samples (n_samples, 2) at ``sx``, and its clearance: the least
         distance from a scored sample (beyond the first ``skip`` m) to any echo, i.e. J_s of
         eq. (5) over the planned path (inf if nothing is scored); start-goal frame, m."""
+        compiled = jit.kernels()
+        if compiled is not None and len(self.loc) <= compiled.CLEARANCE_MAX_ECHOES:
+            return compiled.spline_clearance(self.sx, self.scored, spl.x, spl.c, self.loc)
         samp = np.column_stack([self.sx, spl(self.sx)])
         dist, _ = self.tree.query(samp[self.scored])
         return samp, float(np.min(dist)) if dist.size else math.inf
