@@ -461,10 +461,10 @@ class EchoMap:
         has touched (a few) are tested as :meth:`_explained` and :meth:`_replace` test
         them, on their current values."""
         pl = pts.tolist()
-        rl, sl = rng.tolist(), sg.tolist()
         dist = [math.hypot(px - robot[0], py - robot[1]) for px, py in pl]
         if self._jit is not None:
             return self._add_scan_jit(pl, pts, rng, robot, sg, dist)
+        rl, sl = rng.tolist(), sg.tolist()
         (ec, ep), (rc, rp) = self._scan_pairs(pts, rng, sg, dist)
         vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
         hypot = self._hypot
@@ -507,11 +507,12 @@ class EchoMap:
         keys and the key -> slot dictionary kept here: each echo's key and slot (-1: a key
         not in the map; the echoes of one new key share the first one's slot)."""
         inv = 1.0 / self.cell
-        floor = math.floor
-        keys = [(floor(px * inv), floor(py * inv)) for px, py in pl]
-        slots, group, first = [], [], {}
-        for j, key in enumerate(keys):
-            i = self._slot.get(key)
+        floor, get = math.floor, self._slot.get
+        keys, slots, group, first = [], [], [], {}
+        for j, (px, py) in enumerate(pl):
+            key = (floor(px * inv), floor(py * inv))  # as _insert keys the cell
+            keys.append(key)
+            i = get(key)
             slots.append(-1 if i is None else i)
             group.append(j if i is not None else first.setdefault(key, j))
         n0 = self._n
