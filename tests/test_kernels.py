@@ -188,3 +188,24 @@ def test_compiled_plans_are_pythons(seed: int, monkeypatch: pytest.MonkeyPatch) 
         ours = _with(k, monkeypatch, plan, *args)
         ref = _with(None, monkeypatch, plan, *args)
         assert _plan_digest(ours) == _plan_digest(ref)
+
+
+def test_a_map_on_the_kernels_copies_and_pickles() -> None:
+    """A map whose kernels are on can be deep-copied and pickled (the module is looked up
+    again), and the copies go on as the original, on the same path."""
+    import copy
+    import pickle
+
+    a, b = _pair()
+    scans = _scans(2, 60)
+    for pts, r, robot, sig in scans[:30]:
+        a.add(pts, r, robot, sig)
+        b.add(pts, r, robot, sig)
+    twins = [copy.deepcopy(a), pickle.loads(pickle.dumps(a)), copy.deepcopy(b)]
+    assert twins[0]._jit is jit.kernels() and twins[1]._jit is jit.kernels()  # looked up
+    assert twins[2]._jit is None  # a copy of a map on numpy stays on numpy
+    for pts, r, robot, sig in scans[30:]:
+        ref = a.add(pts, r, robot, sig).tobytes()
+        for m in (*twins, b):
+            assert m.add(pts, r, robot, sig).tobytes() == ref
+    assert all(_state(m) == _state(a) for m in (*twins, b))

@@ -271,6 +271,17 @@ class EchoMap:
     def __len__(self) -> int:
         return int(self._alive[: self._n].sum())
 
+    def __getstate__(self) -> dict[str, object]:
+        """Picklable and deep-copyable: the compiled kernels (a module) are not copied but
+        looked up again (:meth:`__setstate__`)."""
+        state = self.__dict__.copy()
+        state["_jit"] = state["_jit"] is not None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._jit = jit.kernels() if state["_jit"] else None
+
     def points(self) -> np.ndarray:
         """(n, 2) echo points, m."""
         a = self._alive[: self._n]
