@@ -27,6 +27,7 @@ import math
 
 import numpy as np
 
+from . import jit
 from .base import Observation
 
 # --------------------------------------------------------------------------- echo placement
@@ -277,9 +278,21 @@ class EchoMap:
         self._reach_max = 0.0  # at least the largest reach of any cell, m
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
+        self._jit = jit.kernels()  # compiled per-scan loops (same results), or None
 
     def __len__(self) -> int:
         return int(self._alive[: self._n].sum())
+
+    def __getstate__(self) -> dict[str, object]:
+        """Picklable and deep-copyable: the compiled kernels (a module) are not copied but
+        looked up again (:meth:`__setstate__`)."""
+        state = self.__dict__.copy()
+        state["_jit"] = state["_jit"] is not None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        self.__dict__.update(state)
+        self._jit = jit.kernels() if state["_jit"] else None
 
     def points(self) -> np.ndarray:
         """(n, 2) echo points, m."""
@@ -471,8 +484,10 @@ class EchoMap:
         has touched (a few) are tested as :meth:`_explained` and :meth:`_replace` test
         them, on their current values."""
         pl = pts.tolist()
-        rl, sl = rng.tolist(), sg.tolist()
         dist = [math.hypot(px - robot[0], py - robot[1]) for px, py in pl]
+        if self._jit is not None:
+            return self._add_scan_jit(pl, pts, rng, robot, sg, dist)
+        rl, sl = rng.tolist(), sg.tolist()
         (ec, ep), (rc, rp) = self._scan_pairs(pts, rng, sg, dist)
         vr, tan_half, cell = self.vague_ratio, self.tan_half, self.cell
         hypot = self._hypot
@@ -508,6 +523,35 @@ class EchoMap:
             self.replaced += len(kill)
         return np.array(new).reshape(-1, 2)
 
+    def _add_scan_jit(self, pl: list[list[float]], pts: np.ndarray, rng: np.ndarray,
+                      robot: tuple[float, float], sg: np.ndarray, dist: list[float]
+                      ) -> np.ndarray:
+        """:meth:`_add_scan` by the compiled kernel (:func:`.kernels.add_scan`), the cell
+        keys and the key -> slot dictionary kept here: each echo's key and slot (-1: a key
+        not in the map; the echoes of one new key share the first one's slot)."""
+        inv = 1.0 / self.cell
+        floor, get = math.floor, self._slot.get
+        keys, slots, group, first = [], [], [], {}
+        for j, (px, py) in enumerate(pl):
+            key = (floor(px * inv), floor(py * inv))  # as _insert keys the cell
+            keys.append(key)
+            i = get(key)
+            slots.append(-1 if i is None else i)
+            group.append(j if i is not None else first.setdefault(key, j))
+        n0 = self._n
+        n, self._reach_max, replaced, new, opened = self._jit.add_scan(
+            self._w, self._wx, self._wy, self._best, self._sig, self._alive, self._cx,
+            self._cy, self._reach, self._dr, n0, pts, rng, sg, np.array(dist, dtype=float),
+            np.array(slots, dtype=np.int64), np.array(group, dtype=np.int64),
+            float(robot[0]), float(robot[1]), self.vague_ratio, self.tan_half, self.cell,
+            self._reach_max)
+        for i, j in enumerate(opened.tolist(), start=n0):
+            self._slot[keys[j]] = i
+            self._keys.append(keys[j])
+        self._n = n
+        self.replaced += replaced
+        return new
+
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
         """Delete cells that this scan shows are empty. A reading is the nearest echo in the
         beam's cone, so a cell inside a fresh beam's cone nearer than the reading
@@ -517,6 +561,8 @@ class EchoMap:
         specular miss. Returns how many cells were deleted."""
         if self._n == 0:
             return 0
+        if self._jit is not None:
+            return self._carve_jit(obs, tol_abs, tol_rel)
         r = np.asarray(obs.ranges, dtype=float)
         beams = (np.asarray(obs.fresh, dtype=bool) & (r < obs.max_range - 1e-6)).nonzero()[0]
         if beams.size == 0:
@@ -540,6 +586,26 @@ class EchoMap:
         kill = near[through.any(axis=1)]
         self._alive[kill] = False
         return int(kill.size)
+
+    def _carve_jit(self, obs: Observation, tol_abs: float, tol_rel: float) -> int:
+        """:meth:`carve` by the compiled kernels (:func:`.kernels.carve_near`,
+        :func:`.kernels.carve_through`), the cells' bearings by numpy's ``arctan2`` between
+        them (the kernels' would be the C library's, not always the same float)."""
+        n, jit = self._n, self._jit
+        x, y, th = obs.pose
+        dr = self._dr[:n]
+        any_beam, near, ox, oy, beams, short = jit.carve_near(
+            np.asarray(obs.ranges, dtype=float), np.asarray(obs.fresh, dtype=bool),
+            obs.max_range, obs.turret_radius, tol_abs, tol_rel, self.map_range,
+            self._cx[:n], self._cy[:n], self._alive[:n], self._best[:n], x, y, dr)
+        if not any_beam:
+            return 0
+        self._dr_from = (x, y)
+        if near.size == 0:
+            return 0
+        return jit.carve_through(near, np.arctan2(oy, ox), dr, th,
+                                 np.asarray(obs.bearings, dtype=float), beams, short,
+                                 0.5 * obs.fov, self._alive[:n])
 
     def _evict(self, robot: tuple[float, float]) -> None:
         pts_all = np.column_stack([self._wx[: self._n], self._wy[: self._n]])

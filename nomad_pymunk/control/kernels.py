@@ -1,0 +1,362 @@
+"""Optional compiled kernels for the controller's hot loops, with numba: the echo map's
+per-scan insertion and carving (:mod:`.echomap`) and the convex-hull chain of the via
+points (:mod:`.viapoints`), and the planner's clearance of a candidate (:mod:`.planner`).
+
+These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
+numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost.
+When `numba <https://numba.pydata.org>`_ is installed (``pip install '.[fast]'``) and
+``NOMAD_PYMUNK_JIT`` is not ``0``, :func:`.jit.kernels` hands this module to the callers,
+which then run these kernels in place of their numpy / Python code (the code CI runs).
+The two give the same floats bit for bit: the kernels do the same IEEE operations in the
+same order (``+ - * /``, ``abs``, ``min`` / ``max``, comparisons and the C library's
+``hypot``, which numpy's ``np.hypot`` and Python's complex ``abs`` call too). Python's
+``math.hypot`` (another algorithm) and numpy's ``arctan2`` (its own SIMD version) are not
+the C library's, so the values they give are computed by the callers and passed in.
+tests/test_kernels.py compares both paths when numba is present.
+
+This module imports numba; :func:`.jit.kernels` imports it on first use only. numba
+compiles each kernel on its first call and caches it beside this file (or in its user
+cache when that is read-only): the first call in a process costs numba's start-up, about
+0.5-1 s.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, nogil=True)
+
+
+@_jit
+def scan_pairs(dr: np.ndarray, alive: np.ndarray, sig: np.ndarray, reach: np.ndarray,
+               cx: np.ndarray, cy: np.ndarray, pts: np.ndarray, rng: np.ndarray,
+               sg: np.ndarray, dist: np.ndarray, vague_ratio: float, tan_half: float,
+               cell: float, reach_max: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`.echomap.EchoMap._scan_pairs` over ``n`` cells (the map's arrays sliced to
+    its ``n``) and ``k`` echoes: (explaining cells, their ptr (k + 1), replaced cells,
+    their ptr (k + 1)), the same floats compared in the same way, the pairs in the same
+    order (by echo, then by cell)."""
+    n, k = dr.size, rng.size
+    ep = np.zeros(k + 1, np.int64)
+    rp = np.zeros(k + 1, np.int64)
+    if n == 0 or k == 0:
+        return np.empty(0, np.int64), ep, np.empty(0, np.int64), rp
+    lim = reach_max
+    dmin, dmax = dist[0], dist[0]
+    for j in range(k):
+        lim = max(lim, 0.05 + 0.03 * rng[j], max(sg[j], rng[j] * tan_half) + cell)
+        dmin, dmax = min(dmin, dist[j]), max(dmax, dist[j])
+    lim = lim * (1.0 + 1e-9)
+    lo, hi = dmin - lim, dmax + lim
+    cols = np.empty(n, np.int64)
+    m = 0
+    for c in range(n):
+        if alive[c] and dr[c] >= lo and dr[c] <= hi:
+            cols[m] = c
+            m += 1
+    ec = np.empty(m * k, np.int64)
+    rc = np.empty(m * k, np.int64)
+    ne = nr = 0
+    for j in range(k):
+        vs, sj, dj = vague_ratio * sg[j], sg[j], dist[j]
+        tol = 0.05 + 0.03 * rng[j]
+        arc = max(sg[j], rng[j] * tan_half) + cell
+        px, py = pts[j, 0], pts[j, 1]
+        for q in range(m):
+            c = cols[q]
+            ad = abs(dr[c] - dj)
+            e0 = sig[c] <= vs and ad <= tol
+            r0 = vague_ratio * sig[c] >= sj and ad <= reach[c] + 1e-9
+            if not (e0 or r0):
+                continue
+            lat = math.hypot(cx[c] - px, cy[c] - py)
+            if e0 and lat <= arc:
+                ec[ne] = c
+                ne += 1
+            if r0 and lat <= reach[c]:
+                rc[nr] = c
+                nr += 1
+        ep[j + 1] = ne
+        rp[j + 1] = nr
+    return ec[:ne], ep, rc[:nr], rp
+
+
+@_jit
+def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: float,
+               tol_abs: float, tol_rel: float, map_range: float, cxa: np.ndarray,
+               cya: np.ndarray, alive: np.ndarray, best: np.ndarray, x: float, y: float,
+               dr: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray,
+                                        np.ndarray, np.ndarray]:
+    """The first half of :meth:`.echomap.EchoMap.carve` over ``n`` cells (the map's arrays
+    sliced to its ``n``): the beams that carve (fresh, an echo) and their ``short`` (m);
+    if there are any (else False and nothing written), every cell's distance from (x, y)
+    written into ``dr`` (m), and the cells alive, nearer than the largest ``short`` and the
+    map range, and seen only from farther than they are now, with their offsets from
+    (x, y), m. Returns (any beam, cells, offsets x, offsets y, beams, short)."""
+    nb = ranges.size
+    beams = np.empty(nb, np.int64)
+    short = np.empty(nb)
+    no_echo = max_range - 1e-6
+    b = 0
+    for i in range(nb):
+        if fresh[i] and ranges[i] < no_echo:
+            reach = ranges[i] + turret
+            beams[b] = i
+            short[b] = reach - tol_abs - tol_rel * reach
+            b += 1
+    n = cxa.size
+    near = np.empty(n, np.int64)
+    ox = np.empty(n)
+    oy = np.empty(n)
+    if b == 0:
+        return False, near[:0], ox[:0], oy[:0], beams[:0], short[:0]
+    limit = map_range + turret
+    smax = short[0]
+    for i in range(1, b):
+        smax = max(smax, short[i])
+    if smax < limit:  # Python's min(limit, smax)
+        limit = smax
+    m = 0
+    for i in range(n):
+        dx, dy = cxa[i] - x, cya[i] - y
+        d = math.hypot(dx, dy)
+        dr[i] = d
+        if alive[i] and d < limit and best[i] + turret > d:
+            near[m], ox[m], oy[m] = i, dx, dy
+            m += 1
+    return True, near[:m], ox[:m], oy[:m], beams[:b], short[:b]
+
+
+@_jit
+def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, th: float,
+                  bearings: np.ndarray, beams: np.ndarray, short: np.ndarray,
+                  half_fov: float, alive: np.ndarray) -> int:
+    """The second half of :meth:`.echomap.EchoMap.carve`: delete (``alive`` False) the
+    cells of ``near`` (their bearings ``ang`` from the robot, rad, by numpy's arctan2;
+    distances ``dr``, m) that lie inside a carving beam's cone (axes ``th + bearings``,
+    rad) nearer than that beam's ``short`` (m); returns how many."""
+    m = 0
+    two_pi = 2.0 * np.pi
+    for q in range(near.size):
+        d = dr[near[q]]
+        for b in range(beams.size):
+            axis = th + bearings[beams[b]]
+            da = abs(np.remainder(ang[q] - axis + np.pi, two_pi) - np.pi)
+            if da < half_fov and d < short[b]:
+                alive[near[q]] = False
+                m += 1
+                break
+    return m
+
+
+@_jit
+def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
+             sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+             reach: np.ndarray, dr: np.ndarray, n: int, pts: np.ndarray, rng: np.ndarray,
+             sg: np.ndarray, dist: np.ndarray, slot: np.ndarray, group: np.ndarray,
+             rx: float, ry: float, vague_ratio: float, tan_half: float, cell: float,
+             reach_max: float) -> tuple[int, float, int, np.ndarray, np.ndarray]:
+    """:meth:`.echomap.EchoMap._add_scan` on the map's arrays (whole capacity, written in
+    place; ``n`` cells in use): the scan's pair tests (:func:`scan_pairs`), then its echoes
+    in order, each skipped if explained, else stored into its cell (:meth:`_insert` and
+    :meth:`_store`'s arithmetic), then replacing. The dictionary from cell keys to slots
+    stays in Python: ``slot`` (k,) is echo j's cell's slot, -1 for a key not in the map,
+    and ``group`` (k,) the first echo of the scan with the same new key. ``rx, ry``: the
+    robot, m. Returns the new ``n``, the new reach bound, the cells replaced, the echoes
+    that opened an empty cell (q, 2) and, per cell opened at ``n`` and beyond, the echo
+    whose key it has."""
+    ec, ep, rc, rp = scan_pairs(dr[:n], alive[:n], sig[:n], reach[:n], cx[:n], cy[:n], pts,
+                                rng, sg, dist, vague_ratio, tan_half, cell, reach_max)
+    k = rng.size
+    cap = w.size
+    stored = np.zeros(cap, np.bool_)  # in the scan's ``now``: stored into by this scan
+    dead = np.zeros(cap, np.bool_)  # deleted by this scan and not stored since
+    changed = np.zeros(cap, np.bool_)
+    now = np.empty(k, np.int64)  # the cells stored into, in order
+    n_now = 0
+    alloc = np.full(k, -1, np.int64)  # per group leader: the slot it opened
+    opened = np.empty(k, np.int64)
+    new = np.empty((k, 2))
+    q = 0
+    n0 = n
+    replaced = 0
+    for j in range(k):
+        px, py, r, s, dj = pts[j, 0], pts[j, 1], rng[j], sg[j], dist[j]
+        skip = False
+        for e in range(ep[j], ep[j + 1]):
+            if not changed[ec[e]]:
+                skip = True  # explained by a cell the scan has not changed
+                break
+        if skip:
+            continue
+        if n_now:
+            vs, tol, arc = vague_ratio * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
+            for t in range(n_now):
+                c = now[t]
+                if (sig[c] <= vs and abs(dr[c] - dj) <= tol
+                        and math.hypot(cx[c] - px, cy[c] - py) <= arc and not dead[c]):
+                    skip = True  # explained by a cell this scan stored into
+                    break
+            if skip:
+                continue
+        # _insert
+        wj = 1.0 / (r * r + 0.01)
+        i = slot[j]
+        if i < 0:
+            g = group[j]
+            i = alloc[g]
+            if i < 0:
+                i = n
+                n += 1
+                alloc[g] = i
+                opened[i - n0] = j
+        if not alive[i]:  # a key not in the map, or a cell deleted since
+            alive[i] = True
+            new[q, 0], new[q, 1] = px, py
+            q += 1
+            tw, twx, twy, tb, ts = wj, wj * px, wj * py, r, s
+        else:
+            tw, twx, twy = w[i] + wj, wx[i] + wj * px, wy[i] + wj * py
+            tb, ts = min(best[i], r), min(sig[i], s)
+        # _store
+        ccx, ccy = twx / tw, twy / tw
+        w[i], wx[i], wy[i], best[i], sig[i], cx[i], cy[i] = tw, twx, twy, tb, ts, ccx, ccy
+        rch = max(ts, tb * tan_half) + 2.0 * cell
+        reach[i] = rch
+        if rch > reach_max:
+            reach_max = rch
+        dr[i] = math.hypot(ccx - rx, ccy - ry)
+        if not stored[i]:
+            stored[i] = True
+            now[n_now] = i
+            n_now += 1
+        dead[i] = False
+        changed[i] = True
+        # replacing: the cells the scan has not changed, then those it stored into
+        for e in range(rp[j], rp[j + 1]):
+            c = rc[e]
+            if not changed[c]:
+                alive[c] = False
+                dead[c] = True
+                changed[c] = True
+                replaced += 1
+        for t in range(n_now):
+            c = now[t]
+            if (c != i and vague_ratio * sig[c] >= s
+                    and math.hypot(cx[c] - px, cy[c] - py) <= reach[c] and not dead[c]):
+                alive[c] = False
+                dead[c] = True
+                replaced += 1
+    return n, reach_max, replaced, new[:q], opened[:n - n0]
+
+
+@_jit
+def upper_chain(sx: np.ndarray, sy: np.ndarray) -> np.ndarray:
+    """The monotone chain of :func:`.viapoints.upper_hull` over points already sorted by
+    x, then by y falling (``sx``, ``sy``, m): the upper hull's vertices (m, 2), the same
+    cross products and the same pops."""
+    n = sx.size
+    hx = np.empty(n)
+    hy = np.empty(n)
+    m = 0
+    last_x = 0.0
+    for q in range(n):
+        px, py = sx[q], sy[q]
+        if q > 0 and px == last_x:  # of points with equal x only the first (highest)
+            continue
+        last_x = px
+        while m >= 2:
+            ax, ay, bx, by = hx[m - 2], hy[m - 2], hx[m - 1], hy[m - 1]
+            if (bx - ax) * (py - ay) - (by - ay) * (px - ax) >= 0.0:  # b not above a->p
+                m -= 1
+            else:
+                break
+        hx[m] = px
+        hy[m] = py
+        m += 1
+    out = np.empty((m, 2))
+    for i in range(m):
+        out[i, 0] = hx[i]
+        out[i, 1] = hy[i]
+    return out
+
+
+@_jit
+def _hull_of(px: np.ndarray, py: np.ndarray) -> np.ndarray:
+    """:func:`.viapoints.upper_hull` of the points (px, py), m: ``np.lexsort((-py, px))``'s
+    permutation (two stable sorts, the minor key first), then :func:`upper_chain`."""
+    o1 = np.argsort(-py, kind="mergesort")
+    o2 = np.argsort(px[o1], kind="mergesort")
+    order = o1[o2]
+    return upper_chain(px[order], py[order])
+
+
+@_jit
+def via_hull(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
+             x_min: float) -> np.ndarray:
+    """The taut string of :func:`.viapoints.via_points` before its simplification: the
+    upper hull of the start, the goal and the upper hull's vertices of ``cluster`` (n, 2;
+    y times ``sign``) dilated by ``ring`` (the arc's offsets, numpy's cos and sin, m) and
+    kept with x in (x_min, length - x_min); the same points in the same order, m."""
+    n = cluster.shape[0]
+    cx = np.empty(n)
+    cy = np.empty(n)
+    for i in range(n):
+        cx[i] = cluster[i, 0] * 1.0
+        cy[i] = cluster[i, 1] * sign
+    core = _hull_of(cx, cy)
+    k, a = core.shape[0], ring.shape[0]
+    ax = np.empty(2 + k * a)
+    ay = np.empty(2 + k * a)
+    ax[0], ay[0], ax[1], ay[1] = 0.0, 0.0, length, 0.0
+    m = 2
+    for i in range(k):
+        for j in range(a):
+            x = core[i, 0] + ring[j, 0]
+            if x > x_min and x < length - x_min:
+                ax[m] = x
+                ay[m] = core[i, 1] + ring[j, 1]
+                m += 1
+    return _hull_of(ax[:m], ay[:m])
+
+
+#: Above this many echoes :func:`spline_clearance` (all pairs) gives way to the KD tree.
+CLEARANCE_MAX_ECHOES = 512
+
+
+@_jit
+def spline_clearance(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.ndarray,
+                     pts: np.ndarray) -> tuple[np.ndarray, float]:
+    """:meth:`.planner._PlanProblem.score`: the natural spline (knots ``kx``, coefficients
+    ``c`` (4, n - 1), :class:`.spline.NaturalSpline`) sampled at ``sx`` (its floats: the
+    same piece, the same sum of powers), and the least distance from a ``scored`` sample
+    to the echoes ``pts`` (k, 2), m (inf if none is scored). The KD tree's nearest
+    distance is ``sqrt((0 + dx^2) + dy^2)`` of the nearest pair (scipy's squared distance,
+    then its root), and the least root is the root of the least square, so taking all
+    pairs gives the same float."""
+    n, pieces = sx.size, c.shape[1]
+    samp = np.empty((n, 2))
+    best = np.inf
+    for q in range(n):
+        x = sx[q]
+        # np.searchsorted(kx, x, side="right") - 1, clipped to the pieces
+        i = 0
+        while i < kx.size and kx[i] <= x:
+            i += 1
+        i = min(max(i - 1, 0), pieces - 1)
+        t = x - kx[i]
+        t2 = t * t
+        y = ((0.0 + c[3, i]) + c[2, i] * t) + c[1, i] * t2 + c[0, i] * (t2 * t)
+        samp[q, 0] = x
+        samp[q, 1] = y
+        if scored[q]:
+            for j in range(pts.shape[0]):
+                dx, dy = x - pts[j, 0], y - pts[j, 1]
+                d2 = (0.0 + dx * dx) + dy * dy
+                if d2 < best:
+                    best = d2
+    return samp, math.sqrt(best) if best < np.inf else np.inf
