@@ -8,6 +8,7 @@ import dataclasses
 import math
 
 import numpy as np
+import pytest
 from helpers import box, world
 
 from nomad_pymunk.control.base import Observation
@@ -130,3 +131,58 @@ def test_reroute_keeps_c_s_from_blocked_echoes_where_a_wider_way_exists():
     ev = next(e for e in nav._plan((1.0, 3.0), "reroute", "test", 2.0)
               if e["type"] == "reroute")
     assert 2.55 + 0.325 < crossing(ev) < 3.45 - 0.325
+
+
+def test_c_s_guard_brakes_for_furniture_beside_the_path_and_lets_the_robot_slide():
+    """The C_s guard (:func:`keep_speed`, C_s 0.5 m, slack 0.02, floor 0.045): a point 0.4 m
+    beside the heading is outside the speed guard's strip (the body's width) but a straight
+    drive would pass it 0.1 m inside C_s (seen: scattered and maze-lite runs 0.05-0.12 m
+    inside C_s at the 0.15 m/s near-speed cap); a point square to the heading does not
+    brake; a point already within C_s - slack is approached at most ``rate`` x the depth
+    left, so the robot slides along it and never goes below the floor."""
+    from nomad_pymunk.control.navigator import keep_speed
+
+    pose = (0.0, 0.0, 0.0)
+
+    def cap(*pts: tuple[float, float]) -> float:
+        return keep_speed(np.array(pts), pose, 0.48, 0.455, 0.381, 2.0)
+
+    gap = 0.6 - math.sqrt(0.48**2 - 0.4**2)  # met after 0.335 m
+    assert cap((0.6, 0.4)) == pytest.approx(math.sqrt(2 * 0.381 * gap))
+    assert cap((0.6, 0.5)) == math.inf  # passes beyond C_s - slack
+    assert cap((0.0, 0.47)) == math.inf  # square to the heading: nothing nearer
+    assert cap((-0.3, 0.3)) == math.inf  # behind
+    # within the target, 75 deg off the heading (a cone's edge, heading tangent): slides
+    r, phi = 0.47, math.radians(75.0)
+    slide = cap((r * math.cos(phi), r * math.sin(phi)))
+    assert slide == pytest.approx(2.0 * (r - 0.455) / math.cos(phi))
+    assert slide > 0.1
+    assert cap((0.45, 0.0)) == 0.0  # at the floor, straight ahead: no nearer
+
+
+def test_c_s_guard_remembers_an_echo_through_a_dropout():
+    """An echo 0.45 m ahead and 0.3 m aside, outside the speed guard's strip: the navigator's
+    speed is capped by the C_s guard; on the next scan the reading drops out (a dropout or
+    a face at grazing incidence) and the cap holds (seen: scattered 6 seed 0 accelerated to
+    0.36 m/s when an echo 0.55 m ahead vanished for one scan and ended 0.08 m inside C_s)."""
+    from nomad_pymunk.control.navigator import echo_arcs, keep_speed
+
+    spec = world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    nav, _ = _first_route(spec)
+    n = 16
+    bearings = np.arange(n) * 2 * math.pi / n
+    ranges = np.full(n, 6.5)
+    ranges[1] = math.hypot(0.45, 0.3) - 0.225  # beam at 22.5 deg
+    pose = (3.0, 3.0, 0.0)
+
+    def obs(t: float, r: np.ndarray) -> Observation:
+        return Observation(t, r, bearings, math.radians(30.0), 0.15, 6.5, 0.225,
+                           np.ones(n, bool), pose, (9.0, 3.0), 0.1)
+
+    first = obs(20.0, ranges)
+    expect = keep_speed(echo_arcs(first), pose, 0.48, 0.455, 0.5 * nav.limits.max_accel, 2.0)
+    assert expect < 0.3
+    assert nav._keep_speed(first) == pytest.approx(expect)
+    assert nav._keep_speed(obs(20.1, np.full(n, 6.5))) == pytest.approx(expect)
+    assert nav._keep_speed(obs(21.0, np.full(n, 6.5))) == math.inf  # forgotten after 0.5 s

@@ -64,6 +64,15 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   (``min_range``) means an echo nearer than ``turret_radius + min_range`` (0.375 m), its
   range unknown, which the speed guard would take for 0.375 m: the robot only turns
   (:func:`blind_ahead`; seen: office 7 seed 2 hit a jamb at 0.137 m/s with C_s 0.3 in force).
+* **The C_s guard**: the speed is capped so that driving straight on does not bring the
+  centre nearer than ``C_s in force - keep_slack`` to an echo (each reading anywhere on its
+  cone's arc; the readings of the last ``keep_memory`` s too), braking at half the body's
+  acceleration; an echo already that near is approached at most ``keep_rate`` x the depth
+  left to ``C_s - keep_floor``, so the robot slides along it but goes no deeper
+  (:func:`keep_speed`). The hybrid controller's speed guard watches only the strip the body
+  sweeps: robots passed furniture beside their heading 0.05-0.12 m inside C_s at its
+  0.15 m/s near-speed cap, and one accelerated into a box whose echo a dropout had hidden
+  for one scan (before: 88-100% of runs per family within C_s - 0.05 m; after: 100%).
 * **No route**: an event ``{"type": "no_route", "reason": ...}``; the run ends ``no_route``.
 * **Recovery**: from its own pose estimate, the controller finds it is *stalled* (moved less
   than ``stall_distance`` in ``stall_time`` while commanding less than ``loop_travel`` of
@@ -142,6 +151,55 @@ def blind_ahead(obs: Observation, bearing: float = BLIND_BEARING) -> bool:
                for r, b in zip(obs.ranges, obs.bearings, strict=True))
 
 
+def echo_arcs(obs: Observation, samples: int = 5) -> np.ndarray:
+    """Each reading's cone arc (m, world frame of ``obs.pose``), (k, 2): ``samples`` points
+    across ``obs.fov`` at ``range + turret_radius`` from the centre (the echo may lie anywhere
+    in the cone); readings at max range (no echo) give none."""
+    echo = obs.ranges < obs.max_range - 1e-6
+    if not echo.any():
+        return np.zeros((0, 2))
+    x, y, th = obs.pose
+    d = (obs.ranges[echo] + obs.turret_radius)[:, None]
+    ang = th + obs.bearings[echo][:, None] + np.linspace(-0.5, 0.5, samples)[None, :] * obs.fov
+    return np.column_stack([(x + d * np.cos(ang)).ravel(), (y + d * np.sin(ang)).ravel()])
+
+
+def keep_speed(points: np.ndarray, pose: tuple[float, float, float], target: float,
+               floor: float, decel: float, rate: float) -> float:
+    """The C_s guard's speed cap (m/s) for the robot at ``pose`` (world, m, rad) among echo
+    ``points`` (m, world, (k, 2)), never below ``floor`` < ``target`` (m, from the centre):
+
+    * a point at least ``target`` away, ``a`` ahead and ``l`` beside the heading (``a > 0``,
+      ``|l| < target``), is met by a straight drive after ``a - sqrt(target^2 - l^2)``: the
+      speed is the braking curve ``sqrt(2 decel gap)`` to it (the complement of the speed
+      guard's strip, :func:`~.avoidance.forward_gap`, which is the body's width: furniture
+      beside the path, which a straight drive passes nearer than C_s);
+    * a point already within ``target`` at a distance ``r`` ahead of the beam (``a > 0``)
+      is approached at ``v a / r``: that rate is at most ``rate (r - floor)`` (1/s x m), a
+      barrier that lets the robot slide along it but not go deeper (a hard stop at
+      ``target`` would hold a robot whose heading is tangent to the echo's cone arc).
+
+    inf when no point constrains the speed."""
+    if not len(points):
+        return math.inf
+    x, y, th = pose
+    dx, dy = points[:, 0] - x, points[:, 1] - y
+    c, s = math.cos(th), math.sin(th)
+    a, lat = c * dx + s * dy, c * dy - s * dx
+    r = np.hypot(a, lat)
+    ahead = a > 0.0
+    best = math.inf
+    out = ahead & (r >= target) & (np.abs(lat) < target)
+    if out.any():
+        gap = float((a[out] - np.sqrt(target * target - lat[out] ** 2)).min())
+        best = math.sqrt(2.0 * decel * max(0.0, gap))
+    inside = ahead & (r < target)
+    if inside.any():
+        ri = r[inside]
+        best = min(best, float((rate * np.maximum(0.0, ri - floor) * ri / a[inside]).min()))
+    return best
+
+
 def leg_v0(speed: float, c: float, alpha: float, gamma: float, max_speed: float) -> float:
     """The v0 of eq. (13) (m/s) at which the robot's steady speed on a straight leg is
     ``speed`` (m/s): eqs. (13) and (15) agree at ``gamma rho = c v0 exp(-alpha rho)``, so the
@@ -185,6 +243,12 @@ class NavParams:
     lag_restart: float = 0.8  # reference point this far (rho, m) for lag_time: leg restarted
     lag_time: float = 1.0  # s
     lag_interval: float = 3.0  # shortest time between two restarts, s
+    # the C_s guard: no straight drive brings the centre nearer than C_s in force - this to an
+    # echo (:func:`keep_gap`); < 0: off
+    keep_slack: float = 0.02
+    keep_floor: float = 0.045  # ... and never deeper than C_s in force - this, m
+    keep_rate: float = 2.0  # ... approaching an echo within it at most this x the depth left, 1/s
+    keep_memory: float = 0.5  # the C_s guard also keeps the echoes of this many s, s
 
     @classmethod
     def from_paper(cls, paper: Any) -> NavParams:
@@ -334,6 +398,8 @@ class Navigator:
         self._gamma = float(getattr(ctx.paper, "gamma", None) or 1.0)
         given = getattr(ctx.paper, "model_fields_set", set())
         self._departures = {k: v for k, v in LEG_DEPARTURES.items() if k not in given}
+        # the C_s guard's recent echoes: (t, arc points, m, world), :meth:`_keep_speed`
+        self._keep_echoes: deque[tuple[float, np.ndarray]] = deque()
         self._blank = 0.0  # m from the centre: nearer echoes read min_range (first obs.)
 
     # ------------------------------------------------------------------ routes
@@ -862,7 +928,7 @@ class Navigator:
             act, evs = self._escape_act(obs)
             events += evs
             if act is not None:
-                v = 0.0 if blind_ahead(obs) else act.v
+                v = 0.0 if blind_ahead(obs) else min(act.v, self._keep_speed(obs))
                 self._v_prev = v
                 return dataclasses.replace(act, v=v, events=tuple(events),
                                            safety_distance=self._c_s_now())
@@ -911,6 +977,7 @@ class Navigator:
             v = min(v, self.p.passage_speed)
         if v > 0.0 and blind_ahead(obs):
             v = 0.0
+        v = min(v, self._keep_speed(obs))
         if act.done and not leg.final:  # reached an intermediate point exactly: next leg
             self.leg += 1
             self._leg_started = False
@@ -949,6 +1016,24 @@ class Navigator:
         self.inner = self._leg_controller(self.legs[self.leg])
         self.inner.start_leg(self._leg_obs(obs), old)
         return []
+
+    def _keep_speed(self, obs: Observation) -> float:
+        """The C_s guard's speed cap (m/s): the braking curve of the hybrid controller's
+        speed guard (half the body's acceleration) to :func:`keep_gap` for the C_s in force
+        less ``keep_slack``; inf when off."""
+        if self.p.keep_slack < 0.0:
+            return math.inf
+        mem = self._keep_echoes
+        mem.append((obs.t, echo_arcs(obs)))
+        while mem and obs.t - mem[0][0] > self.p.keep_memory + 1e-9:
+            mem.popleft()
+        c_s = self._c_s_now()
+        c_s = self.c_s if math.isnan(c_s) else c_s
+        p = self.p
+        pts = np.concatenate([q for _, q in mem])
+        pose = (float(obs.pose[0]), float(obs.pose[1]), float(obs.pose[2]))
+        return keep_speed(pts, pose, c_s - p.keep_slack, c_s - max(p.keep_floor, p.keep_slack),
+                          0.5 * self.limits.max_accel, p.keep_rate)
 
     def _c_s_now(self) -> float:
         leg = self.legs[self.leg] if self.legs else None

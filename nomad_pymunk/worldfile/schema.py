@@ -100,6 +100,21 @@ class NavigationSpec(_Spec):
                                    "lag_time: the leg restarts, m.")
     lag_time: PositiveM = Field(1.0, description="See lag_restart, s.")
     lag_interval: PositiveM = Field(3.0, description="Shortest time between two restarts, s.")
+    keep_slack: float = Field(
+        0.02, description="The C_s guard: the speed is capped so that no straight drive "
+        "brings the robot centre nearer than the C_s in force less this to any echo (each "
+        "reading anywhere on its cone's arc), m; negative: off."
+    )
+    keep_floor: float = Field(
+        0.045, ge=0.0, description="The C_s guard: an echo already within C_s in force less "
+        "keep_slack is approached at most keep_rate x the depth left to C_s in force less "
+        "this, so the robot slides along it but goes no deeper, m."
+    )
+    keep_rate: PositiveM = Field(2.0, description="See keep_floor, 1/s.")
+    keep_memory: float = Field(
+        0.5, ge=0.0, description="The C_s guard also keeps the echoes of the last this many "
+        "seconds (a reading lost to a dropout or a grazing face still counts), s."
+    )
 
 
 class ControllerSpec(_Spec):
