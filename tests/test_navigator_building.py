@@ -186,3 +186,32 @@ def test_c_s_guard_remembers_an_echo_through_a_dropout():
     assert nav._keep_speed(first) == pytest.approx(expect)
     assert nav._keep_speed(obs(20.1, np.full(n, 6.5))) == pytest.approx(expect)
     assert nav._keep_speed(obs(21.0, np.full(n, 6.5))) == math.inf  # forgotten after 0.5 s
+
+
+def test_c_s_in_force_is_raised_back_after_a_passage_only_as_the_robot_gets_clear():
+    """A re-route out of a doorway whose first leg is not narrow raised the C_s in force
+    from 0.4 to 0.5 m while a jamb was 0.34 m away: the clearance counted 0.16 m inside
+    the C_s in force (scattered 12 seed 9). Lowering is at once; raising follows the
+    nearest echo up to the leg's own."""
+    from nomad_pymunk.control.navigator import restore_c_s
+
+    assert restore_c_s(0.4, 0.5, 0.3) == 0.4  # into a passage: at once
+    assert restore_c_s(0.5, 0.4, 0.34) == 0.4  # out of it, the jamb still near: kept
+    assert restore_c_s(0.5, 0.4, 0.45) == 0.45  # getting clear: follows the echo
+    assert restore_c_s(0.5, 0.45, 0.9) == 0.5  # clear: the leg's own
+    assert restore_c_s(0.5, 0.5, 0.3) == 0.5  # never lowered by an echo alone
+
+    spec = world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    nav, _ = _first_route(spec)
+    n = 16
+    ranges = np.full(n, 6.5)
+    ranges[4] = 0.34 - 0.225  # a jamb 0.34 m to the left
+    obs = Observation(5.0, ranges, np.arange(n) * 2 * math.pi / n, math.radians(30.0), 0.15,
+                      6.5, 0.225, np.ones(n, bool), (3.0, 3.0, 0.0), (9.0, 3.0), 0.1)
+    nav._c_s_prev = 0.4  # the last tick was in a doorway
+    assert nav._commit_c_s(obs) == pytest.approx(0.4)
+    ranges[4] = 0.47 - 0.225
+    assert nav._commit_c_s(obs) == pytest.approx(0.47)
+    ranges[4] = 6.5
+    assert math.isnan(nav._commit_c_s(obs))  # the world's C_s again

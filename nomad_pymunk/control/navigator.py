@@ -73,6 +73,8 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   sweeps: robots passed furniture beside their heading 0.05-0.12 m inside C_s at its
   0.15 m/s near-speed cap, and one accelerated into a box whose echo a dropout had hidden
   for one scan (before: 88-100% of runs per family within C_s - 0.05 m; after: 100%).
+  After a passage the C_s in force is raised back no faster than the nearest echo allows
+  (:func:`restore_c_s`; the ``passage_end`` event names the value it returns to).
 * **No route**: an event ``{"type": "no_route", "reason": ...}``; the run ends ``no_route``.
 * **Recovery**: from its own pose estimate, the controller finds it is *stalled* (moved less
   than ``stall_distance`` in ``stall_time`` while commanding less than ``loop_travel`` of
@@ -198,6 +200,18 @@ def keep_speed(points: np.ndarray, pose: tuple[float, float, float], target: flo
         ri = r[inside]
         best = min(best, float((rate * np.maximum(0.0, ri - floor) * ri / a[inside]).min()))
     return best
+
+
+def restore_c_s(leg_c_s: float, prev: float, nearest: float) -> float:
+    """The C_s in force (m) on a leg whose own is ``leg_c_s`` (m), the previous tick's in
+    force ``prev`` (m) and the nearest echo ``nearest`` (m from the centre): lowered at
+    once, raised back no faster than the robot gets clear, ``min(leg_c_s, max(prev,
+    nearest))``. A re-route out of a doorway (its first leg not narrow) raised C_s from
+    0.4 to 0.5 m while a jamb was 0.34 m away: the clearance then counted 0.16 m inside the
+    C_s in force (seen: scattered 12 seed 9)."""
+    if leg_c_s <= prev:
+        return leg_c_s
+    return min(leg_c_s, max(prev, nearest))
 
 
 def leg_v0(speed: float, c: float, alpha: float, gamma: float, max_speed: float) -> float:
@@ -400,6 +414,7 @@ class Navigator:
         self._departures = {k: v for k, v in LEG_DEPARTURES.items() if k not in given}
         # the C_s guard's recent echoes: (t, arc points, m, world), :meth:`_keep_speed`
         self._keep_echoes: deque[tuple[float, np.ndarray]] = deque()
+        self._c_s_prev = self.c_s  # the C_s in force on the last tick, m (:meth:`_c_s_force`)
         self._blank = 0.0  # m from the centre: nearer echoes read min_range (first obs.)
 
     # ------------------------------------------------------------------ routes
@@ -931,7 +946,7 @@ class Navigator:
                 v = 0.0 if blind_ahead(obs) else min(act.v, self._keep_speed(obs))
                 self._v_prev = v
                 return dataclasses.replace(act, v=v, events=tuple(events),
-                                           safety_distance=self._c_s_now())
+                                           safety_distance=self._commit_c_s(obs))
             if self.failed:
                 return Action(0.0, 0.0, events=tuple(events))
             if not self._leg_started:
@@ -983,7 +998,7 @@ class Navigator:
             self._leg_started = False
         self._v_prev = v
         return Action(v, act.omega, s_d=act.s_d, ref=act.ref, d=act.d, done=done,
-                      events=tuple(events), safety_distance=self._c_s_now())
+                      events=tuple(events), safety_distance=self._commit_c_s(obs))
 
     def _check_lag(self, obs: Observation) -> list[dict[str, Any]]:
         """Restart the leg from the pose when the reference point has been farther than
@@ -1019,21 +1034,36 @@ class Navigator:
 
     def _keep_speed(self, obs: Observation) -> float:
         """The C_s guard's speed cap (m/s): the braking curve of the hybrid controller's
-        speed guard (half the body's acceleration) to :func:`keep_gap` for the C_s in force
-        less ``keep_slack``; inf when off."""
+        speed guard (half the body's acceleration), :func:`keep_speed` for the C_s in force
+        (:meth:`_c_s_force`); inf when off."""
         if self.p.keep_slack < 0.0:
             return math.inf
         mem = self._keep_echoes
         mem.append((obs.t, echo_arcs(obs)))
         while mem and obs.t - mem[0][0] > self.p.keep_memory + 1e-9:
             mem.popleft()
-        c_s = self._c_s_now()
-        c_s = self.c_s if math.isnan(c_s) else c_s
+        c_s = self._c_s_force(obs)
         p = self.p
         pts = np.concatenate([q for _, q in mem])
         pose = (float(obs.pose[0]), float(obs.pose[1]), float(obs.pose[2]))
         return keep_speed(pts, pose, c_s - p.keep_slack, c_s - max(p.keep_floor, p.keep_slack),
                           0.5 * self.limits.max_accel, p.keep_rate)
+
+    def _c_s_force(self, obs: Observation) -> float:
+        """The C_s in force this tick (m): the leg's (:meth:`_c_s_now`, nan: the world's),
+        raised back after a passage no faster than the scan's nearest echo allows
+        (:func:`restore_c_s`)."""
+        leg = self._c_s_now()
+        leg = self.c_s if math.isnan(leg) else leg
+        echo = obs.ranges < obs.max_range - 1e-6
+        nearest = float(obs.ranges[echo].min()) + obs.turret_radius if echo.any() else math.inf
+        return restore_c_s(leg, self._c_s_prev, nearest)
+
+    def _commit_c_s(self, obs: Observation) -> float:
+        """:meth:`_c_s_force`, kept for the next tick; as ``Action.safety_distance`` (nan when
+        it is the world's)."""
+        c = self._c_s_prev = self._c_s_force(obs)
+        return c if c < self.c_s else math.nan
 
     def _c_s_now(self) -> float:
         leg = self.legs[self.leg] if self.legs else None
