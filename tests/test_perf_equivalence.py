@@ -185,3 +185,27 @@ def test_scan_reads_as_cffi_attribute_access(noise: bool) -> None:
                 best = min(best, r)
             want[b] = best
         assert got.tobytes() == want.tobytes()
+
+
+def test_pieces_sharing_vertices_group_as_networkx_groups_them() -> None:
+    """The sonar's grouping of convex pieces by shared vertices (scipy's csgraph, to spare
+    the networkx import) gives networkx's connected components, in first-seen order, on
+    random sets of pieces drawn from a few vertices (so that many share)."""
+    import random
+
+    import networkx as nx
+
+    def reference(pieces: list) -> list:
+        g = nx.Graph()
+        g.add_nodes_from(range(len(pieces)))
+        first: dict = {}
+        for k, piece in enumerate(pieces):
+            for v in piece:
+                g.add_edge(first.setdefault(v, k), k)
+        return sorted((sorted(c) for c in nx.connected_components(g)), key=lambda c: c[0])
+
+    rng = random.Random(1)
+    for _ in range(500):
+        pieces = [[(float(rng.randint(0, 15)), 0.0) for _ in range(rng.randint(1, 4))]
+                  for _ in range(rng.randint(0, 12))]
+        assert sonar._groups_sharing_vertices(pieces) == reference(pieces)

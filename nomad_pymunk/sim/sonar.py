@@ -578,13 +578,22 @@ def _thin_indices(pieces: tuple[tuple[tuple[float, float], ...], ...], gap: floa
 
 def _groups_sharing_vertices(pieces: list[list[tuple[float, float]]]) -> list[list[int]]:
     """Indices of ``pieces`` grouped into connected sets by exactly shared vertices (the
-    convex pieces of one obstacle), in first-seen order."""
-    import networkx as nx
+    convex pieces of one obstacle), in first-seen order. Connected components by scipy's
+    csgraph (loaded with the package anyway) rather than networkx, whose import costs
+    0.15 s per process (measured with ``-X importtime``); the groups are the same."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
 
-    g = nx.Graph()
-    g.add_nodes_from(range(len(pieces)))
+    n = len(pieces)
     first: dict[tuple[float, float], int] = {}
+    rows, cols = [], []
     for k, piece in enumerate(pieces):
         for v in piece:
-            g.add_edge(first.setdefault(v, k), k)
-    return sorted((sorted(c) for c in nx.connected_components(g)), key=lambda c: c[0])
+            rows.append(first.setdefault(v, k))
+            cols.append(k)
+    graph = coo_matrix((np.ones(len(rows)), (rows, cols)), shape=(n, n))
+    _, labels = connected_components(graph, directed=False)
+    groups: dict[int, list[int]] = {}
+    for k, lab in enumerate(labels.tolist()):
+        groups.setdefault(lab, []).append(k)
+    return sorted(groups.values(), key=lambda c: c[0])
