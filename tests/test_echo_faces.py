@@ -200,3 +200,21 @@ def test_equal_readings_get_the_face_half_a_quantum_gives():
     got = [a for a in np.arctan2(hyp[:, 1], hyp[:, 0] - R) if a < EDGE]  # beam 0's own
     assert got[0] == pytest.approx(foot, abs=1e-9)
     assert len(_hyp(r)[3]) == 0
+
+
+def test_a_beam_between_two_that_read_the_same_gets_hypotheses_on_both_sides():
+    """A wall read head-on by beams 15, 0 and 1 (beam 0 the nearer, its neighbours alike):
+    beam 0's hypotheses come from each neighbour, on each side of its axis, each from the
+    foot that neighbour's reading gives (by hand, ``_far`` inverted) toward its overlap."""
+    r0 = 2.8
+    r_side = _far(r0, math.radians(2.0))  # the face a foot 2 deg off would give
+    r = _ranges(b0=r0, b1=r_side, b15=r_side)
+    *_, hyp, hyp_r, _ = _hyp(r, range_sigma=0.01, range_quantum=0.0254)
+    ang = np.arctan2(hyp[:, 1], hyp[:, 0] - R)[hyp_r == r0]  # beam 0's, off its axis
+    foot = _face_foot(r0, r_side, EDGE, HALF, R)
+    assert foot == pytest.approx(math.radians(2.0), abs=1e-6)
+    up, down = ang[ang > 0], ang[ang < 0]
+    assert len(up) and len(down)
+    assert up.min() == pytest.approx(foot, abs=1e-9)
+    assert down.max() == pytest.approx(-foot, abs=1e-9)
+    assert up.max() < EDGE and down.min() > -EDGE

@@ -76,8 +76,9 @@ def place_echoes(
     *Face hypotheses* (``hedge_step`` > 0, a departure): when two beams read the same and
     one point in their overlap explains them, a flat face may explain them too (with noise
     on, any face read head-on near the overlap; with an exact sonar, one whose foot is a few
-    degrees off it, fig6's box). Then the nearer beam's cone also gets the face the two
-    readings give as they are (its foot by :func:`_face_foot` with no margin, up to the
+    degrees off it, fig6's box). Then the nearer beam's cone (both beams' when the two read
+    exactly alike; on both sides when both neighbours read the same) also gets the face the
+    two readings give as they are (its foot by :func:`_face_foot` with no margin, up to the
     overlap's edge; two equal readings are taken half a quantum apart, the mean of what the
     rounding hides when the farther is the longer), as points at its range every
     ``hedge_step`` m, inside what the longer-reading neighbours leave. They are returned
@@ -89,8 +90,9 @@ def place_echoes(
     left: a lone beam whose neighbours read longer keeps the 15 deg between their cones
     (``w`` = 7.5 deg, 0.38 m at 2.9 m), an echo in the overlap of two cones the 7.5 deg
     overlap (``w`` = 3.75 deg); an echo put at a cone edge by a shorter neighbour, or on the
-    axis because the constraints conflict, is a guess and keeps the whole cone (``w = fov/2``);
-    an echo placed on a face keeps the overlap's 3.75 deg.
+    axis because the constraints conflict, is a guess and keeps the whole cone (``w = fov/2``),
+    except an echo whose two neighbours both read the same (a surface across the cone, above):
+    it and an echo placed on a face keep the overlap's 3.75 deg.
     """
     r: list[float] = np.asarray(ranges, dtype=float).tolist()
     b: tuple[float, ...] = tuple(np.asarray(bearings, dtype=float).tolist())
@@ -117,7 +119,7 @@ def place_echoes(
         same = 0  # neighbours that read the same
         w_face = 0.0  # > 0: placed on a face, with an overlap's uncertainty (rad)
         xlo, xhi = -half, half  # what the longer-reading neighbours leave (rad)
-        hedge: tuple[float, ...] | None = None  # face hypothesis: foot, edge, width, rad
+        hedges: list[tuple[float, ...]] = []  # face hypotheses: foot, edge, width (rad)
         if n >= 3:
             tol = same_abs + same_rel * ri
             for j, edge, pos in neighbours[i]:
@@ -138,7 +140,8 @@ def place_echoes(
                         foot = _face_foot(ri, far, edge, half, turret_radius)
                         if foot is not None:
                             sgn = 1.0 if pos else -1.0
-                            hedge = (foot * sgn, abs(edge) * sgn, 0.5 * (half - abs(edge)))
+                            hedges.append((foot * sgn, abs(edge) * sgn,
+                                           0.5 * (half - abs(edge))))
                 elif diff > tol:  # j would have seen it: not in the overlap
                     lo, hi = (lo, min(hi, edge)) if pos else (max(lo, edge), hi)
                     xlo, xhi = (xlo, min(xhi, edge)) if pos else (max(xlo, edge), xhi)
@@ -157,7 +160,7 @@ def place_echoes(
                     y + turret_radius * math.sin(a) + ri * math.sin(a + off)))
         rng.append(ri)
         sig.append(ri * math.tan(w))
-        if hedge is not None:
+        for hedge in hedges:  # one per neighbour that reads the same, on its side
             ox, oy = x + turret_radius * math.cos(a), y + turret_radius * math.sin(a)
             for psi in _hedge_angles(hedge, xlo, xhi, ri, hedge_step):
                 hyp.append((ox + ri * math.cos(a + psi), oy + ri * math.sin(a + psi)))

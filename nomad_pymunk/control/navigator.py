@@ -258,7 +258,7 @@ class NavParams:
     lag_time: float = 1.0  # s
     lag_interval: float = 3.0  # shortest time between two restarts, s
     # the C_s guard: no straight drive brings the centre nearer than C_s in force - this to an
-    # echo (:func:`keep_gap`); < 0: off
+    # echo (:func:`keep_speed`); < 0: off
     keep_slack: float = 0.02
     keep_floor: float = 0.045  # ... and never deeper than C_s in force - this, m
     keep_rate: float = 2.0  # ... approaching an echo within it at most this x the depth left, 1/s
