@@ -188,6 +188,29 @@ def test_c_s_guard_remembers_an_echo_through_a_dropout():
     assert nav._keep_speed(obs(21.0, np.full(n, 6.5))) == math.inf  # forgotten after 0.5 s
 
 
+def test_c_s_guard_places_only_fresh_readings():
+    """With sequential firing a held reading was taken at an earlier pose: its arc is not
+    placed again from this one (it would lie farther than the echo once the robot has moved
+    toward it); the fresh readings' arcs are, and are those of the same ranges all fresh."""
+    from nomad_pymunk.control.navigator import echo_arcs
+
+    n = 16
+    bearings = np.arange(n) * 2 * math.pi / n
+    ranges = np.full(n, 6.5)
+    ranges[0], ranges[4] = 1.0, 2.0
+    fresh = np.zeros(n, bool)
+    fresh[4] = True  # beam 0's 1.0 m is held from an earlier scan
+
+    def obs(fr: np.ndarray) -> Observation:
+        return Observation(0.0, ranges, bearings, math.radians(30.0), 0.15, 6.5, 0.225, fr,
+                           (0.0, 0.0, 0.0), (9.0, 0.0), 0.1)
+
+    held = echo_arcs(obs(fresh))
+    assert len(held) == 5 and np.allclose(np.hypot(*held.T), 2.225)  # beam 4's only
+    both = echo_arcs(obs(np.ones(n, bool)))
+    assert len(both) == 10 and np.allclose(both[5:], held)
+
+
 def test_c_s_in_force_is_raised_back_after_a_passage_only_as_the_robot_gets_clear():
     """A re-route out of a doorway whose first leg is not narrow raised the C_s in force
     from 0.4 to 0.5 m while a jamb was 0.34 m away: the clearance counted 0.16 m inside

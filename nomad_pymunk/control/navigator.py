@@ -154,10 +154,13 @@ def blind_ahead(obs: Observation, bearing: float = BLIND_BEARING) -> bool:
 
 
 def echo_arcs(obs: Observation, samples: int = 5) -> np.ndarray:
-    """Each reading's cone arc (m, world frame of ``obs.pose``), (k, 2): ``samples`` points
-    across ``obs.fov`` at ``range + turret_radius`` from the centre (the echo may lie anywhere
-    in the cone); readings at max range (no echo) give none."""
-    echo = obs.ranges < obs.max_range - 1e-6
+    """Each fresh reading's cone arc (m, world frame of ``obs.pose``), (k, 2): ``samples``
+    points across ``obs.fov`` at ``range + turret_radius`` from the centre (the echo may lie
+    anywhere in the cone); readings at max range (no echo) give none, and nor do held ones
+    (``firing = "sequential"``): taken at an earlier pose, they would be placed from this one
+    (the C_s guard keeps the arcs of the last ``keep_memory`` s, 0.5 s, longer than the
+    sequential ring's 0.4 s cycle)."""
+    echo = (obs.ranges < obs.max_range - 1e-6) & obs.fresh
     if not echo.any():
         return np.zeros((0, 2))
     x, y, th = obs.pose
