@@ -156,12 +156,11 @@ def place_echoes(
         else:
             w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
         a = th + b[i]
-        out.append((x + turret_radius * math.cos(a) + ri * math.cos(a + off),
-                    y + turret_radius * math.sin(a) + ri * math.sin(a + off)))
+        ox, oy = x + turret_radius * math.cos(a), y + turret_radius * math.sin(a)
+        out.append((ox + ri * math.cos(a + off), oy + ri * math.sin(a + off)))
         rng.append(ri)
         sig.append(ri * math.tan(w))
         for hedge in hedges:  # one per neighbour that reads the same, on its side
-            ox, oy = x + turret_radius * math.cos(a), y + turret_radius * math.sin(a)
             for psi in _hedge_angles(hedge, xlo, xhi, ri, hedge_step):
                 hyp.append((ox + ri * math.cos(a + psi), oy + ri * math.sin(a + psi)))
                 hyp_r.append(ri)

@@ -431,7 +431,8 @@ class Planner:
     def update(self, obs: Observation, s_ref: float) -> tuple[Path | None, list[dict[str, Any]]]:
         """Map this scan, and plan or replan if it calls for it."""
         x, y, _ = obs.pose
-        step = self.prm.echo_hedge_step
+        # face hypotheses only until the first plan, the one plan that uses them (_plan)
+        step = self.prm.echo_hedge_step if self.side is None else 0.0
         placed = place_echoes(obs.ranges, obs.bearings, obs.pose, obs.turret_radius,
                               obs.max_range, obs.fov, obs.fresh, self.map_range,
                               self.prm.echo_same_abs, self.prm.echo_same_rel, spread=True,
