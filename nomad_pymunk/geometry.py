@@ -249,21 +249,36 @@ def is_convex(poly: Sequence[Point]) -> bool:
 def ear_clip(poly: Sequence[Point]) -> list[list[Point]]:
     """Triangulate a simple polygon by ear clipping; triangles are counter-clockwise
     (the world builder's fallback when pymunk's convex decomposition loses area). The first
-    ear from the start of the remaining ring is clipped each time."""
+    ear from the start of the remaining ring is clipped each time.
+
+    Each pass re-tests the ring from its start, so a corner that was no ear is met again on
+    every pass: what made it fail is kept and reused while it still holds (the same
+    corner triple turned clockwise, or the same remaining vertex inside it), so only the
+    corners whose answer can have changed are tested again: the same triangles, in the same
+    order, without the quadratic re-testing."""
     pts = ccw(poly)
     idx = list(range(len(pts)))
     xy = np.asarray(pts, dtype=float).reshape(-1, 2)
     alive = np.ones(len(pts), dtype=bool)
     tris: list[list[Point]] = []
+    # corner triple -> why it is no ear: -1 turned clockwise (a pure function of the
+    # triple), else the index of a remaining vertex inside its triangle (holds while alive)
+    no_ear: dict[tuple[int, int, int], int] = {}
     guard = 0
     while len(idx) > 3 and guard < 10 * len(pts) ** 2:
         guard += 1
         for k in range(len(idx)):
             i0, i1, i2 = idx[k - 1], idx[k], idx[(k + 1) % len(idx)]
+            why = no_ear.get((i0, i1, i2))
+            if why is not None and (why < 0 or alive[why]):
+                continue
             a, b, c = pts[i0], pts[i1], pts[i2]
             if _orient(a, b, c) <= 0:
+                no_ear[(i0, i1, i2)] = -1
                 continue
-            if _any_inside(pts, xy, alive, idx, (i0, i1, i2), a, b, c):
+            inside = _first_inside(pts, xy, alive, idx, (i0, i1, i2), a, b, c)
+            if inside >= 0:
+                no_ear[(i0, i1, i2)] = inside
                 continue
             tris.append([a, b, c])
             idx.pop(k)
@@ -279,18 +294,28 @@ def ear_clip(poly: Sequence[Point]) -> list[list[Point]]:
 def _any_inside(pts: list[Point], xy: np.ndarray, alive: np.ndarray, idx: list[int],
                 own: tuple[int, int, int], a: Point, b: Point, c: Point) -> bool:
     """Whether a remaining vertex other than the triangle's own lies in triangle abc
-    (boundary included). Many vertices: the same three orientation tests in numpy, the same
+    (boundary included)."""
+    return _first_inside(pts, xy, alive, idx, own, a, b, c) >= 0
+
+
+def _first_inside(pts: list[Point], xy: np.ndarray, alive: np.ndarray, idx: list[int],
+                  own: tuple[int, int, int], a: Point, b: Point, c: Point) -> int:
+    """A remaining vertex other than the triangle's own that lies in triangle abc (boundary
+    included), or -1. Many vertices: the same three orientation tests in numpy, the same
     float operations in the same order, so the same answers, at a tenth of the time on a
     floor plan's walls (hand-vectorised: ear clipping is most of such a world's set-up)."""
     if len(idx) < 32:
-        return any(_inside_triangle(pts[j], a, b, c) for j in idx if j not in own)
+        return next((j for j in idx if j not in own and _inside_triangle(pts[j], a, b, c)),
+                    -1)
     keep = alive.copy()
     keep[list(own)] = False
-    px, py = xy[keep, 0], xy[keep, 1]
+    cand = np.flatnonzero(keep)
+    px, py = xy[cand, 0], xy[cand, 1]
     inside = ((b[0] - a[0]) * (py - a[1]) - (b[1] - a[1]) * (px - a[0]) >= 0.0)
     inside &= ((c[0] - b[0]) * (py - b[1]) - (c[1] - b[1]) * (px - b[0]) >= 0.0)
     inside &= ((a[0] - c[0]) * (py - c[1]) - (a[1] - c[1]) * (px - c[0]) >= 0.0)
-    return bool(inside.any())
+    hit = np.flatnonzero(inside)
+    return int(cand[hit[0]]) if len(hit) else -1
 
 
 def _inside_triangle(p: Point, a: Point, b: Point, c: Point) -> bool:
