@@ -156,8 +156,11 @@ def coo_graph(free: np.ndarray, cell_cost: np.ndarray, res: float) -> csr_matrix
                       shape=(n, n))
 
 
+@pytest.mark.parametrize("block", [1 << 15, 64, 7, 1])  # one block; many, uneven, single
 @pytest.mark.parametrize("edge_free", [False, True])
-def test_build_graph_is_the_sorted_coo_build(edge_free: bool) -> None:
+def test_build_graph_is_the_sorted_coo_build(edge_free: bool, block: int,
+                                             monkeypatch: pytest.MonkeyPatch) -> None:
+    monkeypatch.setattr(routegrid, "GRAPH_BLOCK", block)
     rng = np.random.default_rng(3)
     free = rng.random((37, 23)) < 0.7
     if edge_free:  # free cells on the border: no neighbour may wrap round a row

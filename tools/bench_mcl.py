@@ -9,13 +9,15 @@ It runs twice: with the unexpected-obstacle gate (the default; it marches the fe
 that read short along the distance field) and without it, to show what the gate costs.
 
 Then whole mapped-world runs (``--runs`` for these alone): each shipped world with a map
-(warehouse, tb3-sandbox) in a fresh process, timed around ``Simulation(spec, 0, "fused")``
-and ``run()`` after the world file is loaded, as a ``nomad-sim run`` spends it (the lazy
-imports of the controller's modules count as set-up). Printed: the set-up split into the
-likelihood field, the route grid, the walls (the pymunk world), the sonar ring and the
-rest; the real-time factor of the loop alone and of the whole run (set-up included, target
->= 50x), and their ratio, all from the same run; the world file's load (the map import,
-cached per file) is shown apart.
+(warehouse, tb3-sandbox) in a fresh process, timed around the world file's load (its map
+import: the floor plan vectorised), ``Simulation(spec, 0, "fused")`` (the set-up; the lazy
+imports of the controller's modules count here) and ``run()`` (the loop). Printed: the
+set-up split into the likelihood field, the route grid, the walls (the pymunk world), the
+sonar ring and the rest; the real-time factor of the loop alone, of set-up + loop, and of
+world file + set-up + loop (the figure with the target >= 50x), all from the same run; and
+the whole command as a user types it, ``nomad-sim run WORLD --out DIR`` in its own process
+from the interpreter's start to the run directory written (the package's imports, about
+0.5 s of numpy, scipy, shapely, pydantic and pymunk, are in this one only).
 
     PYTHONPATH=. python tools/bench_mcl.py [--particles 1000] [--ticks 600] [--repeat 3]
     PYTHONPATH=. python tools/bench_mcl.py --runs [--seed 0] [--before /path/to/old/tree]
@@ -27,8 +29,10 @@ import argparse
 import json
 import math
 import os
+import resource
 import subprocess
 import sys
+import tempfile
 import time
 from pathlib import Path
 
@@ -71,7 +75,7 @@ def timed(cls, name):
 timed(likelihood.LikelihoodField, "field")
 timed(world.World, "walls")
 timed(sonar.SonarRing, "sonar")
-t0 = wall()
+t0, c0 = wall(), cpu()
 spec = worldfile.load(resolve_world(sys.argv[1]))
 t1, c1 = wall(), cpu()
 import nomad_pymunk.control.route as route  # imported here only to wrap it: timed as set-up
@@ -80,8 +84,9 @@ sim = Simulation(spec, int(sys.argv[2]), "fused")
 t2, c2 = wall(), cpu()
 sim.run()
 t3, c3 = wall(), cpu()
-print(json.dumps({"load": t1 - t0, "setup": t2 - t1, "run": t3 - t2, "setup_cpu": c2 - c1,
-                  "run_cpu": c3 - c2, "sim_t": sim.t, "end": sim.end_reason, **parts}))
+print(json.dumps({"load": t1 - t0, "load_cpu": c1 - c0, "setup": t2 - t1, "run": t3 - t2,
+                  "setup_cpu": c2 - c1, "run_cpu": c3 - c2, "sim_t": sim.t,
+                  "end": sim.end_reason, **parts}))
 """
 
 
@@ -168,23 +173,46 @@ def run_once(tree: Path, name: str, seed: int) -> dict[str, float | str]:
     return json.loads(out.splitlines()[-1])
 
 
+def cli_once(tree: Path, name: str, seed: int) -> dict[str, float]:
+    """``nomad-sim run NAME --out DIR`` with the code of ``tree`` in a fresh process, as a
+    user runs it: from the interpreter's start to the run directory written (imports, the
+    world file's map import, set-up, the loop, the files). CPU s (user + system, from the
+    kernel's count for the child) and wall s."""
+    env = dict(os.environ, PYTHONPATH=str(tree))
+    with tempfile.TemporaryDirectory() as out:
+        before = resource.getrusage(resource.RUSAGE_CHILDREN)
+        t0 = time.perf_counter()
+        subprocess.run([sys.executable, "-m", "nomad_pymunk.cli.main", "run", name, "--seed",
+                        str(seed), "--out", out], env=env, cwd=tree, check=True,
+                       capture_output=True)
+        wall = time.perf_counter() - t0
+        after = resource.getrusage(resource.RUSAGE_CHILDREN)
+    cpu = (after.ru_utime - before.ru_utime) + (after.ru_stime - before.ru_stime)
+    return {"cpu": cpu, "wall": wall}
+
+
 def describe(label: str, r: dict) -> tuple[float, float]:
     """Print one run's set-up split and real-time factors; return (set-up CPU s, whole x
     in CPU time)."""
     t = r["sim_t"]
     rest = r["setup_cpu"] - sum(r.get(k, 0.0) for k in ("field", "route", "walls", "sonar"))
-    print(f"  {label}: {t:.1f} s simulated, end {r['end']}; set-up CPU {r['setup_cpu']:.3f} s "
+    print(f"  {label}: {t:.1f} s simulated, end {r['end']}; world file load CPU "
+          f"{r['load_cpu']:.3f} s (the map import); set-up CPU {r['setup_cpu']:.3f} s "
           f"= field {r.get('field', 0.0):.3f} + route grid {r.get('route', 0.0):.3f} + walls "
           f"{r['walls']:.3f} + sonar {r['sonar']:.3f} + rest (imports, controller, "
-          f"particles) {rest:.3f}; loop CPU {r['run_cpu']:.3f} s; world file load "
-          f"{r['load']:.3f} s wall")
-    for clock, setup, run in (("wall", r["setup"], r["run"]),
-                              ("CPU", r["setup_cpu"], r["run_cpu"])):
-        loop_x, whole_x = t / run, t / (setup + run)
-        print(f"    real-time factor by {clock} time: loop {loop_x:.0f}x, whole run "
-              f"{whole_x:.0f}x (whole / loop {whole_x / loop_x:.2f}); whole run / the "
-              f"{TARGET_RTF:.0f}x target: {whole_x / TARGET_RTF:.2f}")
-    return r["setup_cpu"], t / (r["setup_cpu"] + r["run_cpu"])
+          f"particles) {rest:.3f}; loop CPU {r['run_cpu']:.3f} s")
+    for clock, load, setup, run in (("wall", r["load"], r["setup"], r["run"]),
+                                    ("CPU", r["load_cpu"], r["setup_cpu"], r["run_cpu"])):
+        loop_x, whole_x, file_x = t / run, t / (setup + run), t / (load + setup + run)
+        print(f"    real-time factor by {clock} time: loop {loop_x:.0f}x, set-up + loop "
+              f"{whole_x:.0f}x, world file + set-up + loop {file_x:.0f}x (/ loop "
+              f"{file_x / loop_x:.2f}; / the {TARGET_RTF:.0f}x target {file_x / TARGET_RTF:.2f})")
+    if "cli_cpu" in r:
+        print(f"    the whole command (nomad-sim run {label.split(',')[0]} --out DIR, a fresh "
+              f"process: interpreter, imports, map import, set-up, loop, files): "
+              f"{t / r['cli_cpu']:.0f}x by CPU time ({r['cli_cpu']:.3f} s), "
+              f"{t / r['cli_wall']:.0f}x by wall time ({r['cli_wall']:.3f} s)")
+    return r["setup_cpu"] + r["load_cpu"], t / (r["load_cpu"] + r["setup_cpu"] + r["run_cpu"])
 
 
 def whole_runs(seed: int, before: Path | None, repeat: int) -> None:
@@ -200,14 +228,18 @@ def whole_runs(seed: int, before: Path | None, repeat: int) -> None:
                 if tree is None:
                     continue
                 r = run_once(tree, name, seed)
-                if label not in best or (r["setup_cpu"] + r["run_cpu"]
-                                         < best[label]["setup_cpu"] + best[label]["run_cpu"]):
-                    best[label] = r
+                c = cli_once(tree, name, seed)
+                key = r["load_cpu"] + r["setup_cpu"] + r["run_cpu"]
+                if label not in best or key < best[label]["key"]:
+                    best[label] = dict(r, key=key)
+                if c["cpu"] < best[label].get("cli_cpu", math.inf):
+                    best[label]["cli_cpu"], best[label]["cli_wall"] = c["cpu"], c["wall"]
         got = {label: describe(f"{name}, {label}", r) for label, r in best.items()}
         if "before" in got:
             (s0, x0), (s1, x1) = got["before"], got["this tree"]
-            print(f"    {name}: set-up CPU {s0 / s1:.1f}x shorter, whole run {x1 / x0:.2f}x "
-                  f"faster than before (CPU time)")
+            print(f"    {name}: world file + set-up CPU {s0 / s1:.1f}x shorter, world file + "
+                  f"set-up + loop {x1 / x0:.2f}x faster than before (CPU time); the whole "
+                  f"command {best['before']['cli_cpu'] / best['this tree']['cli_cpu']:.2f}x")
 
 
 def main() -> None:

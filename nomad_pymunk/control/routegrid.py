@@ -86,34 +86,70 @@ def clearance_cost(d: np.ndarray | float, inflation: float, preferred: float,
     return 1.0 + weight * u * u
 
 
+#: Cells per block in :func:`build_graph`: its scratch arrays stay small (a few MB), so a
+#: fresh process does not fault in some 80 MB of new pages for them (that, not the
+#: arithmetic, was most of a 30 x 50 m floor plan's graph build).
+GRAPH_BLOCK = 1 << 15
+
+
 def build_graph(free: np.ndarray, cell_cost: np.ndarray, res: float) -> csr_matrix:
     """The 8-connected graph of the ``free`` cells (flat index ``i * cols + j``), both
     directions, edge weight = mean cost of its two cells x step length (m).
 
     Built straight in canonical CSR form (per row, columns ascending, no duplicates): the
     arrays scipy's ``csr_matrix((w, (src, dst)))`` gives after its sort, bit for bit (the
-    weight of a pair is the same expression either way round), without the sort."""
+    weight of a pair is the same expression either way round), without the sort. Only the
+    free cells are visited (another cell's row is empty), in blocks of ``GRAPH_BLOCK``
+    cells written straight into the output arrays."""
     ny, nx = free.shape
     n, m = ny * nx, len(NEIGHBOURS)
-    ok = np.zeros((ny, nx, m), dtype=bool)  # (cell, neighbour): a CSR row's entries in order
-    wts = np.empty((m, ny, nx))
-    for k, (di, dj) in enumerate(NEIGHBOURS):
-        # the cells (i, j) whose neighbour (i + di, j + dj) is on the grid
-        here = (slice(max(0, -di), ny - max(0, di)), slice(max(0, -dj), nx - max(0, dj)))
-        there = (slice(max(0, di), ny + min(0, di)), slice(max(0, dj), nx + min(0, dj)))
-        ok[here + (k,)] = free[here] & free[there]
-        # 0.5 (c_a + c_b) x step: the sum is the same either way round
-        np.add(cell_cost[here], cell_cost[there], out=wts[k][here])
-        wts[k][here] *= 0.5
-        wts[k][here] *= math.hypot(di, dj) * res
-    ok = ok.reshape(n * m)
-    indptr = np.zeros(n + 1, dtype=np.int64)
-    np.cumsum(_count_per_cell(ok, m), out=indptr[1:])
-    offsets = np.array([di * nx + dj for di, dj in NEIGHBOURS], dtype=np.int64)
     idx_dtype = np.int32 if n * m < 2**31 else np.int64
-    targets = (np.arange(n, dtype=idx_dtype)[:, None] + offsets.astype(idx_dtype)).reshape(-1)
-    data = np.moveaxis(wts, 0, -1)[ok.reshape(ny, nx, m)]
-    return csr_matrix((data, targets[ok], indptr.astype(idx_dtype)), shape=(n, n))
+    flat = free.reshape(-1)
+    cost = cell_cost.reshape(-1)
+    cells = np.flatnonzero(flat).astype(idx_dtype)  # ascending: the CSR rows in order
+    offsets = np.array([di * nx + dj for di, dj in NEIGHBOURS], dtype=idx_dtype)
+    steps = np.array([math.hypot(di, dj) * res for di, dj in NEIGHBOURS])
+    counts = np.zeros(n, dtype=np.int64)
+    blocks = [(b, min(b + GRAPH_BLOCK, len(cells))) for b in range(0, len(cells), GRAPH_BLOCK)]
+    oks = []
+    for b0, b1 in blocks:
+        ok = _free_neighbours(cells[b0:b1], offsets, flat, ny, nx)
+        counts[cells[b0:b1]] = _count_per_cell(ok.reshape(-1), m)
+        oks.append(np.packbits(ok, axis=None))
+    indptr = np.zeros(n + 1, dtype=np.int64)
+    np.cumsum(counts, out=indptr[1:])
+    data = np.empty(int(indptr[-1]))
+    indices = np.empty(int(indptr[-1]), dtype=idx_dtype)
+    at = 0
+    for (b0, b1), packed in zip(blocks, oks, strict=True):
+        c = cells[b0:b1]
+        ok = np.unpackbits(packed, count=(b1 - b0) * m).view(bool).reshape(b1 - b0, m)
+        nb = c[:, None] + offsets[None, :]
+        np.clip(nb, 0, n - 1, out=nb)  # off-grid neighbours (never an edge) read a cell
+        # 0.5 (c_a + c_b) x step: the sum is the same either way round
+        w = cost[c][:, None] + cost[nb]
+        w *= 0.5
+        w *= steps[None, :]
+        k = int(np.count_nonzero(ok))
+        data[at:at + k] = w[ok]
+        indices[at:at + k] = nb[ok]
+        at += k
+    return csr_matrix((data, indices, indptr.astype(idx_dtype)), shape=(n, n))
+
+
+def _free_neighbours(cells: np.ndarray, offsets: np.ndarray, flat: np.ndarray, ny: int,
+                     nx: int) -> np.ndarray:
+    """For the flat ``cells``: which of their 8 neighbours (``NEIGHBOURS`` order) are on the
+    grid and free, bool (k, 8)."""
+    n = ny * nx
+    nb = cells[:, None] + offsets[None, :]
+    i, j = np.divmod(cells, nx)
+    ok = np.empty(nb.shape, dtype=bool)
+    for k, (di, dj) in enumerate(NEIGHBOURS):
+        ok[:, k] = ((i + di >= 0) & (i + di < ny)) & ((j + dj >= 0) & (j + dj < nx))
+    np.clip(nb, 0, n - 1, out=nb)
+    ok &= flat[nb]
+    return ok
 
 
 def _count_per_cell(ok: np.ndarray, m: int) -> np.ndarray:
