@@ -333,3 +333,18 @@ def test_tb3_sandbox_map() -> None:
     pillars = [Polygon(r) for r in res.polygons if Polygon(r).area < 1.0]
     assert len(pillars) == 9
     assert any(p.contains(Point(0.0, 0.0)) for p in pillars)  # the middle pillar
+
+
+@pytest.mark.parametrize("mode", ["trinary", "scale", "raw"])
+@pytest.mark.parametrize("negate", [0, 1])
+def test_a_pgm_is_read_through_its_256_levels_as_the_float_shades_are(
+        tmp_path: Path, mode: str, negate: int) -> None:
+    """read_map_yaml maps an 8-bit grey image's levels through a 256-entry table: every
+    level, at thresholds that fall on and between levels, as cell_values of the shades."""
+    img = np.arange(256, dtype=np.uint8).reshape(16, 16)
+    for occ, free in ((0.65, 0.196), (100 / 255, 50 / 255), (0.9, 0.1)):
+        yml = write_map(tmp_path, img, mode=mode, negate=negate, occupied_thresh=occ,
+                        free_thresh=free)
+        got = read_map_yaml(yml).values
+        want = cell_values(img.astype(np.float64) / 255.0, None, mode, bool(negate), occ, free)
+        assert got.dtype == want.dtype and np.array_equal(got, want), (occ, free)

@@ -141,8 +141,11 @@ def cell_values(shade: np.ndarray, alpha: np.ndarray | None, mode: str, negate: 
     return out
 
 
-def _read_image(path: Path, file: str | Path, key: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """(shade 0..1, alpha 0..1 or None) of an image file; MapError naming ``key`` if not one."""
+def _read_image(path: Path, file: str | Path, key: str, levels: bool = False
+                ) -> tuple[np.ndarray, np.ndarray | None]:
+    """(shade 0..1, alpha 0..1 or None) of an image file; MapError naming ``key`` if not one.
+    With ``levels``, an 8-bit grey image without alpha (a PGM) comes back as its uint8
+    levels instead (shade = levels / 255)."""
     if not path.is_file():
         raise MapError(file, key, f"image file {path} does not exist (a PGM or PNG; a relative "
                                   "path is taken from the YAML file's folder)")
@@ -155,6 +158,8 @@ def _read_image(path: Path, file: str | Path, key: str) -> tuple[np.ndarray, np.
                 return a / (65535.0 if a.max(initial=0) > 255 or "16" in mode else 255.0), None
             has_alpha = mode in ("RGBA", "LA", "PA") or "transparency" in im.info
             if mode == "L" and not has_alpha:
+                if levels:
+                    return np.asarray(im, dtype=np.uint8), None
                 return np.asarray(im, dtype=np.float64) / 255.0, None
             rgba = np.asarray(im.convert("RGBA"), dtype=np.float64) / 255.0
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError,
@@ -220,8 +225,13 @@ def read_map_yaml(path: str | Path) -> OccupancyGrid:
     image = Path(doc["image"])
     if not image.is_absolute():
         image = file.parent / image
-    shade, alpha = _read_image(image, file, "image")
-    values = cell_values(shade, alpha, mode, bool(negate), occ, free)
+    shade, alpha = _read_image(image, file, "image", levels=True)
+    if shade.dtype == np.uint8:  # 256 levels: each one's value once, the same expression
+        lut = cell_values(np.arange(256, dtype=np.float64) / 255.0, None, mode, bool(negate),
+                          occ, free)
+        values = lut[shade]
+    else:
+        values = cell_values(shade, alpha, mode, bool(negate), occ, free)
     return _grid(values == OCCUPIED, (values != OCCUPIED) & (values != FREE), resolution,
                  (float(origin[0]), float(origin[1]), float(origin[2])), str(file), values, mode)
 
