@@ -389,3 +389,34 @@ def test_many_thin_polygons_take_the_range_cut_and_still_hear_the_near_one():
     cx, cy = _at(3.0, 3.75)
     obs = scan(world(far + [box(cx - h, cy - h, cx + h, cy + h)]))
     assert obs.ranges[0] == pytest.approx(math.hypot(cx - R - h, cy - h), abs=1e-6)
+
+
+def test_min_width_is_that_of_the_hull_shapely_builds_from_point_objects():
+    """min_width builds its hull from the coordinate array in one call; the reference builds
+    it through MultiPoint(list) as it did before: equal on random clouds of every scale,
+    repeated points and collinear points (width 0)."""
+    from shapely import MultiPoint
+
+    from nomad_pymunk.sim.sonar import min_width
+
+    def reference(points):
+        hull = MultiPoint(points).convex_hull
+        if hull.geom_type != "Polygon":
+            return 0.0
+        ring = list(hull.exterior.coords)[:-1]
+        best = math.inf
+        for (ax, ay), (bx, by) in zip(ring, ring[1:] + ring[:1], strict=True):
+            ex, ey = bx - ax, by - ay
+            if math.hypot(ex, ey) > 0.0:
+                best = min(best, max(abs((px - ax) * ey - (py - ay) * ex) for px, py in ring)
+                           / math.hypot(ex, ey))
+        return best
+
+    rng = np.random.default_rng(1)
+    clouds = [[(0.0, 0.0), (1.0, 1.0), (2.0, 2.0)], [(0.5, 0.5)] * 3]
+    for _ in range(200):
+        n = int(rng.integers(1, 40))
+        clouds.append([tuple(map(float, p))
+                       for p in rng.normal(0, rng.choice([1e-3, 1.0, 100.0]), (n, 2))])
+    for pts in clouds:
+        assert min_width(pts) == reference(pts)

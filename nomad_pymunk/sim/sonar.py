@@ -551,9 +551,11 @@ def corridor_gap(max_range: float, spacing: float, ray_radius: float) -> float:
 def min_width(points: list[tuple[float, float]]) -> float:
     """Minimum width (m) of the convex hull of ``points``: the least distance between two
     parallel lines enclosing them, attained with one line on a hull edge."""
-    from shapely import MultiPoint
+    import shapely
 
-    hull = MultiPoint(points).convex_hull
+    # one multipoint straight from the coordinate array (MultiPoint(list) builds a Point
+    # object per vertex first: most of the sonar's set-up on a floor plan); the same hull
+    hull = shapely.convex_hull(shapely.multipoints(np.asarray(points, dtype=np.float64)))
     if hull.geom_type != "Polygon":
         return 0.0
     ring = list(hull.exterior.coords)[:-1]
