@@ -143,7 +143,7 @@ def bench(particles: int, ticks: int, repeat: int, label: str,
     spec, obs = record(ticks)
     field = LikelihoodField(WALLS + PILLARS, None, 0.05)
     geo = SonarGeometry.from_observation(obs[0])
-    times = []
+    times, cpu_times = [], []
     resampled = rejected = 0
     for r in range(repeat):
         mcl = MonteCarloLocalization(field, geo, MotionNoise.from_odometry(spec.odometry),
@@ -151,9 +151,10 @@ def bench(particles: int, ticks: int, repeat: int, label: str,
                                      np.random.default_rng(r), sensor=sensor,
                                      update_min_d=0.0, update_min_a=0.0)
         for o in obs:
-            t0 = time.perf_counter()
+            c0, t0 = time.thread_time(), time.perf_counter()
             est = mcl.update(o.pose, o.ranges, o.fresh)
             times.append(time.perf_counter() - t0)
+            cpu_times.append(time.thread_time() - c0)
             resampled += est.resampled
             rejected += est.rejected
     t = np.array(times)
@@ -163,6 +164,9 @@ def bench(particles: int, ticks: int, repeat: int, label: str,
     print(f"  mean {mean * 1e3:.3f} ms  median {np.median(t) * 1e3:.3f} ms  "
           f"p99 {p99 * 1e3:.3f} ms")
     print(f"  ratio to the 2 ms target: mean {mean / TARGET_S:.2f}  p99 {p99 / TARGET_S:.2f}")
+    c = np.array(cpu_times)  # the thread's CPU time: what a loaded machine's waits leave out
+    print(f"  by CPU time: mean {c.mean() * 1e3:.3f} ms  median {np.median(c) * 1e3:.3f} ms  "
+          f"p99 {np.percentile(c, 99) * 1e3:.3f} ms (mean / target {c.mean() / TARGET_S:.2f})")
 
 
 def run_once(tree: Path, name: str, seed: int) -> dict[str, float | str]:
