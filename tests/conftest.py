@@ -18,9 +18,19 @@ All are registered here and picked by the ``HYPOTHESIS_PROFILE`` environment var
 
 from __future__ import annotations
 
+import atexit
 import os
+import shutil
+import tempfile
 
 from hypothesis import HealthCheck, settings
+
+# The imported-map cache (worldfile.mapcache) of this test session goes to a folder of its
+# own, removed at the end: the suite never writes into the user's cache.
+if "NOMAD_PYMUNK_CACHE_DIR" not in os.environ:
+    _CACHE = tempfile.mkdtemp(prefix="nomad_pymunk_test_cache_")
+    os.environ["NOMAD_PYMUNK_CACHE_DIR"] = _CACHE
+    atexit.register(shutil.rmtree, _CACHE, True)
 
 _SLOW_OK = [HealthCheck.too_slow, HealthCheck.data_too_large, HealthCheck.filter_too_much]
 

@@ -94,9 +94,10 @@ def _with_map(data: Mapping[str, Any], file: str) -> tuple[Mapping[str, Any], in
 
 def map_polygons(path: str, tolerance: float, unknown_occupied: bool, fill_unreachable: bool,
                  start: tuple[float, float] | None) -> tuple[tuple[tuple[float, float], ...], ...]:
-    """The simple polygons (m, world frame) of a map_server map, cached per file version
-    (a sweep loads the same floor plan for every run). Raises ValueError (a MapError) for a
-    bad map, OSError for an unreadable one."""
+    """The simple polygons (m, world frame) of a map_server map, cached per file version in
+    the process (a sweep loads the same floor plan for every run) and on disk by content
+    (:mod:`.mapcache`: a later process reads them back instead of vectorising again).
+    Raises ValueError (a MapError) for a bad map, OSError for an unreadable one."""
     st = Path(path).stat()
     return _map_polygons(path, st.st_mtime_ns, st.st_size, tolerance, unknown_occupied,
                          fill_unreachable, start)
@@ -106,15 +107,27 @@ def map_polygons(path: str, tolerance: float, unknown_occupied: bool, fill_unrea
 def _map_polygons(path: str, mtime_ns: int, size: int, tolerance: float,
                   unknown_occupied: bool, fill_unreachable: bool,
                   start: tuple[float, float] | None) -> tuple[tuple[tuple[float, float], ...], ...]:
-    from .occupancy import MapError, import_map
+    from . import mapcache
 
-    try:
-        result = import_map(path, tolerance=tolerance, unknown_occupied=unknown_occupied,
-                            fill_unreachable=fill_unreachable,
-                            fill_from=start if fill_unreachable else None)
+    params = (tolerance, unknown_occupied, fill_unreachable, start)
+    name = mapcache.key(Path(path), params) if mapcache.enabled() else None
+    if name is not None and (hit := mapcache.load(name)) is not None:
+        return hit
+    from .mapserver import read_map_yaml
+    from .occupancy import MapError, vectorise
+
+    try:  # occupancy.import_map, in its two steps (the grid names the image file read)
+        grid = read_map_yaml(path)
+        result = vectorise(grid, tolerance=tolerance, unknown_occupied=unknown_occupied,
+                           fill_unreachable=fill_unreachable,
+                           fill_from=start if fill_unreachable else None)
     except MapError as e:
         raise ValueError(str(e)) from None
-    return tuple(tuple((round(x, 4), round(y, 4)) for x, y in poly) for poly in result.polygons)
+    polygons = tuple(tuple((round(x, 4), round(y, 4)) for x, y in poly)
+                     for poly in result.polygons)
+    if name is not None and grid.image is not None:
+        mapcache.store(name, Path(grid.image), polygons)
+    return polygons
 
 
 def load(path: str | Path, overrides: Mapping[str, Any] | None = None) -> WorldSpec:

@@ -76,6 +76,7 @@ class OccupancyGrid:
     source: str
     values: np.ndarray | None = None  # int8 (H, W)
     mode: str = "trinary"
+    image: str | None = None  # the image file read (a YAML map's ``image:``, resolved)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -233,7 +234,8 @@ def read_map_yaml(path: str | Path) -> OccupancyGrid:
     else:
         values = cell_values(shade, alpha, mode, bool(negate), occ, free)
     return _grid(values == OCCUPIED, (values != OCCUPIED) & (values != FREE), resolution,
-                 (float(origin[0]), float(origin[1]), float(origin[2])), str(file), values, mode)
+                 (float(origin[0]), float(origin[1]), float(origin[2])), str(file), values, mode,
+                 str(image))
 
 
 def read_bitmap(path: str | Path, size: tuple[float, float] | None = None,
@@ -266,13 +268,13 @@ def read_bitmap(path: str | Path, size: tuple[float, float] | None = None,
         raise MapError(file, "resolution", f"{resolution} m per pixel; must be > 0")
     occupied = shade < 0.5
     return _grid(occupied, np.zeros_like(occupied), float(resolution),
-                 (float(origin[0]), float(origin[1]), 0.0), str(file), None, "bitmap")
+                 (float(origin[0]), float(origin[1]), 0.0), str(file), None, "bitmap", str(file))
 
 
 def _grid(occupied: np.ndarray, unknown: np.ndarray, resolution: float,
           origin: tuple[float, float, float], source: str, values: np.ndarray | None,
-          mode: str) -> OccupancyGrid:
+          mode: str, image: str | None = None) -> OccupancyGrid:
     for a in (occupied, unknown, values):
         if a is not None:
             a.setflags(write=False)
-    return OccupancyGrid(occupied, unknown, resolution, origin, source, values, mode)
+    return OccupancyGrid(occupied, unknown, resolution, origin, source, values, mode, image)
