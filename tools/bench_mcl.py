@@ -17,7 +17,9 @@ sonar ring and the rest; the real-time factor of the loop alone, of set-up + loo
 world file + set-up + loop (the figure with the target >= 50x), all from the same run; and
 the whole command as a user types it, ``nomad-sim run WORLD --out DIR`` in its own process
 from the interpreter's start to the run directory written (the package's imports, about
-0.5 s of numpy, scipy, shapely, pydantic and pymunk, are in this one only).
+0.5 s of numpy, scipy, shapely, pydantic and pymunk, are in this one only). This tree is
+run with the map cache off (a first run: the floor plan is vectorised) and warm (a later
+run: it is read back, :mod:`nomad_pymunk.worldfile.mapcache`).
 
     PYTHONPATH=. python tools/bench_mcl.py [--particles 1000] [--ticks 600] [--repeat 3]
     PYTHONPATH=. python tools/bench_mcl.py --runs [--seed 0] [--before /path/to/old/tree]
@@ -169,20 +171,22 @@ def bench(particles: int, ticks: int, repeat: int, label: str,
           f"p99 {np.percentile(c, 99) * 1e3:.3f} ms (mean / target {c.mean() / TARGET_S:.2f})")
 
 
-def run_once(tree: Path, name: str, seed: int) -> dict[str, float | str]:
-    """One whole run of world ``name`` with the code of ``tree``, in a fresh process."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
+def run_once(tree: Path, name: str, seed: int, cache: dict[str, str]
+             ) -> dict[str, float | str]:
+    """One whole run of world ``name`` with the code of ``tree``, in a fresh process
+    (``cache``: the map cache's environment variables)."""
+    env = dict(os.environ, PYTHONPATH=str(tree), **cache)
     out = subprocess.run([sys.executable, "-c", RUN_ONE, name, str(seed)], env=env, cwd=tree,
                          check=True, capture_output=True, text=True).stdout
     return json.loads(out.splitlines()[-1])
 
 
-def cli_once(tree: Path, name: str, seed: int) -> dict[str, float]:
+def cli_once(tree: Path, name: str, seed: int, cache: dict[str, str]) -> dict[str, float]:
     """``nomad-sim run NAME --out DIR`` with the code of ``tree`` in a fresh process, as a
     user runs it: from the interpreter's start to the run directory written (imports, the
     world file's map import, set-up, the loop, the files). CPU s (user + system, from the
     kernel's count for the child) and wall s."""
-    env = dict(os.environ, PYTHONPATH=str(tree))
+    env = dict(os.environ, PYTHONPATH=str(tree), **cache)
     with tempfile.TemporaryDirectory() as out:
         before = resource.getrusage(resource.RUSAGE_CHILDREN)
         t0 = time.perf_counter()
@@ -211,7 +215,7 @@ def describe(label: str, r: dict) -> tuple[float, float]:
         print(f"    real-time factor by {clock} time: loop {loop_x:.0f}x, set-up + loop "
               f"{whole_x:.0f}x, world file + set-up + loop {file_x:.0f}x (/ loop "
               f"{file_x / loop_x:.2f}; / the {TARGET_RTF:.0f}x target {file_x / TARGET_RTF:.2f})")
-    if "cli_cpu" in r:
+    if math.isfinite(r.get("cli_cpu", math.inf)):
         print(f"    the whole command (nomad-sim run {label.split(',')[0]} --out DIR, a fresh "
               f"process: interpreter, imports, map import, set-up, loop, files): "
               f"{t / r['cli_cpu']:.0f}x by CPU time ({r['cli_cpu']:.3f} s), "
@@ -221,29 +225,41 @@ def describe(label: str, r: dict) -> tuple[float, float]:
 
 def whole_runs(seed: int, before: Path | None, repeat: int) -> None:
     """Real-time factor of whole mapped-world runs, with and without the set-up; with
-    ``before``, the same runs of that tree interleaved, and the ratios."""
+    ``before``, the same runs of that tree interleaved, and the ratios. This tree runs twice:
+    with the map cache off (every run imports its floor plan: a first run, or
+    ``NOMAD_PYMUNK_CACHE=0``) and with a warm one (a folder of its own, filled first)."""
     print(f"whole runs, fused controller, MCL, seed {seed}, each in a fresh process "
           f"(best of {repeat} by whole-run CPU time; on a shared machine the CPU time, what "
           f"the run itself spends, is the steadier figure):")
-    for name in MAPPED_WORLDS:
-        best: dict[str, dict] = {}
-        for _ in range(repeat):
-            for label, tree in (("before", before), ("this tree", ROOT)):
-                if tree is None:
-                    continue
-                r = run_once(tree, name, seed)
-                c = cli_once(tree, name, seed)
-                key = r["load_cpu"] + r["setup_cpu"] + r["run_cpu"]
-                if label not in best or key < best[label]["key"]:
-                    best[label] = dict(r, key=key)
-                if c["cpu"] < best[label].get("cli_cpu", math.inf):
-                    best[label]["cli_cpu"], best[label]["cli_wall"] = c["cpu"], c["wall"]
-        got = {label: describe(f"{name}, {label}", r) for label, r in best.items()}
-        if "before" in got:
-            (s0, x0), (s1, x1) = got["before"], got["this tree"]
-            print(f"    {name}: world file + set-up CPU {s0 / s1:.1f}x shorter, world file + "
-                  f"set-up + loop {x1 / x0:.2f}x faster than before (CPU time); the whole "
-                  f"command {best['before']['cli_cpu'] / best['this tree']['cli_cpu']:.2f}x")
+    with tempfile.TemporaryDirectory() as folder:
+        off = {"NOMAD_PYMUNK_CACHE": "0"}
+        warm = {"NOMAD_PYMUNK_CACHE": "1", "NOMAD_PYMUNK_CACHE_DIR": folder}
+        configs = [("before", before, off), ("this tree, map cache off", ROOT, off),
+                   ("this tree, map cache warm", ROOT, warm)]
+        for name in MAPPED_WORLDS:
+            run_once(ROOT, name, seed, warm)  # fills the warm cache
+            best: dict[str, dict] = {}
+            for _ in range(repeat):
+                for label, tree, cache in configs:
+                    if tree is None:
+                        continue
+                    r = run_once(tree, name, seed, cache)
+                    c = cli_once(tree, name, seed, cache)
+                    key = r["load_cpu"] + r["setup_cpu"] + r["run_cpu"]
+                    if label not in best or key < best[label]["key"]:
+                        best[label] = dict(r, key=key, cli_cpu=best.get(label, {}).get(
+                            "cli_cpu", math.inf), cli_wall=best.get(label, {}).get("cli_wall"))
+                    if c["cpu"] < best[label]["cli_cpu"]:
+                        best[label]["cli_cpu"], best[label]["cli_wall"] = c["cpu"], c["wall"]
+            got = {label: describe(f"{name}, {label}", r) for label, r in best.items()}
+            if "before" in got:
+                s0, x0 = got["before"]
+                for label in ("this tree, map cache off", "this tree, map cache warm"):
+                    s1, x1 = got[label]
+                    print(f"    {name}, {label}: world file + set-up CPU {s0 / s1:.1f}x "
+                          f"shorter, world file + set-up + loop {x1 / x0:.2f}x faster than "
+                          f"before (CPU time); the whole command "
+                          f"{best['before']['cli_cpu'] / best[label]['cli_cpu']:.2f}x")
 
 
 def main() -> None:
