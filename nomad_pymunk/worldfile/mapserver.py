@@ -76,6 +76,7 @@ class OccupancyGrid:
     source: str
     values: np.ndarray | None = None  # int8 (H, W)
     mode: str = "trinary"
+    image: str | None = None  # the image file read (a YAML map's ``image:``, resolved)
 
     @property
     def shape(self) -> tuple[int, int]:
@@ -141,8 +142,11 @@ def cell_values(shade: np.ndarray, alpha: np.ndarray | None, mode: str, negate: 
     return out
 
 
-def _read_image(path: Path, file: str | Path, key: str) -> tuple[np.ndarray, np.ndarray | None]:
-    """(shade 0..1, alpha 0..1 or None) of an image file; MapError naming ``key`` if not one."""
+def _read_image(path: Path, file: str | Path, key: str, levels: bool = False
+                ) -> tuple[np.ndarray, np.ndarray | None]:
+    """(shade 0..1, alpha 0..1 or None) of an image file; MapError naming ``key`` if not one.
+    With ``levels``, an 8-bit grey image without alpha (a PGM) comes back as its uint8
+    levels instead (shade = levels / 255)."""
     if not path.is_file():
         raise MapError(file, key, f"image file {path} does not exist (a PGM or PNG; a relative "
                                   "path is taken from the YAML file's folder)")
@@ -155,6 +159,8 @@ def _read_image(path: Path, file: str | Path, key: str) -> tuple[np.ndarray, np.
                 return a / (65535.0 if a.max(initial=0) > 255 or "16" in mode else 255.0), None
             has_alpha = mode in ("RGBA", "LA", "PA") or "transparency" in im.info
             if mode == "L" and not has_alpha:
+                if levels:
+                    return np.asarray(im, dtype=np.uint8), None
                 return np.asarray(im, dtype=np.float64) / 255.0, None
             rgba = np.asarray(im.convert("RGBA"), dtype=np.float64) / 255.0
     except (UnidentifiedImageError, OSError, ValueError, SyntaxError,
@@ -220,10 +226,16 @@ def read_map_yaml(path: str | Path) -> OccupancyGrid:
     image = Path(doc["image"])
     if not image.is_absolute():
         image = file.parent / image
-    shade, alpha = _read_image(image, file, "image")
-    values = cell_values(shade, alpha, mode, bool(negate), occ, free)
+    shade, alpha = _read_image(image, file, "image", levels=True)
+    if shade.dtype == np.uint8:  # 256 levels: each one's value once, the same expression
+        lut = cell_values(np.arange(256, dtype=np.float64) / 255.0, None, mode, bool(negate),
+                          occ, free)
+        values = lut[shade]
+    else:
+        values = cell_values(shade, alpha, mode, bool(negate), occ, free)
     return _grid(values == OCCUPIED, (values != OCCUPIED) & (values != FREE), resolution,
-                 (float(origin[0]), float(origin[1]), float(origin[2])), str(file), values, mode)
+                 (float(origin[0]), float(origin[1]), float(origin[2])), str(file), values, mode,
+                 str(image))
 
 
 def read_bitmap(path: str | Path, size: tuple[float, float] | None = None,
@@ -256,13 +268,13 @@ def read_bitmap(path: str | Path, size: tuple[float, float] | None = None,
         raise MapError(file, "resolution", f"{resolution} m per pixel; must be > 0")
     occupied = shade < 0.5
     return _grid(occupied, np.zeros_like(occupied), float(resolution),
-                 (float(origin[0]), float(origin[1]), 0.0), str(file), None, "bitmap")
+                 (float(origin[0]), float(origin[1]), 0.0), str(file), None, "bitmap", str(file))
 
 
 def _grid(occupied: np.ndarray, unknown: np.ndarray, resolution: float,
           origin: tuple[float, float, float], source: str, values: np.ndarray | None,
-          mode: str) -> OccupancyGrid:
+          mode: str, image: str | None = None) -> OccupancyGrid:
     for a in (occupied, unknown, values):
         if a is not None:
             a.setflags(write=False)
-    return OccupancyGrid(occupied, unknown, resolution, origin, source, values, mode)
+    return OccupancyGrid(occupied, unknown, resolution, origin, source, values, mode, image)
