@@ -143,13 +143,42 @@ def test_an_ambiguous_pair_gets_the_face_its_readings_give(psi_deg):
     r = _ranges(b0=r0, b1=_far(r0, psi))
     pts, rng, sig, hyp, hyp_r, hyp_s = _hyp(r, range_sigma=0.01, range_quantum=0.0254)
     assert pts[:, 1] == pytest.approx(2 * [pts[0, 1]], abs=0.12)  # both near the bisector
-    assert len(hyp) >= 2 and np.all(hyp_r == r0)
+    own = hyp_r == r0  # beam 0's (beam 1's: the next test)
+    hyp, hyp_r, hyp_s = hyp[own], hyp_r[own], hyp_s[own]
+    assert len(hyp) >= 2
     ang = np.arctan2(hyp[:, 1] - 0.0, hyp[:, 0] - R)  # off beam 0's axis, from its rim
     assert ang[0] == pytest.approx(psi, abs=1e-6)  # the foot first
     assert np.all(np.diff(ang) > 0) and ang[-1] < EDGE  # toward the edge, the edge left out
     assert np.all(np.diff(ang) * r0 <= 0.15 + 1e-9)
     assert np.hypot(hyp[:, 0] - R, hyp[:, 1]) == pytest.approx(np.full(len(hyp), r0))
     assert hyp_s == pytest.approx(r0 * math.tan(math.radians(3.75)))  # an overlap's
+
+
+@pytest.mark.parametrize("psi_deg", [0.0, 2.0, 4.0])
+def test_with_noise_on_the_farther_beam_gets_the_face_its_own_reading_gives(psi_deg):
+    """With noise on, two readings within the noise of each other can come in either order
+    (1 %, 1 in: 0.14 m at 2.8 m), so the farther beam (beam 1) also gets the face its
+    reading gives with the other's taken as equal (half a quantum longer, as for equal
+    readings): by hand, beam 1's foot mirrored, ``_face_foot(r1, r1 + q/2)`` off its axis
+    toward beam 0, then toward its overlap's edge, at beam 1's range from its transducer.
+    An exact sonar gives the farther beam none."""
+    r0, q = 2.8, 0.0254
+    r = _ranges(b0=r0, b1=_far(r0, math.radians(psi_deg)))
+    r1 = r[1]
+    *_, hyp, hyp_r, _ = _hyp(r, range_sigma=0.01, range_quantum=q)
+    g = math.radians(22.5)
+    tx, ty = R * math.cos(g), R * math.sin(g)  # beam 1's transducer
+    mine = hyp[hyp_r == r1]
+    assert len(mine) >= 1
+    ang = np.arctan2(mine[:, 1] - ty, mine[:, 0] - tx) - g  # off beam 1's axis
+    foot = _face_foot(r1, r1 + 0.5 * q, EDGE, HALF, R)
+    assert foot is not None
+    assert ang[0] == pytest.approx(-foot, abs=1e-9)  # toward beam 0
+    assert np.all(np.diff(ang) < 0) and ang[-1] > -EDGE
+    assert np.hypot(mine[:, 0] - tx, mine[:, 1] - ty) == pytest.approx(np.full(len(mine), r1))
+    exact = _ranges(b0=r0, b1=r0 + 0.015)  # a point for the face rule, a face's foot exists
+    *_, hyp, hyp_r, _ = _hyp(exact)
+    assert len(hyp) and np.all(hyp_r == r0)  # the nearer beam's only
 
 
 def test_a_longer_reading_neighbour_bounds_the_hypotheses():
@@ -164,14 +193,14 @@ def test_a_longer_reading_neighbour_bounds_the_hypotheses():
 
 
 def test_no_hypotheses_for_a_point_the_farther_beam_or_when_turned_off():
-    """Equal readings fit one point only (no face gives them: _face_foot is None), the
-    farther beam gets none, and ``hedge_step = 0`` returns the three arrays of before."""
+    """Equal readings fit one point only (no face gives them: _face_foot is None), an exact
+    sonar's farther beam gets none, and ``hedge_step = 0`` returns the three arrays of
+    before."""
     assert len(_hyp(_ranges(b0=2.0, b1=2.0))[3]) == 0
-    r = _ranges(b0=2.8, b1=_far(2.8, math.radians(3.0)))
-    pts, rng, sig, hyp, hyp_r, _ = _hyp(r, range_sigma=0.01, range_quantum=0.0254)
-    assert np.all(hyp_r == 2.8)  # beam 0's only
-    plain = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True,
-                         range_sigma=0.01, range_quantum=0.0254)
+    r = _ranges(b0=2.8, b1=2.815)
+    pts, rng, sig, hyp, hyp_r, _ = _hyp(r)
+    assert len(hyp) and np.all(hyp_r == 2.8)  # beam 0's only
+    plain = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True)
     assert len(plain) == 3 and np.array_equal(plain[0], pts)
 
 

@@ -91,8 +91,8 @@ def fig3_replans(noise: bool, seed: int) -> list[dict]:
         if pl is not None and "add" not in vars(pl.echo_map):
             add = pl.echo_map.add
 
-            def recording(pts, rng, robot, sig=None, add=add):
-                new = add(pts, rng, robot, sig)
+            def recording(pts, rng, robot, sig=None, firm=None, add=add):
+                new = add(pts, rng, robot, sig, firm)
                 # each new point with its distance from the robot (m)
                 since.append(np.column_stack([new, np.hypot(*(new - robot).T)]))
                 return new

@@ -6,13 +6,16 @@ heading feedbacks), ``heading_floor = 1`` (v = gamma rho unscaled, eq. (15)),
 ``plan_clear_slack`` (the choice of side by cost alone); the tangential bound is off by
 default (``oa_tangent = 0``, eq. (3)). Noise off, seed 0.
 
-On the Nomad 200 body here (30 deg/s^2 steering acceleration) those laws collide or do not
-arrive in fig2b, fig3, fig5, fig6 and `several`; on a body whose steering follows the
+On the Nomad 200 body here (30 deg/s^2 steering acceleration) those laws collide, do not
+arrive or (`several`, now) arrive through the safety circle in fig2b, fig3, fig5, fig6 and
+`several`; on a body whose steering follows the
 command at once (steering acceleration 1e6 deg/s^2, rate limit 90 deg/s) the same laws reach
 the goals of all five without touching anything. Measured (the end verdicts of
 sim/progress.py), as of commit e992c1f, then with head-on faces placed at their foot
 (issue 11, echo_face_margin), then with the first plan also going round the face
-hypotheses (issue 11, echo_hedge_step; where a cell is blank it did not change):
+hypotheses (issue 11, echo_hedge_step), then with guesses kept from explanation and the
+hypotheses of 0.5 s of scans, both beams' with noise on (issue 11; where a cell is blank it
+did not change):
 
 =================  ==========================================  ===========================
 world              real body (30 deg/s^2)                       ideal steering
@@ -26,7 +29,10 @@ fig6-noisy         looping at 31.0 s, 2 collisions;             goal, 43.2 s, cl
                    then looping at 34.0 s, 1 collision          circles the box), 0.713 m;
                                                                 then goal, 48.6 s, 0.726 m
 several            looping at 39.0 s, no collision, 0.26 m;     goal, 62.9 s, clear 0.679 m;
-                   then looping at 38.0 s, 0.35 m               then goal, 57.5 s, 0.742 m
+                   then looping at 38.0 s, 0.35 m;              then goal, 57.5 s, 0.742 m;
+                   then goal at 61.7 s, no collision, but       then goal, 58.1 s, 0.746 m
+                   0.228 m from the L block: 3 mm from the
+                   body, far inside C_s = 0.5 m
 =================  ==========================================  ===========================
 
 Before the face hypotheses, fig6's first plan (t = 3.9 s) ran 0.18 m from the foot of the
@@ -68,8 +74,11 @@ def run(world: str, ideal: bool) -> dict:
 
 @pytest.mark.parametrize("world", WORLDS)
 def test_the_paper_laws_fail_on_the_slow_steering_body(world):
+    """Fail: a collision, no arrival, or an arrival inside the safety circle C_s that the
+    paper's Fig. 5 claim keeps."""
     s = run(world, ideal=False)
-    assert s["collisions"] >= 1 or not s["reached_goal"], s["end_reason"]
+    assert (s["collisions"] >= 1 or not s["reached_goal"]
+            or s["min_clearance_m"] < C_S), (s["end_reason"], s["min_clearance_m"])
 
 
 @pytest.mark.parametrize("world", WORLDS)

@@ -532,6 +532,7 @@ _FED = {
     "echo_same_rel": ("prm.echo_same_rel", 0.03, 0.03),
     "echo_face_margin": ("prm.echo_face_margin", 0.03, 0.03),
     "echo_hedge_step": ("prm.echo_hedge_step", 0.2, 0.2),
+    "echo_hedge_memory": ("prm.echo_hedge_memory", 0.8, 0.8),
     "carve_tol_abs": ("prm.carve_tol_abs", 0.06, 0.06),
     "carve_tol_rel": ("prm.carve_tol_rel", 0.04, 0.04),
     "echo_vague_ratio": ("echo_map.vague_ratio", 0.4, 0.4),
@@ -593,16 +594,17 @@ def test_the_settings_in_force_are_in_the_summary():
 
 def test_echo_placement_tolerance_reaches_place_echoes():
     # beams 0 and 1 (axes 0 and 22.5 deg) read 2.00 and 2.03 m: the same echo within the
-    # default 0.03 + 0.02 r = 0.07 m, so beam 1's goes into the two cones' overlap (7.5 to
-    # 15 deg off beam 0's axis); with no tolerance beam 1 is a lone beam and nothing is
-    # mapped in the overlap
-    def in_overlap(**controller):
+    # default 0.03 + 0.02 r = 0.07 m, and (30 mm longer than one point allows) a face, so
+    # beam 0's echo goes to the face's foot, 0.69 deg off its axis; with no tolerance beam 0
+    # is a lone beam, its echo on its axis (beam 1's, a guess at its cone's edge toward
+    # beam 0, is at 9.0 deg from the centre either way)
+    def beam0_bearing(**controller):
         pl = _planner_of(**controller)
         obs = Observation(0.1, _ranges(b0=2.0, b1=2.03), BEARINGS, FOV, 0.15, MAX, R,
                           np.ones(16, bool), (0.0, 0.0, 0.0), (6.0, 0.0), 0.1)
         pl.update(obs, 0.0)
         b = np.degrees(np.arctan2(*pl.echo_map.points()[:, ::-1].T))
-        return int(np.count_nonzero((b > 7.5) & (b < 15.0)))
+        return float(b.min())
 
-    assert in_overlap() >= 1
-    assert in_overlap(echo_same_abs=0.0, echo_same_rel=0.0) == 0
+    assert beam0_bearing() > 0.5
+    assert beam0_bearing(echo_same_abs=0.0, echo_same_rel=0.0) == pytest.approx(0.0, abs=1e-9)

@@ -17,19 +17,26 @@ at y = 0), and the first plan ("below", cost 0) was a straight line through the 
 Measured with noise on, in fig3, box, fig6-noisy and several: a plan crossed a heard surface
 in 16 of 32 runs (seeds 0-7) and 4 of 32 (seeds 8-15) with the overlap rule and the face rule
 alone; in 0 and 2 with the face hypotheses in the first plan and the echo of a beam whose
-two neighbours read the same on its axis (control/echomap.py place_echoes, the defaults).
+two neighbours read the same on its axis (control/echomap.py place_echoes). Over seeds 0-31
+(128 runs) that was 10 of 128, 4 of them first plans through the box in fig3 (seeds 23, 27,
+28) and `box` (28) and 3 in fig6 (18, 24, 25); 7 of 128 with guesses kept from explanation
+(EchoMap.add, ``firm``) and the first plan going round the hypotheses of 0.5 s of scans,
+both beams' with noise on (the defaults): every first plan is clear; what is left are
+replans in `several` (seeds 9, 10, 11, 14, 16, 21) and one in fig6 (23).
 """
 
 from __future__ import annotations
 
 import math
 from functools import cache
+from unittest import mock
 
 import numpy as np
 import pytest
 import shapely
 from shapely.geometry import LineString, Point, Polygon
 
+from nomad_pymunk.control.echomap import EchoMap
 from nomad_pymunk.sim import Simulation
 from nomad_pymunk.worldfile import load, resolve_world
 
@@ -82,16 +89,31 @@ def _heard(outline: np.ndarray, rec, bearings: np.ndarray, fov: float, turret: f
 
 @cache
 def chosen_plans(world: str, noise: bool, seed: int, face_margin: float | None = None,
-                 hedge_step: float | None = None) -> list[tuple]:
+                 hedge_step: float | None = None, hedge_memory: float | None = None,
+                 keep_guesses: bool = True) -> list[tuple]:
     """Every adopted plan of a fused run as (time s, kind, world-frame LineString, the true
     echo points heard so far grown by the robot radius: a shapely geometry, m).
-    ``face_margin`` and ``hedge_step`` override ``controller.echo_face_margin`` and
-    ``controller.echo_hedge_step`` (m)."""
+    ``face_margin``, ``hedge_step`` and ``hedge_memory`` override
+    ``controller.echo_face_margin``, ``controller.echo_hedge_step`` (m) and
+    ``controller.echo_hedge_memory`` (s); ``keep_guesses=False`` lets the echo map explain
+    guesses away as before (``EchoMap.add`` without ``firm``)."""
     over = {"sonar.noise": noise, "odometry.noise": noise}
     if face_margin is not None:
         over["controller.echo_face_margin"] = face_margin
     if hedge_step is not None:
         over["controller.echo_hedge_step"] = hedge_step
+    if hedge_memory is not None:
+        over["controller.echo_hedge_memory"] = hedge_memory
+    if not keep_guesses:
+        add = EchoMap.add
+        with mock.patch.object(EchoMap, "add", lambda self, pts, rng, robot, sig=None,
+                               firm=None: add(self, pts, rng, robot, sig)):
+            return _chosen_plans(world, seed, over)
+    return _chosen_plans(world, seed, over)
+
+
+def _chosen_plans(world: str, seed: int, over: dict) -> list[tuple]:
+    """:func:`chosen_plans` of the world with the overrides ``over``."""
     spec = load(resolve_world(world), over)
     sim = Simulation(spec, seed, "fused")
     outline = _outline_samples(spec)
@@ -121,9 +143,9 @@ def _through(plans: list[tuple]) -> list[tuple]:
             for t, kind, line, heard in plans if line.intersects(heard)]
 
 
-# Open: in `several` with noise on, seeds 12 and 14 of 8-15, replans made mid-run from the
-# echoes alone still cut a heard surface (seed 14: 0.08 m into the L block's grown outline at
-# t = 8.1 s). Strict: a fix makes it XPASS and the marker must go.
+# Open: in `several` with noise on, replans made mid-run from the echoes alone can still cut
+# a heard surface (seed 14: 0.35 m into the L block's grown outline at t = 33.3 s; seeds 9,
+# 10, 11, 16 and 21 of 0-31 too). Strict: a fix makes it XPASS and the marker must go.
 _NOISY_REPLAN = pytest.param("several", True, 14, marks=pytest.mark.xfail(
     strict=True, reason="with noise on a mid-run replan can still cut a heard surface"))
 
@@ -131,7 +153,9 @@ _NOISY_REPLAN = pytest.param("several", True, 14, marks=pytest.mark.xfail(
 @pytest.mark.parametrize("world, noise, seed", [
     *[(w, False, 0) for w in ("fig3-hidden-extent", "fig6-noisy", "box", "several")],
     *[(w, True, s) for w in ("fig3-hidden-extent", "box", "fig6-noisy", "several")
-      for s in (0, 1)], ("fig3-hidden-extent", True, 6), ("box", True, 3), _NOISY_REPLAN])
+      for s in (0, 1)], ("fig3-hidden-extent", True, 6), ("box", True, 3),
+    ("fig3-hidden-extent", True, 23), ("fig6-noisy", True, 18), ("fig6-noisy", True, 24),
+    _NOISY_REPLAN])
 def test_no_chosen_plan_crosses_a_surface_already_heard(world, noise, seed):
     plans = chosen_plans(world, noise, seed)
     assert plans, "the run made no plan"
@@ -163,3 +187,20 @@ def test_the_check_sees_a_plan_through_a_box():
     grown = Polygon([(3.0, -0.25), (5.5, -0.25), (5.5, 0.9), (3.0, 0.9)]).buffer(0.225)
     assert LineString([(0.0, 0.0), (8.0, 0.0)]).intersects(grown)
     assert not LineString([(0.0, -0.5), (8.0, -0.5)]).intersects(grown)  # 0.475 m below
+
+
+def test_without_the_guesses_kept_a_first_plan_of_fig3_runs_through_the_box():
+    """fig3 with noise on, seed 23: beam 0 reads the face's foot (2.769 m), beam 1 0.10 m
+    longer, too much for "the same"; beam 1's echo is a guess at its edge toward beam 0.
+    Explained away by the foot's echo (as before), it leaves one point, and the first plan
+    passes 0.5 m above it, 0.44 m through the box."""
+    bad = _through(chosen_plans("fig3-hidden-extent", True, 23, keep_guesses=False))
+    assert bad and bad[0][:2] == (0.0, "plan") and bad[0][2] > 0.3, bad
+
+
+def test_with_this_scans_hypotheses_only_a_first_plan_of_fig6_runs_through_the_face():
+    """fig6 with noise on, seed 18: the scan of the first plan reads the face 0.10 m longer
+    in beam 15 than in beam 0 (not "the same"), so it gives no hypotheses; those of the
+    scans just before it (0.5 s) keep the plan off the face."""
+    bad = _through(chosen_plans("fig6-noisy", True, 18, hedge_memory=0.0))
+    assert bad and bad[0][1] == "plan" and bad[0][2] > 0.2, bad

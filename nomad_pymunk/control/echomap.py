@@ -39,10 +39,11 @@ def place_echoes(
     turret_radius: float, max_range: float, fov: float, fresh: np.ndarray | None = None,
     map_range: float = 3.0, same_abs: float = 0.03, same_rel: float = 0.02,
     spread: bool = False, range_sigma: float = 0.0, range_quantum: float = 0.0,
-    face_margin: float = 0.02, hedge_step: float = 0.0,
+    face_margin: float = 0.02, hedge_step: float = 0.0, guesses: bool = False,
 ) -> tuple[np.ndarray, ...]:
     """Echo points (k, 2) in the odometry frame and their ranges (k,), m; with ``spread``
-    also their lateral uncertainty (k,), m (see below).
+    also their lateral uncertainty (k,), m, and with ``guesses`` then which of them are
+    guesses (k,) bool (see below).
 
     A reading is the nearest echo anywhere in the beam's cone (half-angle fov/2, rad); the
     neighbours' readings narrow down where in the cone it is. Start from the whole cone and,
@@ -80,7 +81,11 @@ def place_echoes(
     exactly alike; on both sides when both neighbours read the same) also gets the face the
     two readings give as they are (its foot by :func:`_face_foot` with no margin, up to the
     overlap's edge; two equal readings are taken half a quantum apart, the mean of what the
-    rounding hides when the farther is the longer), as points at its range every
+    rounding hides when the farther is the longer; with noise on, two readings that differ
+    by less than the noise can give either order, so the farther beam also gets the face
+    its reading gives, taken as equal to the nearer: with 1 % and 1 in, 0.12 m at 2.8 m,
+    and fig6's face, heard on the axis of the beam that read 0.02-0.10 m longer, was the
+    face the first plan ran through in seeds 18, 24 and 25), as points at its range every
     ``hedge_step`` m, inside what the longer-reading neighbours leave. They are returned
     apart (three more arrays: points (h, 2), ranges (h,) and the overlap's lateral
     uncertainty (h,), m): they are not echoes, and the planner uses them for its first
@@ -92,7 +97,9 @@ def place_echoes(
     overlap (``w`` = 3.75 deg); an echo put at a cone edge by a shorter neighbour, or on the
     axis because the constraints conflict, is a guess and keeps the whole cone (``w = fov/2``),
     except an echo whose two neighbours both read the same (a surface across the cone, above):
-    it and an echo placed on a face keep the overlap's 3.75 deg.
+    it and an echo placed on a face keep the overlap's 3.75 deg. The echoes that keep the
+    whole cone are the *guesses* flagged with ``guesses``: the echo map does not let a
+    better-localised cell explain them away (:meth:`EchoMap.add`, ``firm``).
     """
     r: list[float] = np.asarray(ranges, dtype=float).tolist()
     b: tuple[float, ...] = tuple(np.asarray(bearings, dtype=float).tolist())
@@ -107,6 +114,7 @@ def place_echoes(
     out: list[tuple[float, float]] = []
     rng: list[float] = []
     sig: list[float] = []
+    gss: list[bool] = []
     hyp: list[tuple[float, float]] = []
     hyp_r: list[float] = []
     hyp_s: list[float] = []
@@ -134,9 +142,11 @@ def place_echoes(
                 elif abs(diff) <= tol:  # the same echo: in the overlap
                     lo, hi = (max(lo, edge), hi) if pos else (lo, min(hi, edge))
                     same += 1
-                    if hedge_step > 0.0 and diff >= 0.0:  # we are the nearer beam
+                    # we are the nearer beam, or may be: the noise can swap the two
+                    if hedge_step > 0.0 and (diff >= 0.0 or -diff <= noise_k * ri
+                                             + range_quantum):
                         # equal readings: the rounding hides up to a quantum; half of it
-                        far = r[j] + (0.5 * range_quantum if diff == 0.0 else 0.0)
+                        far = r[j] if diff > 0.0 else ri + 0.5 * range_quantum
                         foot = _face_foot(ri, far, edge, half, turret_radius)
                         if foot is not None:
                             sgn = 1.0 if pos else -1.0
@@ -160,6 +170,7 @@ def place_echoes(
         out.append((ox + ri * math.cos(a + off), oy + ri * math.sin(a + off)))
         rng.append(ri)
         sig.append(ri * math.tan(w))
+        gss.append(w == half)
         for hedge in hedges:  # one per neighbour that reads the same, on its side
             for psi in _hedge_angles(hedge, xlo, xhi, ri, hedge_step):
                 hyp.append((ox + ri * math.cos(a + psi), oy + ri * math.sin(a + psi)))
@@ -168,6 +179,8 @@ def place_echoes(
     res = ((np.array(out), np.array(rng)) if out else (np.zeros((0, 2)), np.zeros(0)))
     if spread:
         res += (np.array(sig),)
+        if guesses:
+            res += (np.array(gss, dtype=bool),)
     if hedge_step > 0.0:
         res += (np.array(hyp).reshape(-1, 2), np.array(hyp_r), np.array(hyp_s))
     return res
@@ -376,10 +389,20 @@ class EchoMap:
         self.replaced += int(kill.size)
 
     def add(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
-            sig: np.ndarray | None = None) -> np.ndarray:
+            sig: np.ndarray | None = None, firm: np.ndarray | None = None) -> np.ndarray:
         """Insert echo points (k, 2; odometry frame, m) seen from ranges ``rng`` (m) with
         lateral uncertainty ``sig`` (m; None: all exact, no replacement); return those that
         opened a cell that was empty (the newly seen echoes), (k, 2).
+
+        ``firm`` (k,) bool, a departure: the guesses of :func:`place_echoes` (an echo put at
+        its cone's edge because a neighbour reads shorter: the neighbour's surface runs on
+        into this cone). Such a reading is not the same point as the neighbour's echo, so
+        no cell explains it away: it goes in after the others, neither explained nor
+        replacing others (a later, better-localised echo may still replace it, as any vague
+        cell; kept from that too, `several` looped in seeds 1 and 2). Seen in fig3 with noise on
+        (seeds 23, 27, 28; `box` seed 28): the face's foot on beam 0's axis explained the
+        reading of the beam beside it, the face's extent was lost and the first plan ran
+        0.44 m through the box; with the guess kept it goes round.
 
         The echoes go in one after another, in order: whether an echo is explained
         (:meth:`_explained`) and which cells it replaces (:meth:`_replace`) depend on the
@@ -389,13 +412,34 @@ class EchoMap:
         the plain loop, used when the map may fill up during the scan (an eviction
         renumbers the cells) or without replacement. tests/test_echomap.py checks that
         the two give the same map, bit for bit."""
+        if firm is not None and firm.any():
+            keep = ~firm
+            sg = np.asarray(sig, dtype=float) if sig is not None else np.zeros(len(rng))
+            new = self._add_judged(pts[keep], rng[keep], robot, sg[keep], sig is not None)
+            return np.vstack([new, self._add_firm(pts[firm], rng[firm], robot, sg[firm])])
         sg = np.zeros(len(rng)) if sig is None else np.asarray(sig, dtype=float)
-        use = self.vague_ratio > 0.0 and sig is not None
+        return self._add_judged(pts, rng, robot, sg, sig is not None)
+
+    def _add_judged(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+                    sg: np.ndarray, spread: bool) -> np.ndarray:
+        """:meth:`add` of echoes that may be explained and replace (``spread``: their
+        uncertainties ``sg`` are given; else all exact, no replacement)."""
+        use = self.vague_ratio > 0.0 and spread
         if self._dr_from != (robot[0], robot[1]):  # else carve() has just computed them
             self._distances(robot)
         if use and self._n + len(rng) <= self.capacity:
             return self._add_scan(pts, rng, robot, sg)
         return self._add_each(pts, rng, robot, sg, use)
+
+    def _add_firm(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+                  sg: np.ndarray) -> np.ndarray:
+        """Insert the firm echoes of :meth:`add` one by one: not explained, not replacing."""
+        if self._dr_from != (robot[0], robot[1]):
+            self._distances(robot)
+        new: list[tuple[float, float]] = []
+        for (px, py), r, s in zip(pts.tolist(), rng.tolist(), sg.tolist(), strict=True):
+            self._insert(px, py, r, s, robot, new)
+        return np.array(new).reshape(-1, 2)
 
     def _insert(self, px: float, py: float, r: float, s: float, robot: tuple[float, float],
                 new: list[tuple[float, float]]) -> int:

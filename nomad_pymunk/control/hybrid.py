@@ -124,6 +124,7 @@ class HybridController:
             echo_same_rel=_p(params, "echo_same_rel", 0.02),
             echo_face_margin=_p(params, "echo_face_margin", 0.02),
             echo_hedge_step=_p(params, "echo_hedge_step", 0.15),
+            echo_hedge_memory=_p(params, "echo_hedge_memory", 0.5),
             carve_tol_abs=_p(params, "carve_tol_abs", 0.05),
             carve_tol_rel=_p(params, "carve_tol_rel", 0.03),
         )

@@ -137,6 +137,7 @@ class PlanParams:
     echo_same_rel: float = 0.02
     echo_face_margin: float = 0.02  # a face, not one point: longer by this + the noise, m
     echo_hedge_step: float = 0.15  # face hypotheses every this along the arc, m; 0: none
+    echo_hedge_memory: float = 0.5  # the first plan uses the hypotheses of scans this recent, s
     carve_tol_abs: float = 0.05  # carve a cell nearer than a reading by this + rel * reach, m
     carve_tol_rel: float = 0.03
 
@@ -415,6 +416,8 @@ class Planner:
     plans: int = 0
     _samples: np.ndarray = field(init=False)
     _hyp: tuple[np.ndarray, ...] | None = field(init=False, default=None)
+    _hyp_scans: list[tuple[float, tuple[np.ndarray, ...]]] = field(init=False,
+                                                                   default_factory=list)
     _sample_s: np.ndarray = field(init=False)
 
     def __post_init__(self) -> None:
@@ -437,14 +440,15 @@ class Planner:
                               obs.max_range, obs.fov, obs.fresh, self.map_range,
                               self.prm.echo_same_abs, self.prm.echo_same_rel, spread=True,
                               range_sigma=obs.range_sigma, range_quantum=obs.range_quantum,
-                              face_margin=self.prm.echo_face_margin, hedge_step=step)
-        pts, rng, sig = placed[:3]
-        self._hyp = placed[3:] if step > 0.0 else None
+                              face_margin=self.prm.echo_face_margin, hedge_step=step,
+                              guesses=True)
+        pts, rng, sig, guess = placed[:4]
+        self._hyp = self._recent_hypotheses(obs.t, placed[4:]) if step > 0.0 else None
         if len(pts) == 0:
             new = pts
         else:
             self.echo_map.carve(obs, self.prm.carve_tol_abs, self.prm.carve_tol_rel)
-            new = self.echo_map.add(pts, rng, (x, y), sig)
+            new = self.echo_map.add(pts, rng, (x, y), sig, guess)
         events: list[dict[str, Any]] = []
         reason = self.pending
         if math.hypot(self.goal[0] - x, self.goal[1] - y) < 2.0 * self.prm.skip:
@@ -497,13 +501,30 @@ class Planner:
                                    events)
         return None, events
 
+    def _recent_hypotheses(self, t: float, hyp: tuple[np.ndarray, ...]
+                           ) -> tuple[np.ndarray, ...]:
+        """The face hypotheses (points (h, 2), ranges, uncertainties (h,); odometry frame,
+        m) of this scan and of the scans less than ``echo_hedge_memory`` s older (a
+        departure): a pair of beams reads "the same" in one scan and not in the next, as
+        the noise goes, and the face that scan suggested is no less possible for that.
+        Measured on fig6 with noise on: seeds 18 and 23 ran their first plan through the
+        face with this scan's hypotheses alone, neither with 0.5 s of them."""
+        mem = self.prm.echo_hedge_memory
+        self._hyp_scans = [(t0, h) for t0, h in self._hyp_scans if t - t0 < mem - 1e-9]
+        self._hyp_scans.append((t, hyp))
+        if len(self._hyp_scans) == 1:
+            return hyp
+        return tuple(np.concatenate([h[q] for _, h in self._hyp_scans]) for q in range(3))
+
     def _plan(self, x: float, y: float) -> Plan | None:
         pts, sig = self.echo_map.points(), self.echo_map.sigmas()
-        # The first plan also goes round this scan's face hypotheses (place_echoes): it is
-        # made from the first scans of the obstacle, when a head-on face and a pole read
-        # alike. Later plans use echoes only: with the hypotheses in every plan fig6's noisy
-        # fused run came within d_OA and the paper's switching claim there fell to 1.17x
-        # (measured, issue 11; tests/test_plans_respect_echoes.py has the counts).
+        # The first plan also goes round the face hypotheses of the recent scans
+        # (place_echoes, _recent_hypotheses): it is made from the first scans of the
+        # obstacle, when a head-on face and a pole read alike. Later plans use echoes only:
+        # with the hypotheses in every plan fig6's noisy fused run came within d_OA and the
+        # paper's switching claim there fell to 1.17x; with those of readings beyond 2.5 m
+        # in replans too, 1.17x again, and fig3's fell below its pin (measured, issue 11;
+        # tests/test_plans_respect_echoes.py has the counts).
         if self.side is None and self._hyp is not None and len(self._hyp[1]):
             pts, sig = np.vstack([pts, self._hyp[0]]), np.concatenate([sig, self._hyp[2]])
         return plan(pts, (x, y), self.goal, self.prm, sig, self.side,

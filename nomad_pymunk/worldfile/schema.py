@@ -284,6 +284,11 @@ class ControllerSpec(_Spec):
         "planner plans around, never echoes that trigger a replan) this far apart along the "
         "arc from the farthest foot the readings allow to the overlap, m; 0 turns it off."
     )
+    echo_hedge_memory: float = Field(
+        0.5, ge=0.0, description="Planner: the first plan goes round the face hypotheses of "
+        "the scans less than this old, s (a pair of beams reads the same in one scan and not "
+        "in the next); 0: this scan's only."
+    )
     carve_tol_abs: float = Field(
         0.05, ge=0.0, description="Echo map: a cell in a fresh beam's cone nearer than its "
         "reading by more than this plus carve_tol_rel times the reach is deleted, m."
