@@ -8,6 +8,7 @@ import dataclasses
 import math
 
 import numpy as np
+import shapely
 import pytest
 from helpers import box, world
 
@@ -238,3 +239,31 @@ def test_c_s_in_force_is_raised_back_after_a_passage_only_as_the_robot_gets_clea
     assert nav._commit_c_s(obs) == pytest.approx(0.47)
     ranges[4] = 6.5
     assert math.isnan(nav._commit_c_s(obs))  # the world's C_s again
+
+
+def test_reroute_keeps_clear_of_furniture_seen_far_from_the_robot():
+    """A re-route blocks the echoes near the robot and keeps clear of all the furniture the
+    sonar has found, however far: blocking only the echoes within ``block_lookahead`` let
+    the new route run through a cluster heard earlier 3-4 m away; the leg's planner found
+    no feasible side there, re-routed from the same place onto the same route, and the
+    robot circled until the run ended ``looping`` (scattered 12 seed 8, 5 seed 3).
+
+    A 10 x 4 m room, its walls mapped: the sonar has heard a row of furniture across the
+    room at x = 6 (y 1.0-3.0), 5 m from the robot, and a box just ahead of it (x = 2.5)."""
+    spec = world([], robot={"start": [1.0, 2.0], "goal": [9.0, 2.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 4.0], "mapped": True})
+    nav, _ = _first_route(spec)
+    far = np.column_stack([np.full(21, 6.0), np.linspace(1.0, 3.0, 21)])
+    near = np.column_stack([np.full(5, 2.5), np.linspace(1.8, 2.2, 5)])
+    em = nav.inner.echo_map
+    assert em is not None
+    pts = np.vstack([far, near])
+    em.add(pts, np.full(len(pts), 1.0), (1.0, 2.0))
+    assert len(nav._unmapped((1.0, 2.0), math.inf)) == len(pts)
+    events = nav._reroute((1.0, 2.0), near, "test", 1.0)
+    route = next(e for e in events if e["type"] == "reroute")
+    line = shapely.LineString(route["waypoints"])
+    assert nav.map is not None
+    # both clusters are kept at the inflation (less half a grid cell) at least
+    assert line.distance(shapely.MultiPoint(far)) >= nav.map.inflation - 0.025, route
+    assert line.distance(shapely.MultiPoint(near)) >= nav.map.inflation - 0.025, route

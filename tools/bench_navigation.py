@@ -85,6 +85,8 @@ def main() -> int:
                                                    "maze-lite"])
     ap.add_argument("--worlds", type=int, default=2)
     ap.add_argument("--seeds", type=int, default=2)
+    ap.add_argument("--first-world", type=int, default=0,
+                    help="generated worlds first-world .. + worlds - 1")
     ap.add_argument("--first-seed", type=int, default=0, help="seeds first-seed .. + seeds - 1")
     ap.add_argument("--families", default=None,
                     help="comma-separated kinds, e.g. office,scattered (overrides --kinds)")
@@ -94,7 +96,8 @@ def main() -> int:
     a = ap.parse_args()
     kinds = a.families.split(",") if a.families else a.kinds
     seeds = range(a.first_seed, a.first_seed + a.seeds)
-    jobs = [(k, k, i, s) for k in kinds for i in range(a.worlds) for s in seeds]
+    jobs = [(k, k, i, s) for k in kinds for i in range(a.first_world, a.first_world + a.worlds)
+            for s in seeds]
     jobs += [(Path(f).stem, f, 0, s) for f in a.files for s in seeds]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers) as ex:

@@ -39,7 +39,10 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   less the cells within ``radius + 0.05`` of an unmapped echo) the robot and the route point
   ``block_lookahead`` ahead must be connected (:func:`scipy.ndimage.label`); they are not, or
   the inner planner found no feasible side: the route is planned again with those echoes
-  blocked (``{"type": "reroute", "reason": ...}``). Routes keep ``C_s + BLOCK_WIDEN`` from
+  blocked (``{"type": "reroute", "reason": ...}``), and clear of every unmapped echo the
+  echo map holds, however far (the furniture seen so far, :meth:`Navigator._furniture`;
+  blocking only the echoes near the robot, scattered arrived 41 and 42 of 50 runs on two
+  sets, blocking all of them 42 and 44). Routes keep ``C_s + BLOCK_WIDEN`` from
   blocked regions where they can, else the inflation alone. Blocked regions are kept; when
   they leave no route they are dropped once (the echoes may have been wrong) before giving
   up.
@@ -395,6 +398,7 @@ class Navigator:
         self.inner = HybridController(kind, ctx.paper, ctx.limits, ctx.start, ctx.goal)
         self._leg_started = False
         self.blocked: list[shapely.Geometry] = []
+        self.furniture: shapely.Geometry | None = None
         self.failed = False
         self.gave_up = False
         self._last_block_t = -math.inf
@@ -440,12 +444,14 @@ class Navigator:
                     try:
                         r = self._plan_wide(pts[-1], s)
                     except (NoRoute, RouteError):
-                        if not self.blocked:
+                        if not self._regions():
                             raise
                         events.append({"type": "blocked_cleared", "t": round(t, 4),
                                        "reason": "no route with the blocked regions: the "
-                                       "echoes may have been wrong", "regions": len(self.blocked)})
+                                       "echoes may have been wrong",
+                                       "regions": len(self._regions())})
                         self.blocked = []
+                        self.furniture = None
                         r = self.map.plan(pts[-1], s)
                     pts += list(r.waypoints[1:])
                     notes += list(r.notes)
@@ -469,7 +475,7 @@ class Navigator:
         ev: dict[str, Any] = {"type": kind, "t": round(t, 4), "reason": reason,
                               "waypoints": [[round(x, 4), round(y, 4)] for x, y in pts],
                               "length": round(polyline_length(pts), 4),
-                              "blocked_regions": len(self.blocked)}
+                              "blocked_regions": len(self._regions())}
         if notes:
             ev["notes"] = notes
         if passages:
@@ -482,12 +488,17 @@ class Navigator:
         one exists, else the inflation alone (:meth:`.route.RouteMap.plan` raises)."""
         assert self.map is not None
         extra = self.c_s + BLOCK_WIDEN - self.map.inflation
-        if self.blocked and extra > 0.0:
+        regions = self._regions()
+        if regions and extra > 0.0:
             try:
-                return self.map.plan(a, b, [g.buffer(extra) for g in self.blocked])
+                return self.map.plan(a, b, [g.buffer(extra) for g in regions])
             except (NoRoute, RouteError):
                 pass
-        return self.map.plan(a, b, self.blocked)
+        return self.map.plan(a, b, regions)
+
+    def _regions(self) -> list[shapely.Geometry]:
+        """The blocked regions and the furniture seen (m, world)."""
+        return self.blocked if self.furniture is None else [*self.blocked, self.furniture]
 
     def _narrow_values(self, width: float) -> dict[str, Any]:
         """What is in force where the map's free width is ``width`` (m): below ``2 C_s`` a
@@ -549,7 +560,8 @@ class Navigator:
         to the map plus its distance to the nearest blocked region (exact on the segment
         joining the two); only points within C_s of a blocked region are judged (seen: a
         pillar 0.95 m from a door jamb, passed at the world's C_s = 0.5 m only by circling)."""
-        if not self.blocked or self.map is None:
+        regions = self._regions()
+        if not regions or self.map is None:
             return []
         step = 0.05
         s, p = [0.0], [pts[0]]
@@ -560,7 +572,7 @@ class Navigator:
                 p.append((a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])))
                 s.append(s[-1] + math.dist(a, b) / n)
         arr = np.asarray(p)
-        d_blk = shapely.distance(shapely.union_all(self.blocked), shapely.points(arr))
+        d_blk = shapely.distance(shapely.union_all(regions), shapely.points(arr))
         width = self.map.clearance_at(arr) + d_blk
         bad = (d_blk < self.c_s) & (width < threshold)
         spans: list[tuple[float, float, float]] = []
@@ -780,12 +792,26 @@ class Navigator:
             return False, near  # the robot or the far point is in the band: undecided
         return not (a_lab & b_lab), near
 
+    def _furniture(self, pose: Point) -> shapely.Geometry | None:
+        """Every unmapped echo of the echo map, near or far (m, world), each grown by 0.05 m
+        like a blocked region; None when there is none. A re-route keeps clear of it as of
+        a blocked region: blocking only the echoes near the robot (within
+        ``block_lookahead``) let the new route run through furniture the sonar had found
+        farther away, and the leg's planner then found no feasible side, re-routed from the
+        same place onto the same route, and circled (seen: scattered 12 seed 8, 5 seed 3)."""
+        pts = self._unmapped(pose, math.inf)
+        if not len(pts):
+            return None
+        return shapely.MultiPoint([tuple(p) for p in pts.tolist()]).buffer(0.05)
+
     def _reroute(self, pose: Point, echoes: np.ndarray, reason: str, t: float
                  ) -> list[dict[str, Any]]:
-        """Block ``echoes`` (m, world) and plan the route again from the pose."""
+        """Block ``echoes`` (m, world) and plan the route again from the pose, keeping clear
+        of all the furniture seen so far (:meth:`_furniture`, replaced at each re-route)."""
         if len(echoes):
             self.blocked.append(shapely.MultiPoint([tuple(p) for p in echoes.tolist()])
                                 .buffer(0.05))
+        self.furniture = self._furniture(pose)
         self._last_reroute_t = t
         self.reroutes += 1
         return self._plan(pose, "reroute", reason, t)
