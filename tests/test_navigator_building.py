@@ -8,8 +8,8 @@ import dataclasses
 import math
 
 import numpy as np
-import shapely
 import pytest
+import shapely
 from helpers import box, world
 
 from nomad_pymunk.control.base import Observation
