@@ -63,7 +63,7 @@ import pymunk
 from pymunk._chipmunk_cffi import ffi, lib
 
 from ..worldfile import SonarSpec
-from .world import SENSE_FILTER
+from .world import SENSE_FILTER, shape_key
 
 #: m: the line-of-sight query toward a polygon echo stops this short of the echo point,
 #: so that it meets only what lies in front of it (never the echoing surface itself).
@@ -136,6 +136,7 @@ class SonarRing:
         self._sin_half = math.sin(self.fov / 2.0)
         self._thin_pieces(corridor_gap(spec.max_range, spacing if m > 1 else math.inf,
                                        spec.ray_radius))
+        self._fast_rays(n, m)
 
     def _c_buffers(self, n: int, m: int) -> None:
         """What the Chipmunk queries read, converted to C once instead of once per query.
@@ -170,6 +171,33 @@ class SonarRing:
         # cpPointQueryInfo: shape pointer, point (x, y), distance, gradient (x, y).
         assert ffi.offsetof("cpPointQueryInfo", "point") == 8
         self._pq_d = memoryview(ffi.buffer(self._pq_info)).cast("d")
+
+    def _fast_rays(self, n: int, m: int) -> None:
+        """The compiled sub-ray cast (:mod:`.raycast`) when the controller's kernels are on
+        (:func:`..control.jit.kernels`: numba installed, ``NOMAD_PYMUNK_JIT`` not 0) and the
+        space holds only shapes it models; else ``self._table`` is None and every sub-ray
+        is a Chipmunk query. Both give the same doubles (tests/test_raycast.py)."""
+        from ..control import jit
+
+        self._table = None
+        if jit.kernels() is None:
+            return
+        from . import raycast
+
+        table = raycast.shape_table(self.space, SENSE_FILTER)
+        if table is None:
+            return
+        self._table, self._sonar_cast = table, raycast.sonar_cast
+        # The table index of each round obstacle's shape -> its (x, y, radius), else None.
+        self._round_of = [self.circles.get(shape_key(k)) for k in table.keys]
+        self._ends_flat = self._ends_xy.reshape(n * m, 2)  # a view on the C end points
+        self._ray_beam = np.repeat(np.arange(n), m)
+        self._roundish = np.array([r if r is not None else (math.nan,) * 3
+                                   for r in self._round_of], float).reshape(-1, 3)
+        self._no_dirs = np.empty((0, 2))
+        self._poles_kernel = raycast.poles_in_cones
+        # Each pole's shape in the table (its line of sight must meet that shape first).
+        self._pole_k = np.array([table.index[p] for p in self._pole_shapes], np.int64)
 
     def _thin_pieces(self, gap: float) -> None:
         """Collect the convex pieces of the thin polygon obstacles in the space: their C
@@ -222,10 +250,14 @@ class SonarRing:
             beams_l, sel = beams.tolist(), beams
         mount, dirs = self._aim(x, y, heading)
         mount_l = mount.tolist()
-        hits = self._cast(mount_l, dirs.ravel().tolist() if spec.noise else None, beams_l)
+        if self._table is None:
+            hits = self._cast(mount_l, dirs.ravel().tolist() if spec.noise else None, beams_l)
+        else:
+            hits = self._cast_compiled(mount_l, dirs if spec.noise else None, beams_l)
         self._touching(hits, mount, x, y, beams)
         if len(self._poles):
-            self._poles_in_cones(hits, mount, x, y, heading, beams_l, sel)
+            poles = self._poles_in_cones if self._table is None else self._poles_compiled
+            poles(hits, mount, x, y, heading, beams_l, sel)
         if len(self._thin_r):
             self._thin_in_cones(hits, mount_l, x, y, heading, beams_l, sel)
         if spec.noise:
@@ -307,6 +339,79 @@ class SonarRing:
             out[b] = best
         return np.array(out)
 
+    def _cast_compiled(self, mount: list, dirs: np.ndarray | None, beams: list[int]
+                       ) -> np.ndarray:
+        """:meth:`_cast` with the sub-rays intersected by :func:`.raycast.cast_first` and
+        reduced per beam by :func:`.raycast.beam_echoes`: the same hits (shape, point,
+        normal), so the same readings. A beam whose answer could depend on Chipmunk's tree
+        order or on the last bit of a length is worked out as :meth:`_cast` does."""
+        spec = self.spec
+        m = spec.rays_per_beam
+        table = self._table
+        if self._groups == 1:
+            rays = None
+            starts, ends = self._mount_xy[self._ray_beam], self._ends_flat
+        else:
+            rays = (np.array(beams)[:, None] * m + np.arange(m)).ravel()
+            starts, ends = self._mount_xy[self._ray_beam[rays]], self._ends_flat[rays]
+        d = self._no_dirs if dirs is None else dirs if rays is None else dirs[rays]
+        shape, res, dx, dy, sub, mode = self._sonar_cast(
+            starts, ends, spec.ray_radius, m, table.kind, table.bb, table.geo, table.rad,
+            table.vptr, table.verts, table.norms, d, self._cos_specular, self._roundish,
+            spec.max_range)
+        out = [spec.max_range] * spec.count
+        hypot = math.hypot
+        dx_l, dy_l, sub_l = dx.tolist(), dy.tolist(), sub.tolist()
+        for i, (b, mo) in enumerate(zip(beams, mode.tolist(), strict=True)):
+            if mo == 1:
+                r = hypot(dx_l[i], dy_l[i]) - sub_l[i]
+                if r < spec.max_range:
+                    out[b] = r
+            elif mo == 2:
+                out[b] = self._beam_by_hand(b, mount[b], dirs, shape, res, i * m)
+        return np.array(out)
+
+    def _beam_by_hand(self, b: int, o: list[float], dirs: np.ndarray | None, shape: np.ndarray,
+                      res: np.ndarray, j: int) -> float:
+        """Beam ``b``'s reading (m) from :func:`.raycast.cast_first`'s rows ``j..j+m`` for
+        it, as :meth:`_cast` computes it, asking Chipmunk for a ray left to it."""
+        m = self.spec.rays_per_beam
+        ox, oy = o
+        best = self.spec.max_range
+        for i in range(m):
+            k = int(shape[j + i])
+            if k == -1:
+                continue
+            if k == -2:  # Chipmunk's own answer
+                k, hit = self._query_one(b, b * m + i)
+                if k == -1:
+                    continue
+            else:
+                hit = res[j + i].tolist()
+            round_ = self._round_of[k]
+            if round_ is not None:
+                r = math.hypot(round_[0] - ox, round_[1] - oy) - round_[2]
+            else:
+                if dirs is not None:
+                    ddx, ddy = dirs[b * m + i].tolist()
+                    if -(ddx * hit[3] + ddy * hit[4]) < self._cos_specular:
+                        continue
+                r = math.hypot(hit[1] - ox, hit[2] - oy)
+            if r < best:
+                best = r
+        return best
+
+    def _query_one(self, b: int, ray: int) -> tuple[int, list[float]]:
+        """Chipmunk's thick query for sub-ray ``ray`` of beam ``b``: (table index of the
+        shape hit or -1, [alpha, point x, y, normal x, y])."""
+        shape = lib.cpSpaceSegmentQueryFirst(self.space._space, self._c_mount[b],
+                                             self._c_ends[ray], self.spec.ray_radius,
+                                             self._filter, self._info)
+        if not shape:
+            return -1, []
+        res = self._info_d
+        return self._table.index[shape], [res[5], res[1], res[2], res[3], res[4]]
+
     def _touching(self, hits: np.ndarray, mount: np.ndarray, x: float, y: float,
                   beams: np.ndarray) -> None:
         """A thick sub-ray that starts within its sweep radius of a surface finds nothing
@@ -355,6 +460,24 @@ class SonarRing:
         # r_echo[cand] lists the candidates row-major, the order of (ii, jj).
         order = sorted(zip(ii.tolist(), r_echo[cand].tolist(), jj.tolist(), strict=True))
         self._line_of_sight(hits, order, beams, near.tolist())
+
+    def _poles_compiled(self, hits: np.ndarray, mount: np.ndarray, x: float, y: float,
+                        heading: float, beams: list[int], sel: slice | np.ndarray) -> None:
+        """:meth:`_poles_in_cones` by :func:`.raycast.poles_in_cones`: the same readings.
+        A beam one of whose line-of-sight queries is left to Chipmunk runs its candidates
+        here, as :meth:`_line_of_sight` does."""
+        ax = self.bearings[sel] + heading  # beam axes, world frame
+        fired = self._all_beams if self._groups == 1 else np.asarray(beams)
+        t = self._table
+        ci, cr, cj, hand = self._poles_kernel(
+            hits, mount, fired, np.cos(ax), np.sin(ax), x, y, self._px, self._py, self._pr,
+            self._pole_covered, self.spec.max_range + self.turret_radius, self._cos_half,
+            self._pole_k, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts, t.norms)
+        if hand.any():
+            keep = hand[ci]
+            order = list(zip(ci[keep].tolist(), cr[keep].tolist(), cj[keep].tolist(),
+                             strict=True))
+            self._line_of_sight(hits, order, beams, list(range(len(self._px))))
 
     def _line_of_sight(self, hits: np.ndarray, order: list[tuple[int, float, int]],
                        beams: list[int], near: list[int]) -> None:

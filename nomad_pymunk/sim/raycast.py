@@ -1,0 +1,627 @@
+"""Chipmunk's thick segment query, re-done over many rays at once: the same doubles.
+
+The sonar casts 80 thick sub-rays a scan (:mod:`.sonar`). Through cffi each is one call of
+``cpSpaceSegmentQueryFirst`` plus Python around it (~2 us a ray on the 100-obstacle
+benchmark, most of it Python). Here the static shapes near the robot are culled once per
+scan (their bounding boxes against the rays' box) and every ray is intersected with the
+survivors in one compiled loop (numba, the optional ``fast`` extra; :func:`cast_first`
+also runs as plain Python, which is how CI tests it).
+
+Same result, bit for bit, by construction (checked against Chipmunk on random worlds in
+tests/test_raycast.py):
+
+* the per-shape arithmetic is Chipmunk 7's (``cpCircleShapeSegmentQuery``,
+  ``cpSegmentShapeSegmentQuery``, ``cpPolyShapeSegmentQuery`` with its bevelled corners,
+  ``cpBBSegmentQuery``), operation for operation: ``+ - * /`` and ``sqrt`` in the same
+  order, no fused multiply-add (numba does not contract without ``fastmath``);
+* which shape Chipmunk returns also depends on its bounding-box tree: a leaf is visited
+  only when the ray's thin centre line enters the shape's box before the best hit found so
+  far (``SubtreeSegmentQuery``), and a thick ray can hit a shape *before* its centre line
+  enters that box. The nearest hit S (over shapes whose box the centre line enters before
+  alpha = 1) is the answer whenever that entry lies before every other hit and before 1:
+  then S is visited whatever the tree's order, and nothing beats it. Otherwise (two hits
+  within a sweep radius of each other along the ray, or a tie) the ray is flagged and the
+  caller asks Chipmunk itself.
+
+Shapes are read once from the space (:class:`ShapeTable`): static circles, segments and
+convex polygons whose body sits at the origin unrotated (the world frame is then the
+shapes' own, with no transform rounding). A space holding anything else the sense filter
+lets through (a moving obstacle) gets no table and keeps Chipmunk's queries.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+import pymunk
+from pymunk._chipmunk_cffi import lib
+
+try:  # the optional 'fast' extra; without it these functions run as plain Python
+    import numba
+
+    _jit = numba.njit(cache=True, nogil=True)
+    #: The small helpers, inlined into their callers: a call that passes arrays costs
+    #: numba reference counting (about half the cast's time when they were calls).
+    _inl = numba.njit(cache=True, nogil=True, inline="always")
+except ImportError:  # pragma: no cover - CI has no numba
+    def _jit(f):  # type: ignore[no-untyped-def]  # noqa: ANN001, ANN202
+        return f
+
+    _inl = _jit
+
+#: C's DBL_MIN (CPFLOAT_MIN), added to a length before Chipmunk divides by it.
+DBL_MIN = 2.2250738585072014e-308
+
+CIRCLE, SEGMENT, POLY = 0, 1, 2
+
+#: How far (in alpha) the entry into a shape's grown box, as computed here, may be from
+#: Chipmunk's own: decisions closer than this to a tie are left to Chipmunk.
+SLACK = 1e-9
+
+
+@dataclass(frozen=True)
+class ShapeTable:
+    """The static shapes a query can meet, as arrays (world frame, m).
+
+    ``kind`` (K,): CIRCLE / SEGMENT / POLY; ``bb`` (K, 4): Chipmunk's cached box l, b, r, t;
+    ``geo`` (K, 7): circle centre x, y, radius; segment a x, y, b x, y, normal x, y (radius
+    in ``rad``); ``rad`` (K,): shape radius; ``vptr`` (K + 1,): each polygon's vertices
+    ``verts[vptr[k]:vptr[k + 1]]`` (V, 2) and its edge normals ``norms`` (V, 2), Chipmunk's
+    planes (normal i on the edge from vertex i - 1 to vertex i); ``keys``: the C shape
+    pointers in table order, ``index`` the other way round.
+    """
+
+    kind: np.ndarray
+    bb: np.ndarray
+    geo: np.ndarray
+    rad: np.ndarray
+    vptr: np.ndarray
+    verts: np.ndarray
+    norms: np.ndarray
+    keys: list
+    index: dict
+
+
+@_inl
+def normalize(x: float, y: float) -> tuple[float, float]:
+    """``cpvnormalize``: the vector times the reciprocal of its length (plus DBL_MIN)."""
+    s = 1.0 / (math.sqrt(x * x + y * y) + DBL_MIN)
+    return x * s, y * s
+
+
+def shape_table(space: pymunk.Space, filt: pymunk.ShapeFilter) -> ShapeTable | None:
+    """The table of ``space``'s shapes that ``filt`` senses, or None when one of them is
+    not a static shape on an unmoved body (or there are fewer than two: Chipmunk's tree
+    visits a lone root leaf without testing its box)."""
+    shapes = [s for s in space.shapes if not s.sensor and not _rejects(s.filter, filt)]
+    if len(shapes) < 2:
+        return None
+    kind, bb, geo, rad, vptr, verts, norms = [], [], [], [], [0], [], []
+    for s in shapes:
+        body = s.body
+        if (body.body_type != pymunk.Body.STATIC or tuple(body.position) != (0.0, 0.0)
+                or body.angle != 0.0):
+            return None
+        b = s.bb
+        bb.append((b.left, b.bottom, b.right, b.top))
+        row = [0.0] * 7
+        if isinstance(s, pymunk.Circle):
+            kind.append(CIRCLE)
+            c = lib.cpCircleShapeGetOffset(s._shape)
+            row[:3] = c.x, c.y, s.radius
+            rad.append(s.radius)
+        elif isinstance(s, pymunk.Segment):
+            kind.append(SEGMENT)
+            a, e = lib.cpSegmentShapeGetA(s._shape), lib.cpSegmentShapeGetB(s._shape)
+            n = lib.cpSegmentShapeGetNormal(s._shape)
+            row[:] = a.x, a.y, e.x, e.y, n.x, n.y, s.radius
+            rad.append(s.radius)
+        elif isinstance(s, pymunk.Poly):
+            kind.append(POLY)
+            vs = [(v.x, v.y) for v in (lib.cpPolyShapeGetVert(s._shape, i)
+                                       for i in range(lib.cpPolyShapeGetCount(s._shape)))]
+            for i, (bx, by) in enumerate(vs):
+                ax, ay = vs[i - 1]
+                norms.append(normalize(by - ay, -(bx - ax)))  # cpvrperp(b - a)
+                verts.append((bx, by))
+            rad.append(lib.cpPolyShapeGetRadius(s._shape))
+        else:
+            return None
+        geo.append(row)
+        vptr.append(len(verts))
+    keys = [s._shape for s in shapes]
+    return ShapeTable(
+        np.array(kind, np.int64), np.array(bb, float).reshape(-1, 4),
+        np.array(geo, float).reshape(-1, 7), np.array(rad, float), np.array(vptr, np.int64),
+        np.array(verts, float).reshape(-1, 2), np.array(norms, float).reshape(-1, 2),
+        keys, {k: i for i, k in enumerate(keys)})
+
+
+def _rejects(a: pymunk.ShapeFilter, b: pymunk.ShapeFilter) -> bool:
+    """``cpShapeFilterReject``."""
+    return ((a.group != 0 and a.group == b.group) or (a.categories & b.mask) == 0
+            or (b.categories & a.mask) == 0)
+
+
+@_inl
+def _fmin(a: float, b: float) -> float:
+    return a if a < b else b
+
+
+@_inl
+def _fmax(a: float, b: float) -> float:
+    return a if a > b else b
+
+
+@_inl
+def bb_entry(left: float, b: float, r: float, t: float, ax: float, ay: float, bx: float,
+             by: float) -> float:
+    """``cpBBSegmentQuery``: the fraction of a -> b where it enters the box (0 when it starts
+    inside), ``inf`` when it misses."""
+    dx, dy = bx - ax, by - ay
+    tmin, tmax = -math.inf, math.inf
+    if dx == 0.0:
+        if ax < left or r < ax:
+            return math.inf
+    else:
+        t1, t2 = (left - ax) / dx, (r - ax) / dx
+        tmin = _fmax(tmin, _fmin(t1, t2))
+        tmax = _fmin(tmax, _fmax(t1, t2))
+    if dy == 0.0:
+        if ay < b or t < ay:
+            return math.inf
+    else:
+        t1, t2 = (b - ay) / dy, (t - ay) / dy
+        tmin = _fmax(tmin, _fmin(t1, t2))
+        tmax = _fmin(tmax, _fmax(t1, t2))
+    if tmin <= tmax and 0.0 <= tmax and tmin <= 1.0:
+        return _fmax(tmin, 0.0)
+    return math.inf
+
+
+@_inl
+def circle_hit(cx: float, cy: float, r1: float, ax: float, ay: float, bx: float, by: float,
+               r2: float, out: np.ndarray) -> bool:
+    """``CircleSegmentQuery``: writes alpha, point x, y, normal x, y into ``out`` and
+    returns True on a hit (``out`` untouched otherwise)."""
+    dax, day = ax - cx, ay - cy
+    dbx, dby = bx - cx, by - cy
+    rsum = r1 + r2
+    dd = dax * dax + day * day
+    de = dax * dbx + day * dby
+    qa = dd - 2.0 * de + (dbx * dbx + dby * dby)
+    qb = de - dd
+    det = qb * qb - qa * (dd - rsum * rsum)
+    if det >= 0.0:
+        t = (-qb - math.sqrt(det)) / qa
+        if 0.0 <= t and t <= 1.0:
+            u = 1.0 - t
+            lx, ly = dax * u + dbx * t, day * u + dby * t
+            s = 1.0 / (math.sqrt(lx * lx + ly * ly) + DBL_MIN)
+            nx, ny = lx * s, ly * s
+            out[0] = t
+            out[1] = (ax * u + bx * t) - nx * r2
+            out[2] = (ay * u + by * t) - ny * r2
+            out[3] = nx
+            out[4] = ny
+            return True
+    return False
+
+
+@_inl
+def segment_hit(g: np.ndarray, sr: float, ax: float, ay: float, bx: float, by: float,
+                r2: float, out: np.ndarray, tmp: np.ndarray) -> bool:
+    """``cpSegmentShapeSegmentQuery`` for the segment ``g`` (a, b, normal) of radius
+    ``sr``; as :func:`circle_hit`."""
+    tax, tay, tbx, tby, nx, ny = g[0], g[1], g[2], g[3], g[4], g[5]
+    d = (tax - ax) * nx + (tay - ay) * ny
+    r = sr + r2
+    fx, fy = (-nx, -ny) if d > 0.0 else (nx, ny)
+    ox, oy = fx * r - ax, fy * r - ay
+    sax, say = tax + ox, tay + oy
+    sbx, sby = tbx + ox, tby + oy
+    dx, dy = bx - ax, by - ay
+    if (dx * say - dy * sax) * (dx * sby - dy * sbx) <= 0.0:
+        d_offset = d + (-r if d > 0.0 else r)
+        ad = -d_offset
+        bd = (dx * nx + dy * ny) - d_offset
+        if ad * bd < 0.0:
+            t = ad / (ad - bd)
+            u = 1.0 - t
+            out[0] = t
+            out[1] = (ax * u + bx * t) - fx * r2
+            out[2] = (ay * u + by * t) - fy * r2
+            out[3] = fx
+            out[4] = fy
+            return True
+        return False
+    if r != 0.0:
+        tmp[0] = 1.0
+        h1 = circle_hit(tax, tay, sr, ax, ay, bx, by, r2, tmp)
+        a1 = tmp[0]
+        tmp[5] = 1.0
+        h2 = circle_hit(tbx, tby, sr, ax, ay, bx, by, r2, tmp[5:])
+        if a1 < tmp[5]:  # info1.alpha < info2.alpha: the first, else the second
+            if h1:
+                out[:5] = tmp[:5]
+            return h1
+        if h2:
+            out[:5] = tmp[5:10]
+        return h2
+    return False
+
+
+@_inl
+def poly_hit(verts: np.ndarray, norms: np.ndarray, pr: float, ax: float, ay: float,
+             bx: float, by: float, r2: float, out: np.ndarray, tmp: np.ndarray) -> bool:
+    """``cpPolyShapeSegmentQuery`` for the convex polygon ``verts`` (its planes' normals
+    ``norms``, radius ``pr``): the faces (the last one crossed wins, as in C), then the
+    bevelled corners; as :func:`circle_hit`. ``out[0]`` must hold 1.0 (the blank alpha)."""
+    count = verts.shape[0]
+    rsum = pr + r2
+    hit = False
+    for i in range(count):
+        nx, ny = norms[i, 0], norms[i, 1]
+        an = ax * nx + ay * ny
+        d = an - (verts[i, 0] * nx + verts[i, 1] * ny) - rsum
+        if d < 0.0:
+            continue
+        bn = bx * nx + by * ny
+        t = d / _fmax(an - bn, DBL_MIN)
+        if t < 0.0 or 1.0 < t:
+            continue
+        u = 1.0 - t
+        px, py = ax * u + bx * t, ay * u + by * t
+        dt = nx * py - ny * px
+        j = (i - 1 + count) % count
+        dt_min = nx * verts[j, 1] - ny * verts[j, 0]
+        dt_max = nx * verts[i, 1] - ny * verts[i, 0]
+        if dt_min <= dt and dt <= dt_max:
+            out[0] = t
+            out[1] = (ax * u + bx * t) - nx * r2
+            out[2] = (ay * u + by * t) - ny * r2
+            out[3] = nx
+            out[4] = ny
+            hit = True
+    if rsum > 0.0:
+        for i in range(count):
+            tmp[0] = 1.0
+            circle_hit(verts[i, 0], verts[i, 1], pr, ax, ay, bx, by, r2, tmp)
+            if tmp[0] < out[0]:
+                out[:5] = tmp[:5]
+                hit = True
+    return hit
+
+
+@_inl
+def closest_on_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float
+                       ) -> tuple[float, float]:
+    """``cpClosetPointOnSegment``: the point of segment a-b nearest p."""
+    dx, dy = ax - bx, ay - by
+    t = (dx * (px - bx) + dy * (py - by)) / (dx * dx + dy * dy)
+    t = _fmax(0.0, _fmin(t, 1.0))
+    return bx + dx * t, by + dy * t
+
+
+@_inl
+def nearest_point(k: int, kind: np.ndarray, geo: np.ndarray, rad: np.ndarray,
+                  vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray, px: float,
+                  py: float) -> tuple[float, float, float]:
+    """Shape ``k``'s ``cpShapePointQuery`` at p: (distance m, negative inside; nearest
+    surface point x, y)."""
+    if kind[k] == 0:
+        cx, cy, r = geo[k, 0], geo[k, 1], geo[k, 2]
+        dx, dy = px - cx, py - cy
+        d = math.sqrt(dx * dx + dy * dy)
+        f = r / d
+        return d - r, cx + dx * f, cy + dy * f
+    if kind[k] == 1:
+        r = rad[k]
+        qx, qy = closest_on_segment(px, py, geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3])
+        dx, dy = px - qx, py - qy
+        d = math.sqrt(dx * dx + dy * dy)
+        if d != 0.0:
+            g = 1.0 / d
+            return d - r, qx + (dx * g) * r, qy + (dy * g) * r
+        return d - r, qx, qy
+    lo, hi = vptr[k], vptr[k + 1]
+    v0x, v0y = verts[hi - 1, 0], verts[hi - 1, 1]
+    min_dist = math.inf
+    cx, cy = 0.0, 0.0
+    outside = False
+    for i in range(lo, hi):
+        v1x, v1y = verts[i, 0], verts[i, 1]
+        outside = outside or (norms[i, 0] * (px - v1x) + norms[i, 1] * (py - v1y) > 0.0)
+        qx, qy = closest_on_segment(px, py, v0x, v0y, v1x, v1y)
+        dx, dy = px - qx, py - qy
+        dist = math.sqrt(dx * dx + dy * dy)
+        if dist < min_dist:
+            min_dist, cx, cy = dist, qx, qy
+        v0x, v0y = v1x, v1y
+    dist = min_dist if outside else -min_dist
+    g = 1.0 / dist
+    r = rad[k]
+    return dist - r, cx + ((px - cx) * g) * r, cy + ((py - cy) * g) * r
+
+
+@_inl
+def shape_hit(k: int, kind: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
+              verts: np.ndarray, norms: np.ndarray, ax: float, ay: float, bx: float,
+              by: float, r2: float, inside: bool, out: np.ndarray, tmp: np.ndarray) -> bool:
+    """Shape ``k``'s ``cpShapeSegmentQuery`` (a -> b, sweep radius ``r2``): True on a hit,
+    with alpha, point, normal in ``out[:5]``. ``inside``: a lies in the shape's box grown
+    by more than ``r2`` (elsewhere no point of the shape is within ``r2`` of it, and
+    Chipmunk's point query there is skipped)."""
+    out[0] = 1.0  # the blank result's alpha
+    if inside:  # a start this near may lie within the sweep radius: then a hit at alpha 0
+        dist, qx, qy = nearest_point(k, kind, geo, rad, vptr, verts, norms, ax, ay)
+        if dist <= r2:  # (the point is left at b, as Chipmunk leaves it)
+            nx, ny = normalize(ax - qx, ay - qy)
+            out[0], out[1], out[2], out[3], out[4] = 0.0, bx, by, nx, ny
+            return True
+    if kind[k] == 0:
+        return circle_hit(geo[k, 0], geo[k, 1], geo[k, 2], ax, ay, bx, by, r2, out)
+    if kind[k] == 1:
+        return segment_hit(geo[k], rad[k], ax, ay, bx, by, r2, out, tmp)
+    lo, hi = vptr[k], vptr[k + 1]
+    return poly_hit(verts[lo:hi], norms[lo:hi], rad[k], ax, ay, bx, by, r2, out, tmp)
+
+
+@_jit
+def _cull(starts: np.ndarray, ends: np.ndarray, lo: int, hi: int, idx: np.ndarray, n: int,
+          box: np.ndarray, keep: np.ndarray) -> int:
+    """Of the ``n`` shapes ``idx[:n]`` (their grown boxes ``box[q]`` l, b, r, t, in the
+    same slots), those whose box meets the box of rays ``lo..hi``: their slots, into
+    ``keep``; returns how many."""
+    lx, ly, hx, hy = math.inf, math.inf, -math.inf, -math.inf
+    for j in range(lo, hi):
+        lx = _fmin(lx, _fmin(starts[j, 0], ends[j, 0]))
+        hx = _fmax(hx, _fmax(starts[j, 0], ends[j, 0]))
+        ly = _fmin(ly, _fmin(starts[j, 1], ends[j, 1]))
+        hy = _fmax(hy, _fmax(starts[j, 1], ends[j, 1]))
+    c = 0
+    for q in range(n):
+        if not (box[q, 0] > hx or box[q, 2] < lx or box[q, 1] > hy or box[q, 3] < ly):
+            keep[c] = q
+            c += 1
+    return c
+
+
+@_jit
+def cast_first(starts: np.ndarray, ends: np.ndarray, r2: float, group: int,
+               kind: np.ndarray, bb: np.ndarray, geo: np.ndarray, rad: np.ndarray,
+               vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray,
+               ) -> tuple[np.ndarray, np.ndarray]:
+    """``cpSpaceSegmentQueryFirst`` for each ray ``starts[j] -> ends[j]`` (m, world) of
+    sweep radius ``r2`` over the table's shapes: (shape index per ray, -1 for no hit and
+    -2 where the tree's visiting order could decide, see the module docstring; (R, 5)
+    alpha, point x, y, normal x, y). The shapes are culled by box once for all the rays,
+    then once per ``group`` consecutive rays (a beam's sub-rays), then per ray."""
+    n_rays = starts.shape[0]
+    k_all = kind.shape[0]
+    # Every shape's box grown by the sweep radius, as the tree's segment query meets it.
+    grown = np.empty((k_all, 4))
+    for k in range(k_all):
+        grown[k, 0], grown[k, 1] = bb[k, 0] - r2, bb[k, 1] - r2
+        grown[k, 2], grown[k, 3] = bb[k, 2] + r2, bb[k, 3] + r2
+    every = np.arange(k_all)
+    slots = np.empty(k_all, np.int64)
+    n_near = _cull(starts, ends, 0, n_rays, every, k_all, grown, slots)
+    near = slots[:n_near].copy()
+    box = np.empty((n_near, 4))
+    for q in range(n_near):
+        box[q, :] = grown[near[q]]
+    shape = np.full(n_rays, -1, np.int64)
+    res = np.zeros((n_rays, 5))
+    tmp = np.empty(15)
+    entry = np.empty(n_near)
+    entry_k = np.empty(n_near, np.int64)
+    mine = np.empty(n_near, np.int64)
+    n_mine = 0
+    for j in range(n_rays):
+        if j % group == 0:
+            n_mine = _cull(starts, ends, j, min(j + group, n_rays), near, n_near, box, mine)
+        shape[j] = first_hit(starts[j, 0], starts[j, 1], ends[j, 0], ends[j, 1], r2, mine,
+                             n_mine, near, box, kind, bb, geo, rad, vptr, verts, norms,
+                             res[j], tmp, entry, entry_k)
+    return shape, res
+
+
+@_inl
+def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.ndarray,
+              n_mine: int, near: np.ndarray, box: np.ndarray, kind: np.ndarray,
+              bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
+              verts: np.ndarray, norms: np.ndarray, res: np.ndarray, tmp: np.ndarray,
+              entry: np.ndarray, entry_k: np.ndarray) -> int:
+    """``cpSpaceSegmentQueryFirst`` for one ray a -> b (m, world, sweep radius ``r2``) over
+    the shapes ``near[mine[:n_mine]]`` (grown boxes ``box`` in ``near``'s slots): the table
+    index of the shape hit (alpha, point, normal in ``res[:5]``), -1 for none, -2 where
+    the tree's order could decide. ``tmp`` (15,), ``entry``, ``entry_k`` (>= n_mine,):
+    scratch."""
+    lx, hx = _fmin(ax, bx), _fmax(ax, bx)
+    ly, hy = _fmin(ay, by), _fmax(ay, by)
+    best, second, best_bb, best_k = 2.0, 2.0, 2.0, -1
+    out = tmp[10:15]
+    # The entries into the grown boxes the centre line meets before alpha = 1 (a box it
+    # never enters is never visited: the tree's bound starts at 1)...
+    c = 0
+    for p in range(n_mine):
+        q = mine[p]
+        if box[q, 0] > hx or box[q, 2] < lx or box[q, 1] > hy or box[q, 3] < ly:
+            continue
+        t_bb = bb_entry(box[q, 0], box[q, 1], box[q, 2], box[q, 3], ax, ay, bx, by)
+        if t_bb < 1.0 + SLACK:
+            entry[c], entry_k[c] = t_bb, near[q]
+            c += 1
+    # ... then the shapes in order of entry, until the next entry lies beyond the
+    # second-best hit: a thick hit's centre lies in the grown box, so no hit nearer than
+    # that can come of it.
+    for _ in range(c):
+        q = 0
+        for p in range(1, c):
+            if entry[p] < entry[q]:
+                q = p
+        t_bb, k = entry[q], entry_k[q]
+        if not t_bb < _fmin(1.0, second) + SLACK:
+            break
+        entry[q] = math.inf
+        g = r2 + SLACK
+        inside = (bb[k, 0] - g <= ax and ax <= bb[k, 2] + g and bb[k, 1] - g <= ay
+                  and ay <= bb[k, 3] + g)
+        if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ax, ay, bx, by, r2, inside,
+                         out, tmp):
+            continue
+        a = out[0]
+        if a < best:
+            second, best, best_bb, best_k = best, a, t_bb, k
+            res[:5] = out
+        elif a < second:
+            second = a
+    if best_k < 0:
+        return -1
+    safe = best_bb + SLACK < _fmin(1.0, second) and best < second
+    return best_k if safe else -2
+
+
+@_jit
+def beam_echoes(shape: np.ndarray, res: np.ndarray, starts: np.ndarray, m: int,
+                dirs: np.ndarray, cos_spec: float, roundish: np.ndarray, max_range: float
+                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Each beam's nearest echo over its ``m`` consecutive sub-rays of :func:`cast_first`'s
+    answer, as the sonar reads it, up to the final length: (dx, dy, sub, mode) per beam,
+    the reading being ``math.hypot(dx, dy) - sub`` (Python's hypot, which is not the C
+    library's: the caller takes it). ``mode`` 0: no echo nearer than ``max_range``; 1: that
+    one candidate; 2: the caller works the beam out itself (a ray left to Chipmunk, or two
+    candidates, or one and ``max_range``, within 1e-9 m of each other).
+
+    A round shape (``roundish[k]`` = centre x, y, radius, else NaN) echoes from its point
+    nearest the transducer; another from the hit point unless, with ``dirs`` (sub-ray
+    directions, one row per ray; empty with noise off), its normal is more than the
+    specular angle (cosine ``cos_spec``) off the ray."""
+    n_beams = shape.shape[0] // m
+    dx = np.zeros(n_beams)
+    dy = np.zeros(n_beams)
+    sub = np.zeros(n_beams)
+    mode = np.zeros(n_beams, np.int64)
+    tol = 1e-9
+    spec = dirs.shape[0] > 0
+    for b in range(n_beams):
+        best, second = max_range, math.inf
+        for i in range(b * m, b * m + m):
+            k = shape[i]
+            if k == -1:
+                continue
+            if k == -2:
+                mode[b] = 2
+                break
+            ox, oy = starts[i, 0], starts[i, 1]
+            if roundish[k, 2] == roundish[k, 2]:  # not NaN: a round obstacle
+                ex, ey, s = roundish[k, 0] - ox, roundish[k, 1] - oy, roundish[k, 2]
+            else:
+                if spec and -(dirs[i, 0] * res[i, 3] + dirs[i, 1] * res[i, 4]) < cos_spec:
+                    continue
+                ex, ey, s = res[i, 1] - ox, res[i, 2] - oy, 0.0
+            r = math.sqrt(ex * ex + ey * ey) - s
+            if mode[b] == 1 and ex == dx[b] and ey == dy[b] and s == sub[b]:
+                continue  # the same echo again (a pole met by two sub-rays): no rival
+            if r < best:
+                second = _fmin(second, best)
+                best = r
+                dx[b], dy[b], sub[b] = ex, ey, s
+                mode[b] = 1
+            else:
+                second = _fmin(second, r)
+        if mode[b] == 1 and not second - best > tol:
+            mode[b] = 2
+        elif mode[b] == 0 and abs(best - max_range) <= tol:
+            mode[b] = 2
+    return dx, dy, sub, mode
+
+
+@_jit
+def sonar_cast(starts: np.ndarray, ends: np.ndarray, r2: float, m: int, kind: np.ndarray,
+               bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
+               verts: np.ndarray, norms: np.ndarray, dirs: np.ndarray, cos_spec: float,
+               roundish: np.ndarray, max_range: float
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                          np.ndarray]:
+    """:func:`cast_first` over beams of ``m`` sub-rays, then :func:`beam_echoes`, in one
+    call: (shape, res, dx, dy, sub, mode)."""
+    shape, res = cast_first(starts, ends, r2, m, kind, bb, geo, rad, vptr, verts, norms)
+    dx, dy, sub, mode = beam_echoes(shape, res, starts, m, dirs, cos_spec, roundish,
+                                    max_range)
+    return shape, res, dx, dy, sub, mode
+
+
+@_jit
+def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
+                   cos_ax: np.ndarray, sin_ax: np.ndarray, x: float, y: float,
+                   px: np.ndarray, py: np.ndarray, pr: np.ndarray, covered: np.ndarray,
+                   reach: float, cos_half: float, pole_k: np.ndarray, kind: np.ndarray,
+                   bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
+                   verts: np.ndarray, norms: np.ndarray
+                   ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`.sonar.SonarRing._poles_in_cones` for the fired ``beams`` (their axes' cosines
+    and sines, world frame): the same candidates compared in the same way (np.hypot is the
+    C library's hypot, as numba's is), each beam's line-of-sight queries (thin,
+    :func:`first_hit`) in the same order. Updates ``hits`` (m) in place; returns (beam
+    slot, echo range m, pole index) of every candidate in the order the sonar tries them,
+    and per beam slot True where a query was left to Chipmunk (that beam is not updated:
+    the caller runs its candidates itself)."""
+    n_p = px.shape[0]
+    near = np.empty(n_p, np.int64)
+    n_near = 0
+    for k in range(n_p):
+        d0 = math.hypot(px[k] - x, py[k] - y) - pr[k]
+        if d0 < reach and d0 > covered[k]:
+            near[n_near] = k
+            n_near += 1
+    nb = beams.shape[0]
+    ci = np.empty(nb * n_near, np.int64)
+    cr = np.empty(nb * n_near)
+    cj = np.empty(nb * n_near, np.int64)
+    hand = np.zeros(nb, np.bool_)
+    c = 0
+    for i in range(nb):
+        b = beams[i]
+        mx, my = mount[b, 0], mount[b, 1]
+        lo = c
+        for q in range(n_near):
+            k = near[q]
+            vx, vy = px[k] - mx, py[k] - my
+            dist = math.hypot(vx, vy)
+            r_echo = dist - pr[k]
+            along = vx * cos_ax[i] + vy * sin_ax[i]
+            if along >= dist * cos_half and r_echo < hits[b] - 1e-6:
+                # insertion by (echo range, pole index): the order sorted() gives
+                p = c
+                while p > lo and (cr[p - 1] > r_echo or (cr[p - 1] == r_echo
+                                                         and cj[p - 1] > k)):
+                    ci[p], cr[p], cj[p] = ci[p - 1], cr[p - 1], cj[p - 1]
+                    p -= 1
+                ci[p], cr[p], cj[p] = i, r_echo, k
+                c += 1
+    if c == 0:
+        return ci[:0], cr[:0], cj[:0], hand
+    n_all = kind.shape[0]
+    every = np.arange(n_all)
+    tmp = np.empty(15)
+    res = np.empty(5)
+    entry = np.empty(n_all)
+    entry_k = np.empty(n_all, np.int64)
+    done = -1
+    for p in range(c):
+        i = ci[p]
+        if i == done or hand[i]:
+            continue
+        b, k = beams[i], cj[p]
+        got = first_hit(mount[b, 0], mount[b, 1], px[k], py[k], 0.0, every, n_all, every,
+                        bb, kind, bb, geo, rad, vptr, verts, norms, res, tmp, entry, entry_k)
+        if got == -2:
+            hand[i] = True
+        elif got == pole_k[k]:
+            hits[b] = cr[p]
+            done = i
+    return ci[:c], cr[:c], cj[:c], hand
