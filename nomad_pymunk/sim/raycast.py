@@ -146,6 +146,57 @@ def _rejects(a: pymunk.ShapeFilter, b: pymunk.ShapeFilter) -> bool:
 
 
 @_inl
+def _two_product_error(x: float, y: float, z: float) -> float:
+    """x * y - z exactly, for z = fl(x * y): Dekker's splitting (the same exact error as
+    the fused multiply-add CPython takes it with)."""
+    t = x * 134217729.0  # 2**27 + 1
+    xh = t - (t - x)
+    xl = x - xh
+    t = y * 134217729.0
+    yh = t - (t - y)
+    yl = y - yh
+    return xl * yl - (((z - xh * yh) - xl * yh) - xh * yl)
+
+
+@_jit
+def py_hypot(x: float, y: float) -> float:
+    """Python's ``math.hypot(x, y)`` bit for bit (CPython's ``vector_norm``: scaled squares
+    as exact double-length products, a compensated sum, one differential correction),
+    which is not the C library's ``hypot`` (numpy's, numba's ``math.hypot``)."""
+    ax, ay = abs(x), abs(y)
+    mx = 0.0
+    if ax > mx:
+        mx = ax
+    if ay > mx:
+        mx = ay
+    if math.isinf(mx):
+        return mx
+    if math.isnan(ax) or math.isnan(ay):
+        return math.nan
+    if mx == 0.0:
+        return mx
+    e = math.frexp(mx)[1]
+    if e < -1023:  # subnormal: normalise first, as CPython does
+        return DBL_MIN * py_hypot(x / DBL_MIN, y / DBL_MIN)
+    scale = math.ldexp(1.0, -e)
+    csum, frac1, frac2 = 1.0, 0.0, 0.0
+    for v in (ax * scale, ay * scale):
+        hi = v * v
+        total = csum + hi
+        frac1 += _two_product_error(v, v, hi)
+        frac2 += (csum - total) + hi
+        csum = total
+    h = math.sqrt(csum - 1.0 + (frac1 + frac2))
+    hi = -h * h
+    total = csum + hi
+    frac1 += _two_product_error(-h, h, hi)
+    frac2 += (csum - total) + hi
+    csum = total
+    h += (csum - 1.0 + (frac1 + frac2)) / (2.0 * h)
+    return h / scale
+
+
+@_inl
 def _fmin(a: float, b: float) -> float:
     return a if a < b else b
 
@@ -488,56 +539,40 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
 @_jit
 def beam_echoes(shape: np.ndarray, res: np.ndarray, starts: np.ndarray, m: int,
                 dirs: np.ndarray, cos_spec: float, roundish: np.ndarray, max_range: float
-                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Each beam's nearest echo over its ``m`` consecutive sub-rays of :func:`cast_first`'s
-    answer, as the sonar reads it, up to the final length: (dx, dy, sub, mode) per beam,
-    the reading being ``math.hypot(dx, dy) - sub`` (Python's hypot, which is not the C
-    library's: the caller takes it). ``mode`` 0: no echo nearer than ``max_range``; 1: that
-    one candidate; 2: the caller works the beam out itself (a ray left to Chipmunk, or two
-    candidates, or one and ``max_range``, within 1e-9 m of each other).
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Each beam's nearest echo (m) over its ``m`` consecutive sub-rays of
+    :func:`cast_first`'s answer, as :meth:`.sonar.SonarRing._cast` reads it (Python's
+    hypot, :func:`py_hypot`): (readings, per beam True where a sub-ray was left to
+    Chipmunk and the caller must read that beam itself).
 
     A round shape (``roundish[k]`` = centre x, y, radius, else NaN) echoes from its point
     nearest the transducer; another from the hit point unless, with ``dirs`` (sub-ray
     directions, one row per ray; empty with noise off), its normal is more than the
     specular angle (cosine ``cos_spec``) off the ray."""
     n_beams = shape.shape[0] // m
-    dx = np.zeros(n_beams)
-    dy = np.zeros(n_beams)
-    sub = np.zeros(n_beams)
-    mode = np.zeros(n_beams, np.int64)
-    tol = 1e-9
+    out = np.full(n_beams, max_range)
+    hand = np.zeros(n_beams, np.bool_)
     spec = dirs.shape[0] > 0
     for b in range(n_beams):
-        best, second = max_range, math.inf
+        best = max_range
         for i in range(b * m, b * m + m):
             k = shape[i]
             if k == -1:
                 continue
             if k == -2:
-                mode[b] = 2
+                hand[b] = True
                 break
             ox, oy = starts[i, 0], starts[i, 1]
             if roundish[k, 2] == roundish[k, 2]:  # not NaN: a round obstacle
-                ex, ey, s = roundish[k, 0] - ox, roundish[k, 1] - oy, roundish[k, 2]
+                r = py_hypot(roundish[k, 0] - ox, roundish[k, 1] - oy) - roundish[k, 2]
             else:
                 if spec and -(dirs[i, 0] * res[i, 3] + dirs[i, 1] * res[i, 4]) < cos_spec:
                     continue
-                ex, ey, s = res[i, 1] - ox, res[i, 2] - oy, 0.0
-            r = math.sqrt(ex * ex + ey * ey) - s
-            if mode[b] == 1 and ex == dx[b] and ey == dy[b] and s == sub[b]:
-                continue  # the same echo again (a pole met by two sub-rays): no rival
+                r = py_hypot(res[i, 1] - ox, res[i, 2] - oy)
             if r < best:
-                second = _fmin(second, best)
                 best = r
-                dx[b], dy[b], sub[b] = ex, ey, s
-                mode[b] = 1
-            else:
-                second = _fmin(second, r)
-        if mode[b] == 1 and not second - best > tol:
-            mode[b] = 2
-        elif mode[b] == 0 and abs(best - max_range) <= tol:
-            mode[b] = 2
-    return dx, dy, sub, mode
+        out[b] = best
+    return out, hand
 
 
 @_jit
@@ -545,14 +580,12 @@ def sonar_cast(starts: np.ndarray, ends: np.ndarray, r2: float, m: int, kind: np
                bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
                verts: np.ndarray, norms: np.ndarray, dirs: np.ndarray, cos_spec: float,
                roundish: np.ndarray, max_range: float
-               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                          np.ndarray]:
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:func:`cast_first` over beams of ``m`` sub-rays, then :func:`beam_echoes`, in one
-    call: (shape, res, dx, dy, sub, mode)."""
+    call: (shape, res, readings, hand)."""
     shape, res = cast_first(starts, ends, r2, m, kind, bb, geo, rad, vptr, verts, norms)
-    dx, dy, sub, mode = beam_echoes(shape, res, starts, m, dirs, cos_spec, roundish,
-                                    max_range)
-    return shape, res, dx, dy, sub, mode
+    out, hand = beam_echoes(shape, res, starts, m, dirs, cos_spec, roundish, max_range)
+    return shape, res, out, hand
 
 
 @_jit
@@ -617,11 +650,186 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
         if i == done or hand[i]:
             continue
         b, k = beams[i], cj[p]
-        got = first_hit(mount[b, 0], mount[b, 1], px[k], py[k], 0.0, every, n_all, every,
-                        bb, kind, bb, geo, rad, vptr, verts, norms, res, tmp, entry, entry_k)
+        got = thin_first(mount[b, 0], mount[b, 1], px[k], py[k], every, kind, bb, geo, rad,
+                         vptr, verts, norms, res, tmp, entry, entry_k)
         if got == -2:
             hand[i] = True
         elif got == pole_k[k]:
             hits[b] = cr[p]
             done = i
     return ci[:c], cr[:c], cj[:c], hand
+
+
+@_jit
+def thin_first(ax: float, ay: float, bx: float, by: float, every: np.ndarray,
+               kind: np.ndarray, bb: np.ndarray, geo: np.ndarray, rad: np.ndarray,
+               vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray, res: np.ndarray,
+               tmp: np.ndarray, entry: np.ndarray, entry_k: np.ndarray) -> int:
+    """:func:`first_hit` for a thin ray a -> b over ``every`` shape (its slots 0..K-1):
+    the one compiled copy the cone solvers call (inlining it there too would double the
+    compile time for a few queries a scan)."""
+    return first_hit(ax, ay, bx, by, 0.0, every, every.shape[0], every, bb, kind, bb, geo,
+                     rad, vptr, verts, norms, res, tmp, entry, entry_k)
+
+
+@_jit
+def _blocked(ax: float, ay: float, bx: float, by: float, every: np.ndarray, kind: np.ndarray,
+             bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
+             verts: np.ndarray, norms: np.ndarray, res: np.ndarray, tmp: np.ndarray,
+             entry: np.ndarray, entry_k: np.ndarray) -> int:
+    """A thin line-of-sight query a -> b over every shape: 1 when Chipmunk's would meet
+    something, 0 when nothing, -2 when that could depend on the tree's order."""
+    got = thin_first(ax, ay, bx, by, every, kind, bb, geo, rad, vptr, verts, norms, res, tmp,
+                     entry, entry_k)
+    return -2 if got == -2 else (0 if got == -1 else 1)
+
+
+@_inl
+def _tuple_less(a: np.ndarray, b: np.ndarray) -> bool:
+    """(a0, a1, a2) < (b0, b1, b2) as Python compares tuples of floats (no NaN here)."""
+    if a[0] != b[0]:
+        return a[0] < b[0]
+    if a[1] != b[1]:
+        return a[1] < b[1]
+    return a[2] < b[2]
+
+
+@_jit
+def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
+                  beams: np.ndarray, mount: np.ndarray, cos_ax: np.ndarray,
+                  sin_ax: np.ndarray, cx: np.ndarray, cy: np.ndarray, cr: np.ndarray,
+                  piece_k: np.ndarray, ch: float, sh: float, noise: bool, cos_spec: float,
+                  max_range: float, los_short: float, kind: np.ndarray, bb: np.ndarray,
+                  geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray, verts: np.ndarray,
+                  norms: np.ndarray) -> np.ndarray:
+    """The candidate loop of :meth:`.sonar.SonarRing._thin_in_cones` over its ``order``
+    (beam ``slots``, thin ``pieces``; by beam slot), Chipmunk's point, shape and
+    line-of-sight queries re-done (:func:`nearest_point`, :func:`shape_hit`,
+    :func:`first_hit`). Updates ``hits`` (m) in place. A candidate whose line-of-sight
+    query is left to Chipmunk (the tree's order could decide) is left to the caller,
+    which goes on from it.
+
+    ``cos_ax``, ``sin_ax``: the fired beams' axes (world frame; Python's cos and sin);
+    ``cx``, ``cy``, ``cr``: the pieces' bounding circles (m); ``piece_k``: their table
+    index.
+
+    Returns per beam slot -1, or the position in the order where the caller takes over
+    (that beam's reading in ``hits`` is then the one before that candidate)."""
+    nb = beams.shape[0]
+    hand = np.zeros(nb, np.bool_)
+    at = np.full(nb, -1, np.int64)
+    n_all = kind.shape[0]
+    every = np.arange(n_all)
+    tmp = np.empty(15)
+    res = np.empty(5)
+    entry = np.empty(n_all)
+    entry_k = np.empty(n_all, np.int64)
+    slot, b, best = -1, -1, math.inf
+    ox = oy = ca = sa = 0.0
+    keep = 0.0  # best before the candidate under way
+    most = 1
+    for q in range(vptr.shape[0] - 1):
+        most = max(most, vptr[q + 1] - vptr[q])
+    corner = np.empty((most, 3))  # a piece's corners in the wedge: range, x, y (m)
+    for p in range(slots.shape[0]):
+        i, j = slots[p], pieces[p]
+        if i != slot:
+            if slot >= 0:
+                hits[b] = keep if hand[slot] else best
+            slot, b = i, beams[i]
+            best = hits[b]
+            ox, oy = mount[b, 0], mount[b, 1]
+            ca, sa = cos_ax[i], sin_ax[i]
+        if hand[i]:
+            continue
+        at[i] = p  # where the caller takes over if this candidate is left to it
+        keep = best
+        if py_hypot(cx[j] - ox, cy[j] - oy) - cr[j] >= best - 1e-6:
+            continue
+        k = piece_k[j]
+        r, nx_, ny_ = nearest_point(k, kind, geo, rad, vptr, verts, norms, ox, oy)
+        if r <= 0.0 or r >= best - 1e-6:
+            continue
+        px, py = nx_ - ox, ny_ - oy
+        if (px * ca + py * sa) * sh >= abs(py * ca - px * sa) * ch:
+            f = _fmax(r - los_short, 0.0) / r
+            seen = _blocked(ox, oy, ox + px * f, oy + py * f, every, kind, bb, geo, rad, vptr,
+                            verts, norms, res, tmp, entry, entry_k)
+            if seen == -2:
+                hand[i] = True
+            elif seen == 0:
+                best = r
+            continue
+        # The nearest point in the wedge is where one of its bounding rays enters it.
+        found = math.inf
+        reach = _fmin(best, max_range)
+        for side in (-1.0, 1.0):
+            dx, dy = ca * ch - side * sa * sh, sa * ch + side * ca * sh
+            if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ox, oy, ox + dx * reach,
+                             oy + dy * reach, 0.0, True, res, tmp):
+                continue
+            rr = res[0] * reach
+            if not rr < found:
+                continue
+            audible = not noise or -(dx * res[3] + dy * res[4]) >= cos_spec
+            if not audible:  # a vertex is heard from anywhere
+                for v in range(vptr[k], vptr[k + 1]):
+                    if py_hypot(verts[v, 0] - res[1], verts[v, 1] - res[2]) < 1e-9:
+                        audible = True
+                        break
+            if audible:
+                if rr <= 2.0 * los_short:
+                    found = _fmin(found, rr)
+                    continue
+                f = (rr - los_short) / rr
+                seen = _blocked(ox, oy, ox + dx * rr * f, oy + dy * rr * f, every, kind, bb,
+                                geo, rad, vptr, verts, norms, res, tmp, entry, entry_k)
+                if seen == -2:
+                    hand[i] = True
+                    break
+                if seen == 0:
+                    found = _fmin(found, rr)
+        if hand[i]:
+            continue
+        if found == math.inf and noise:
+            # Both crossings mute: the nearest visible corner in the wedge, if any, tried
+            # in the order of sorted((range, x, y)).
+            lo, hi = vptr[k], vptr[k + 1]
+            n_c = 0
+            for v in range(lo, hi):
+                qx, qy = verts[v, 0] - ox, verts[v, 1] - oy
+                if (qx * ca + qy * sa) * sh >= abs(qy * ca - qx * sa) * ch:
+                    corner[n_c, 0], corner[n_c, 1] = py_hypot(qx, qy), qx
+                    corner[n_c, 2] = qy
+                    c = n_c
+                    while c > 0 and _tuple_less(corner[c], corner[c - 1]):
+                        for e in range(3):
+                            corner[c, e], corner[c - 1, e] = corner[c - 1, e], corner[c, e]
+                        c -= 1
+                    n_c += 1
+            for c in range(n_c):
+                rr, qx, qy = corner[c, 0], corner[c, 1], corner[c, 2]
+                if rr >= best:
+                    break
+                if rr <= 2.0 * los_short:
+                    found = rr
+                    break
+                f = (rr - los_short) / rr
+                seen = _blocked(ox, oy, ox + qx * f, oy + qy * f, every, kind, bb, geo, rad,
+                                vptr, verts, norms, res, tmp, entry, entry_k)
+                if seen == -2:
+                    hand[i] = True
+                    break
+                if seen == 0:
+                    found = rr
+                    break
+            if hand[i]:
+                continue
+        if found < best:
+            best = found
+    if slot >= 0:
+        hits[b] = keep if hand[slot] else best
+    for q in range(nb):
+        if not hand[q]:
+            at[q] = -1
+    return at

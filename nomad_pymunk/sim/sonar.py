@@ -196,6 +196,8 @@ class SonarRing:
                                    for r in self._round_of], float).reshape(-1, 3)
         self._no_dirs = np.empty((0, 2))
         self._poles_kernel = raycast.poles_in_cones
+        self._thin_kernel = raycast.thin_in_cones
+        self._thin_k = np.array([table.index[p] for p in self._thin_shapes], np.int64)
         # Each pole's shape in the table (its line of sight must meet that shape first).
         self._pole_k = np.array([table.index[p] for p in self._pole_shapes], np.int64)
 
@@ -342,9 +344,9 @@ class SonarRing:
     def _cast_compiled(self, mount: list, dirs: np.ndarray | None, beams: list[int]
                        ) -> np.ndarray:
         """:meth:`_cast` with the sub-rays intersected by :func:`.raycast.cast_first` and
-        reduced per beam by :func:`.raycast.beam_echoes`: the same hits (shape, point,
-        normal), so the same readings. A beam whose answer could depend on Chipmunk's tree
-        order or on the last bit of a length is worked out as :meth:`_cast` does."""
+        read per beam by :func:`.raycast.beam_echoes`: the same hits (shape, point,
+        normal), so the same readings. A beam one of whose sub-rays could depend on
+        Chipmunk's tree order is read as :meth:`_cast` does, that ray asked of Chipmunk."""
         spec = self.spec
         m = spec.rays_per_beam
         table = self._table
@@ -355,21 +357,19 @@ class SonarRing:
             rays = (np.array(beams)[:, None] * m + np.arange(m)).ravel()
             starts, ends = self._mount_xy[self._ray_beam[rays]], self._ends_flat[rays]
         d = self._no_dirs if dirs is None else dirs if rays is None else dirs[rays]
-        shape, res, dx, dy, sub, mode = self._sonar_cast(
+        shape, res, out, hand = self._sonar_cast(
             starts, ends, spec.ray_radius, m, table.kind, table.bb, table.geo, table.rad,
             table.vptr, table.verts, table.norms, d, self._cos_specular, self._roundish,
             spec.max_range)
-        out = [spec.max_range] * spec.count
-        hypot = math.hypot
-        dx_l, dy_l, sub_l = dx.tolist(), dy.tolist(), sub.tolist()
-        for i, (b, mo) in enumerate(zip(beams, mode.tolist(), strict=True)):
-            if mo == 1:
-                r = hypot(dx_l[i], dy_l[i]) - sub_l[i]
-                if r < spec.max_range:
-                    out[b] = r
-            elif mo == 2:
+        if self._groups > 1:  # the readings by beam, the others at max range
+            full = np.full(spec.count, spec.max_range)
+            full[rays[::m] // m] = out
+            out = full
+        if hand.any():
+            for i in np.flatnonzero(hand).tolist():
+                b = beams[i]
                 out[b] = self._beam_by_hand(b, mount[b], dirs, shape, res, i * m)
-        return np.array(out)
+        return out
 
     def _beam_by_hand(self, b: int, o: list[float], dirs: np.ndarray | None, shape: np.ndarray,
                       res: np.ndarray, j: int) -> float:
@@ -544,6 +544,37 @@ class SonarRing:
         order = sorted(zip(ii.tolist(), lower[cand].tolist(),
                            (jj if near is None else near[jj]).tolist(), strict=True))
         axes = (self.bearings[sel] + heading).tolist()
+        if self._table is not None:
+            order = self._thin_compiled(hits, order, axes, beams)
+            if not order:
+                return
+        self._thin_loop(hits, order, mount_l, axes, beams)
+
+    def _thin_compiled(self, hits: np.ndarray, order: list[tuple[int, float, int]],
+                       axes: list[float], beams: list[int]) -> list[tuple[int, float, int]]:
+        """:func:`.raycast.thin_in_cones` over ``order``: updates ``hits`` and returns the
+        part of ``order`` it left to :meth:`_thin_loop` (a beam's candidates from the one
+        it stopped at, ``hits`` holding that beam's reading before it)."""
+        slots = np.array([o[0] for o in order], np.int64)
+        pieces = np.array([o[2] for o in order], np.int64)
+        cos_ax = np.array([math.cos(a) for a in axes])
+        sin_ax = np.array([math.sin(a) for a in axes])
+        t = self._table
+        fired = self._all_beams if self._groups == 1 else np.asarray(beams)
+        at = self._thin_kernel(
+            hits, slots, pieces, fired, self._mount_xy, cos_ax, sin_ax, self._thin_cx,
+            self._thin_cy, self._thin_r, self._thin_k, self._cos_half, self._sin_half,
+            self.spec.noise, self._cos_specular, self.spec.max_range, _LOS_SHORT, t.kind, t.bb,
+            t.geo, t.rad, t.vptr, t.verts, t.norms)
+        if at.max() < 0:
+            return []
+        at_l = at.tolist()
+        return [o for p, o in enumerate(order) if 0 <= at_l[o[0]] <= p]
+
+    def _thin_loop(self, hits: np.ndarray, order: list[tuple[int, float, int]],
+                   mount_l: list[list[float]], axes: list[float], beams: list[int]) -> None:
+        """The candidate loop of :meth:`_thin_in_cones`: each (beam slot, bound, piece) of
+        ``order`` (by beam slot, lowest bound first) solved with Chipmunk's queries."""
         cx, cy, rad, shapes = self._thin_cx_l, self._thin_cy_l, self._thin_r_l, self._thin_shapes
         ch, sh = self._cos_half, self._sin_half
         pq, space, filt, info = self._pq_info, self.space._space, self._filter, self._info
