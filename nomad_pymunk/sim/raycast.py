@@ -93,11 +93,10 @@ def normalize(x: float, y: float) -> tuple[float, float]:
 
 def shape_table(space: pymunk.Space, filt: pymunk.ShapeFilter) -> ShapeTable | None:
     """The table of ``space``'s shapes that ``filt`` senses, or None when one of them is
-    not a static shape on an unmoved body (or there are fewer than two: Chipmunk's tree
-    visits a lone root leaf without testing its box)."""
+    not a static shape on an unmoved body. (Chipmunk's tree visits a lone root leaf
+    without testing its box; the rules of :func:`first_hit` still give its answer then,
+    since no hit lies outside the grown box.)"""
     shapes = [s for s in space.shapes if not s.sensor and not _rejects(s.filter, filt)]
-    if len(shapes) < 2:
-        return None
     kind, bb, geo, rad, vptr, verts, norms = [], [], [], [], [0], [], []
     for s in shapes:
         body = s.body

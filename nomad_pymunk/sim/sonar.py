@@ -136,7 +136,7 @@ class SonarRing:
         self._sin_half = math.sin(self.fov / 2.0)
         self._thin_pieces(corridor_gap(spec.max_range, spacing if m > 1 else math.inf,
                                        spec.ray_radius))
-        self._fast_rays(n, m)
+        self._fast_rays()
 
     def _c_buffers(self, n: int, m: int) -> None:
         """What the Chipmunk queries read, converted to C once instead of once per query.
@@ -172,34 +172,42 @@ class SonarRing:
         assert ffi.offsetof("cpPointQueryInfo", "point") == 8
         self._pq_d = memoryview(ffi.buffer(self._pq_info)).cast("d")
 
-    def _fast_rays(self, n: int, m: int) -> None:
-        """The compiled sub-ray cast (:mod:`.raycast`) when the controller's kernels are on
-        (:func:`..control.jit.kernels`: numba installed, ``NOMAD_PYMUNK_JIT`` not 0) and the
-        space holds only shapes it models; else ``self._table`` is None and every sub-ray
-        is a Chipmunk query. Both give the same doubles (tests/test_raycast.py)."""
+    def _fast_rays(self) -> None:
+        """The compiled geometry (:mod:`.raycast`) when the controller's kernels are on
+        (:func:`..control.jit.kernels`: numba installed, ``NOMAD_PYMUNK_JIT`` not 0);
+        otherwise every query is Chipmunk's."""
         from ..control import jit
 
         self._table = None
-        if jit.kernels() is None:
-            return
+        if jit.kernels() is not None:
+            self.use_raycast()
+
+    def use_raycast(self, on: bool = True) -> bool:
+        """Solve the sub-rays and the exact cones with :mod:`.raycast` (``on``) or with
+        Chipmunk's queries; returns whether the raycast path is in use (not when the space
+        holds a shape it does not model). Both give the same doubles (tests/test_raycast.py);
+        without numba the raycast functions run as plain Python, slowly (tests only)."""
         from . import raycast
 
-        table = raycast.shape_table(self.space, SENSE_FILTER)
+        n, m = self.spec.count, self.spec.rays_per_beam
+        table = raycast.shape_table(self.space, SENSE_FILTER) if on else None
+        self._table = table
         if table is None:
-            return
-        self._table, self._sonar_cast = table, raycast.sonar_cast
-        # The table index of each round obstacle's shape -> its (x, y, radius), else None.
-        self._round_of = [self.circles.get(shape_key(k)) for k in table.keys]
-        self._ends_flat = self._ends_xy.reshape(n * m, 2)  # a view on the C end points
-        self._ray_beam = np.repeat(np.arange(n), m)
-        self._roundish = np.array([r if r is not None else (math.nan,) * 3
-                                   for r in self._round_of], float).reshape(-1, 3)
-        self._no_dirs = np.empty((0, 2))
+            return False
+        self._sonar_cast = raycast.sonar_cast
         self._poles_kernel = raycast.poles_in_cones
         self._thin_kernel = raycast.thin_in_cones
-        self._thin_k = np.array([table.index[p] for p in self._thin_shapes], np.int64)
-        # Each pole's shape in the table (its line of sight must meet that shape first).
+        # The table index of each round obstacle's shape -> its (x, y, radius), else None.
+        self._round_of = [self.circles.get(shape_key(k)) for k in table.keys]
+        self._roundish = np.array([r if r is not None else (math.nan,) * 3
+                                   for r in self._round_of], float).reshape(-1, 3)
+        self._ends_flat = self._ends_xy.reshape(n * m, 2)  # a view on the C end points
+        self._ray_beam = np.repeat(np.arange(n), m)
+        self._no_dirs = np.empty((0, 2))
+        # Each pole's and thin piece's shape in the table.
         self._pole_k = np.array([table.index[p] for p in self._pole_shapes], np.int64)
+        self._thin_k = np.array([table.index[p] for p in self._thin_shapes], np.int64)
+        return True
 
     def _thin_pieces(self, gap: float) -> None:
         """Collect the convex pieces of the thin polygon obstacles in the space: their C

@@ -1,0 +1,192 @@
+"""The sonar's compiled geometry (nomad_pymunk/sim/raycast.py) against Chipmunk itself.
+
+``cast_first`` must return what ``cpSpaceSegmentQueryFirst`` returns, bit for bit (shape,
+alpha, point, normal), for every ray it does not leave to Chipmunk; ``py_hypot`` must be
+Python's ``math.hypot``; and a sonar ring on the raycast path must read exactly what the
+Chipmunk path reads, noise on and off, all beams or sequential groups, on random worlds.
+Without numba (CI) the raycast functions run as plain Python: the same code, slowly, so
+these tests keep to a few hundred rays there. A whole run with the kernels on and off is
+compared where numba is installed.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from pymunk._chipmunk_cffi import ffi, lib
+
+from nomad_pymunk import worldfile
+from nomad_pymunk.sim import Simulation, raycast
+from nomad_pymunk.sim.sonar import SonarRing
+from nomad_pymunk.sim.world import SENSE_FILTER, World
+
+try:
+    import numba  # noqa: F401
+
+    COMPILED = True
+except ImportError:
+    COMPILED = False
+
+#: Rays per random world: plain Python is ~1000x slower than the compiled loop.
+N_RAYS = 3000 if COMPILED else 300
+
+
+def _random_world(seed: int, n: int = 40, size: float = 8.0) -> worldfile.WorldSpec:
+    """Circles, boxes, thin rotated plates and concave pieces (an L and a notched box,
+    ear-clipped into sharing triangles) in a walled ``size`` m square."""
+    rng = np.random.default_rng(seed)
+    start, goal = (0.4, 0.4), (size - 0.4, size - 0.4)
+    obs: list[dict] = []
+    while len(obs) < n:
+        x, y = rng.uniform(0.5, size - 0.5, 2)
+        h = float(rng.uniform(0.03, 0.4))
+        if min(math.dist((x, y), start), math.dist((x, y), goal)) < 1.2:
+            continue
+        kind = len(obs) % 4
+        if kind == 0:
+            obs.append({"circle": {"center": [x, y], "radius": h}})
+        elif kind == 1:
+            obs.append({"polygon": [[x - h, y - h], [x + h, y - h], [x + h, y + h],
+                                    [x - h, y + h]]})
+        elif kind == 2:
+            a = rng.uniform(0, math.pi)
+            c, s = math.cos(a), math.sin(a)
+            obs.append({"polygon": [[x + c * u - s * v, y + s * u + c * v]
+                                    for u, v in ((-h, -0.02), (h, -0.02), (h, 0.02),
+                                                 (-h, 0.02))]})
+        else:
+            obs.append({"polygon": [[x, y], [x + 2 * h, y], [x + 2 * h, y + 2 * h],
+                                    [x + h, y + 0.5 * h], [x, y + 2 * h]]})
+    return worldfile.from_dict({
+        "name": f"raycast-{seed}", "robot": {"start": list(start), "goal": list(goal)},
+        "obstacle": obs, "bounds": {"min": [0.0, 0.0], "max": [size, size]}})
+
+
+def _rays(seed: int, n: int, size: float = 8.0) -> tuple[np.ndarray, np.ndarray]:
+    """Random rays over the square, 0.1-6.5 m long (C-contiguous (n, 2) starts, ends)."""
+    rng = np.random.default_rng(seed + 1000)
+    starts = rng.uniform(-0.3, size + 0.3, (n, 2))
+    ang = rng.uniform(0.0, 2 * math.pi, n)
+    length = rng.uniform(0.1, 6.5, n)
+    ends = starts + np.stack([np.cos(ang), np.sin(ang)], 1) * length[:, None]
+    return starts, np.ascontiguousarray(ends)
+
+
+@pytest.mark.parametrize(("seed", "r2"), [(0, 0.02), (1, 0.0), (2, 0.01), (3, 0.02)])
+def test_cast_first_is_chipmunks(seed: int, r2: float) -> None:
+    space = World(_random_world(seed)).space
+    table = raycast.shape_table(space, SENSE_FILTER)
+    assert table is not None
+    starts, ends = _rays(seed, N_RAYS)
+    shape, res = raycast.cast_first(starts, ends, r2, 5, table.kind, table.bb, table.geo,
+                                    table.rad, table.vptr, table.verts, table.norms)
+    info = ffi.new("cpSegmentQueryInfo *")
+    filt = ffi.new("cpShapeFilter *", SENSE_FILTER)[0]
+    left, hits, at_zero = 0, 0, 0
+    for j in range(len(starts)):
+        got = lib.cpSpaceSegmentQueryFirst(space._space, tuple(starts[j]), tuple(ends[j]), r2,
+                                           filt, info)
+        if shape[j] == -2:  # left to Chipmunk: fine, as long as it is rare
+            left += 1
+            continue
+        if got == ffi.NULL:
+            assert shape[j] == -1, j
+            continue
+        hits += 1
+        at_zero += info.alpha == 0.0
+        assert (int(shape[j]), *res[j].tolist()) == (
+            table.index[got], info.alpha, info.point.x, info.point.y, info.normal.x,
+            info.normal.y), j
+    assert hits > len(starts) // 3
+    assert left <= 0.05 * len(starts)
+    if r2 > 0.0 and COMPILED:
+        assert at_zero > 0  # some rays started within the sweep radius (alpha 0)
+
+
+def test_py_hypot_is_pythons() -> None:
+    rng = np.random.default_rng(7)
+    n = 200_000 if COMPILED else 5_000
+    xs = np.concatenate([rng.standard_normal(n) * 10.0 ** rng.integers(-300, 300, n),
+                         rng.standard_normal(n), [0.0, -0.0, 3.0, 1e-310, 5e-324, math.inf]])
+    ys = np.concatenate([rng.standard_normal(n) * rng.uniform(0, 1, n) ** 3,
+                         rng.standard_normal(n) * 7.0, [0.0, 2.0, -4.0, 3e-310, 0.0, 1.0]])
+    for x, y in zip(xs.tolist(), ys.tolist(), strict=True):
+        assert raycast.py_hypot(x, y) == math.hypot(x, y), (x, y)
+
+
+def _ring_pair(spec: worldfile.WorldSpec, seed: int) -> tuple[SonarRing, SonarRing, World]:
+    world = World(spec)
+    a = SonarRing(world.space, spec.sonar, spec.robot.radius, np.random.default_rng(seed),
+                  world.circles)
+    b = SonarRing(world.space, spec.sonar, spec.robot.radius, np.random.default_rng(seed),
+                  world.circles)
+    assert a.use_raycast() and not b.use_raycast(False)
+    return a, b, world
+
+
+@pytest.mark.parametrize("seed", range(4))
+@pytest.mark.parametrize(("noise", "firing"), [(True, "simultaneous"), (False, "simultaneous"),
+                                               (True, "sequential")])
+def test_raycast_ring_reads_what_chipmunk_reads(seed: int, noise: bool, firing: str) -> None:
+    spec = _random_world(seed, n=60)
+    spec = spec.model_copy(update={"sonar": spec.sonar.model_copy(
+        update={"noise": noise, "firing": firing})})
+    a, b, world = _ring_pair(spec, seed)
+    rng = np.random.default_rng(seed)
+    scans = 120 if COMPILED else 12
+    poses = 0
+    while poses < scans:
+        x, y = rng.uniform(0.2, 7.8, 2)
+        if world.clearance(x, y) < (0.0 if poses % 3 else spec.robot.radius):
+            continue  # a third of the poses touch or nearly touch something
+        th = float(rng.uniform(-math.pi, math.pi))
+        ra, fa = a.scan(x, y, th)
+        rb, fb = b.scan(x, y, th)
+        assert ra.tobytes() == rb.tobytes(), (x, y, th)
+        assert fa.tobytes() == fb.tobytes()
+        poses += 1
+    assert (a.ranges < spec.sonar.max_range).any()
+
+
+def test_a_space_it_does_not_model_keeps_chipmunk() -> None:
+    import pymunk
+
+    spec = _random_world(0, n=8)
+    world = World(spec)
+    body = pymunk.Body(1.0, 1.0)
+    body.position = (4.0, 4.0)
+    world.space.add(body, pymunk.Circle(body, 0.2))  # a moving obstacle
+    assert raycast.shape_table(world.space, SENSE_FILTER) is None
+    ring = SonarRing(world.space, spec.sonar, spec.robot.radius, np.random.default_rng(0),
+                     world.circles)
+    assert not ring.use_raycast()
+    assert ring.scan(1.0, 1.0, 0.0)[0].shape == (spec.sonar.count,)
+
+
+@pytest.mark.skipif(not COMPILED, reason="numba not installed: the kernels are off")
+@pytest.mark.parametrize(("world", "controller"), [("several", "go-to-goal"),
+                                                   ("fig3-hidden-extent", "fused"),
+                                                   ("fig6-noisy", "switching")])
+def test_a_run_is_the_same_with_the_kernels_on_and_off(world: str, controller: str,
+                                                       monkeypatch: pytest.MonkeyPatch
+                                                       ) -> None:
+    from pathlib import Path
+
+    from nomad_pymunk.control import jit
+
+    path = Path(__file__).resolve().parent.parent / "worlds" / f"{world}.toml"
+    spec = worldfile.load(path)
+    runs = []
+    for flag in ("1", "0"):
+        monkeypatch.setenv("NOMAD_PYMUNK_JIT", flag)
+        jit.kernels.cache_clear()
+        sim = Simulation(spec, 0, controller)
+        assert (sim.sonar._table is not None) == (flag == "1")  # the raycast path in use
+        rows = []
+        while sim.end_reason is None:
+            rows.append(sim.tick())
+        runs.append((sim.end_reason, [r.ranges for r in rows], [(r.x, r.y) for r in rows]))
+    jit.kernels.cache_clear()
+    assert runs[0] == runs[1]
