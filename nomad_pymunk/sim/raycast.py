@@ -832,3 +832,59 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
         if not hand[q]:
             at[q] = -1
     return at
+
+
+@_jit
+def thin_order(proj: np.ndarray, neg: np.ndarray, near: np.ndarray, fired: np.ndarray,
+               hits: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The cull of :meth:`.sonar.SonarRing._thin_in_cones` after its matrix products:
+    ``proj`` (pieces, 3n) the pieces' signed distances from each beam's two bounding lines
+    and along its axis, ``neg`` (pieces, 1) minus their radii, ``near`` their piece
+    indices, ``fired`` the beams fired. Returns the candidates (beam slot, piece) in the
+    order ``sorted((slot, bound, piece))`` gives: by slot, lowest bound first, ties by
+    piece."""
+    n_p, nb = proj.shape[0], fired.shape[0]
+    slots = np.empty(n_p * nb, np.int64)
+    pieces = np.empty(n_p * nb, np.int64)
+    bound = np.empty(n_p * nb)
+    c = 0
+    for i in range(nb):
+        b = fired[i]
+        lo = c
+        for q in range(n_p):
+            g = neg[q, 0]
+            low = proj[q, 2 * n + b] + g
+            if (proj[q, b] >= g and proj[q, n + b] >= g and proj[q, 2 * n + b] >= g
+                    and low < hits[b] - 1e-6):
+                k = near[q]
+                p = c
+                while p > lo and (bound[p - 1] > low or (bound[p - 1] == low
+                                                         and pieces[p - 1] > k)):
+                    slots[p], bound[p], pieces[p] = slots[p - 1], bound[p - 1], pieces[p - 1]
+                    p -= 1
+                slots[p], bound[p], pieces[p] = i, low, k
+                c += 1
+    return slots[:c], pieces[:c]
+
+
+@_jit
+def thin_solve(proj: np.ndarray, neg: np.ndarray, near: np.ndarray, hits: np.ndarray,
+               fired: np.ndarray, axes: np.ndarray, mount: np.ndarray, cx: np.ndarray,
+               cy: np.ndarray, cr: np.ndarray, piece_k: np.ndarray, ch: float, sh: float,
+               noise: bool, cos_spec: float, max_range: float, los_short: float,
+               kind: np.ndarray, bb: np.ndarray, geo: np.ndarray, rad: np.ndarray,
+               vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray
+               ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`thin_order` then :func:`thin_in_cones` (the beams' ``axes``, world frame rad:
+    numba's cos and sin are the C library's, as Python's are): (slots, pieces, where the
+    caller takes over per slot)."""
+    slots, pieces = thin_order(proj, neg, near, fired, hits, proj.shape[1] // 3)
+    if slots.shape[0] == 0:
+        return slots, pieces, np.full(fired.shape[0], -1, np.int64)
+    cos_ax, sin_ax = np.empty(axes.shape[0]), np.empty(axes.shape[0])
+    for i in range(axes.shape[0]):
+        cos_ax[i], sin_ax[i] = math.cos(axes[i]), math.sin(axes[i])
+    at = thin_in_cones(hits, slots, pieces, fired, mount, cos_ax, sin_ax, cx, cy, cr,
+                       piece_k, ch, sh, noise, cos_spec, max_range, los_short, kind, bb, geo,
+                       rad, vptr, verts, norms)
+    return slots, pieces, at

@@ -196,7 +196,8 @@ class SonarRing:
             return False
         self._sonar_cast = raycast.sonar_cast
         self._poles_kernel = raycast.poles_in_cones
-        self._thin_kernel = raycast.thin_in_cones
+        self._thin_kernel = raycast.thin_solve
+        self._thin_all = np.arange(len(self._thin_shapes))
         # The table index of each round obstacle's shape -> its (x, y, radius), else None.
         self._round_of = [self.circles.get(shape_key(k)) for k in table.keys]
         self._roundish = np.array([r if r is not None else (math.nan,) * 3
@@ -540,6 +541,9 @@ class SonarRing:
         n = self.spec.count
         proj = (rel @ np.array([[c, -s], [s, c]])) @ self._wedge_dirs_t - self._wedge_offsets
         neg = self._thin_neg if near is None else self._thin_neg[near]  # (pieces, 1), m
+        if self._table is not None:
+            self._thin_compiled(hits, proj, neg, near, x, y, heading, beams, sel, mount_l)
+            return
         ok = proj >= neg
         lower = proj[:, 2 * n:] + neg  # axis projection minus radius: no point is nearer, m
         cand = ok[:, :n] & ok[:, n:2 * n] & ok[:, 2 * n:] & (lower < hits - 1e-6)
@@ -552,32 +556,32 @@ class SonarRing:
         order = sorted(zip(ii.tolist(), lower[cand].tolist(),
                            (jj if near is None else near[jj]).tolist(), strict=True))
         axes = (self.bearings[sel] + heading).tolist()
-        if self._table is not None:
-            order = self._thin_compiled(hits, order, axes, beams)
-            if not order:
-                return
         self._thin_loop(hits, order, mount_l, axes, beams)
 
-    def _thin_compiled(self, hits: np.ndarray, order: list[tuple[int, float, int]],
-                       axes: list[float], beams: list[int]) -> list[tuple[int, float, int]]:
-        """:func:`.raycast.thin_in_cones` over ``order``: updates ``hits`` and returns the
-        part of ``order`` it left to :meth:`_thin_loop` (a beam's candidates from the one
-        it stopped at, ``hits`` holding that beam's reading before it)."""
-        slots = np.array([o[0] for o in order], np.int64)
-        pieces = np.array([o[2] for o in order], np.int64)
-        cos_ax = np.array([math.cos(a) for a in axes])
-        sin_ax = np.array([math.sin(a) for a in axes])
+    def _thin_compiled(self, hits: np.ndarray, proj: np.ndarray, neg: np.ndarray,
+                       near: np.ndarray | None, x: float, y: float, heading: float,
+                       beams: list[int], sel: slice | np.ndarray, mount_l: list[list[float]]
+                       ) -> None:
+        """The rest of :meth:`_thin_in_cones` after its matrix products (``proj``, ``neg``)
+        by :func:`.raycast.thin_solve`: the same candidates in the same order, solved
+        alike. A beam's candidates from one whose query it left to Chipmunk are solved by
+        :meth:`_thin_loop` (``hits`` holding that beam's reading before it)."""
         t = self._table
         fired = self._all_beams if self._groups == 1 else np.asarray(beams)
-        at = self._thin_kernel(
-            hits, slots, pieces, fired, self._mount_xy, cos_ax, sin_ax, self._thin_cx,
-            self._thin_cy, self._thin_r, self._thin_k, self._cos_half, self._sin_half,
-            self.spec.noise, self._cos_specular, self.spec.max_range, _LOS_SHORT, t.kind, t.bb,
-            t.geo, t.rad, t.vptr, t.verts, t.norms)
-        if at.max() < 0:
-            return []
+        axes = self.bearings[sel] + heading
+        slots, pieces, at = self._thin_kernel(
+            proj, neg, self._thin_all if near is None else near, hits, fired, axes,
+            self._mount_xy, self._thin_cx, self._thin_cy, self._thin_r, self._thin_k,
+            self._cos_half, self._sin_half, self.spec.noise, self._cos_specular,
+            self.spec.max_range, _LOS_SHORT, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts,
+            t.norms)
+        if len(slots) == 0 or at.max() < 0:
+            return
         at_l = at.tolist()
-        return [o for p, o in enumerate(order) if 0 <= at_l[o[0]] <= p]
+        order = [(i, 0.0, k) for p, (i, k) in enumerate(zip(slots.tolist(), pieces.tolist(),
+                                                           strict=True))
+                 if 0 <= at_l[i] <= p]
+        self._thin_loop(hits, order, mount_l, axes.tolist(), beams)
 
     def _thin_loop(self, hits: np.ndarray, order: list[tuple[int, float, int]],
                    mount_l: list[list[float]], axes: list[float], beams: list[int]) -> None:
