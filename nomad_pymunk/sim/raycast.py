@@ -496,10 +496,18 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
     out = tmp[10:15]
     # The entries into the grown boxes the centre line meets before alpha = 1 (a box it
     # never enters is never visited: the tree's bound starts at 1)...
+    dx, dy = bx - ax, by - ay
+    adx, ady = abs(dx), abs(dy)
     c = 0
     for p in range(n_mine):
         q = mine[p]
         if box[q, 0] > hx or box[q, 2] < lx or box[q, 1] > hy or box[q, 3] < ly:
+            continue
+        # The line a-b passes the box's centre farther than its half-extent along the
+        # line's normal (by a clear margin over rounding): it never enters the box.
+        ex, ey = 0.5 * (box[q, 0] + box[q, 2]) - ax, 0.5 * (box[q, 1] + box[q, 3]) - ay
+        reach = 0.5 * ((box[q, 2] - box[q, 0]) * ady + (box[q, 3] - box[q, 1]) * adx)
+        if abs(dx * ey - dy * ex) > reach * (1.0 + 1e-9) + 1e-9 * (adx + ady):
             continue
         t_bb = bb_entry(box[q, 0], box[q, 1], box[q, 2], box[q, 3], ax, ay, bx, by)
         if t_bb < 1.0 + SLACK:
