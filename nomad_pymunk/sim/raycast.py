@@ -233,9 +233,10 @@ def bb_entry(left: float, b: float, r: float, t: float, ax: float, ay: float, bx
 
 @_inl
 def circle_hit(cx: float, cy: float, r1: float, ax: float, ay: float, bx: float, by: float,
-               r2: float, out: np.ndarray) -> bool:
-    """``CircleSegmentQuery``: writes alpha, point x, y, normal x, y into ``out`` and
-    returns True on a hit (``out`` untouched otherwise)."""
+               r2: float, buf: np.ndarray, o: int) -> bool:
+    """``CircleSegmentQuery``: writes alpha, point x, y, normal x, y into ``buf[o:o+5]``
+    and returns True on a hit (untouched otherwise). (Offsets into one scratch buffer,
+    not array views: a view costs numba reference counting.)"""
     dax, day = ax - cx, ay - cy
     dbx, dby = bx - cx, by - cy
     rsum = r1 + r2
@@ -251,21 +252,22 @@ def circle_hit(cx: float, cy: float, r1: float, ax: float, ay: float, bx: float,
             lx, ly = dax * u + dbx * t, day * u + dby * t
             s = 1.0 / (math.sqrt(lx * lx + ly * ly) + DBL_MIN)
             nx, ny = lx * s, ly * s
-            out[0] = t
-            out[1] = (ax * u + bx * t) - nx * r2
-            out[2] = (ay * u + by * t) - ny * r2
-            out[3] = nx
-            out[4] = ny
+            buf[o] = t
+            buf[o + 1] = (ax * u + bx * t) - nx * r2
+            buf[o + 2] = (ay * u + by * t) - ny * r2
+            buf[o + 3] = nx
+            buf[o + 4] = ny
             return True
     return False
 
 
 @_inl
-def segment_hit(g: np.ndarray, sr: float, ax: float, ay: float, bx: float, by: float,
-                r2: float, out: np.ndarray, tmp: np.ndarray) -> bool:
-    """``cpSegmentShapeSegmentQuery`` for the segment ``g`` (a, b, normal) of radius
-    ``sr``; as :func:`circle_hit`."""
-    tax, tay, tbx, tby, nx, ny = g[0], g[1], g[2], g[3], g[4], g[5]
+def segment_hit(geo: np.ndarray, k: int, sr: float, ax: float, ay: float, bx: float,
+                by: float, r2: float, buf: np.ndarray, o: int, t0: int) -> bool:
+    """``cpSegmentShapeSegmentQuery`` for the segment ``geo[k]`` (a, b, normal) of radius
+    ``sr``; as :func:`circle_hit` (``buf[t0:t0+10]``: scratch)."""
+    tax, tay, tbx, tby = geo[k, 0], geo[k, 1], geo[k, 2], geo[k, 3]
+    nx, ny = geo[k, 4], geo[k, 5]
     d = (tax - ax) * nx + (tay - ay) * ny
     r = sr + r2
     fx, fy = (-nx, -ny) if d > 0.0 else (nx, ny)
@@ -280,42 +282,43 @@ def segment_hit(g: np.ndarray, sr: float, ax: float, ay: float, bx: float, by: f
         if ad * bd < 0.0:
             t = ad / (ad - bd)
             u = 1.0 - t
-            out[0] = t
-            out[1] = (ax * u + bx * t) - fx * r2
-            out[2] = (ay * u + by * t) - fy * r2
-            out[3] = fx
-            out[4] = fy
+            buf[o] = t
+            buf[o + 1] = (ax * u + bx * t) - fx * r2
+            buf[o + 2] = (ay * u + by * t) - fy * r2
+            buf[o + 3] = fx
+            buf[o + 4] = fy
             return True
         return False
     if r != 0.0:
-        tmp[0] = 1.0
-        h1 = circle_hit(tax, tay, sr, ax, ay, bx, by, r2, tmp)
-        a1 = tmp[0]
-        tmp[5] = 1.0
-        h2 = circle_hit(tbx, tby, sr, ax, ay, bx, by, r2, tmp[5:])
-        if a1 < tmp[5]:  # info1.alpha < info2.alpha: the first, else the second
-            if h1:
-                out[:5] = tmp[:5]
-            return h1
-        if h2:
-            out[:5] = tmp[5:10]
-        return h2
+        buf[t0] = 1.0
+        h1 = circle_hit(tax, tay, sr, ax, ay, bx, by, r2, buf, t0)
+        buf[t0 + 5] = 1.0
+        h2 = circle_hit(tbx, tby, sr, ax, ay, bx, by, r2, buf, t0 + 5)
+        w = t0 if buf[t0] < buf[t0 + 5] else t0 + 5  # info1.alpha < info2.alpha: the first
+        if w == t0 and h1 or w != t0 and h2:
+            for e in range(5):
+                buf[o + e] = buf[w + e]
+            return True
+        return False
     return False
 
 
 @_inl
-def poly_hit(verts: np.ndarray, norms: np.ndarray, pr: float, ax: float, ay: float,
-             bx: float, by: float, r2: float, out: np.ndarray, tmp: np.ndarray) -> bool:
-    """``cpPolyShapeSegmentQuery`` for the convex polygon ``verts`` (its planes' normals
-    ``norms``, radius ``pr``): the faces (the last one crossed wins, as in C), then the
-    bevelled corners; as :func:`circle_hit`. ``out[0]`` must hold 1.0 (the blank alpha)."""
-    count = verts.shape[0]
+def poly_hit(verts: np.ndarray, norms: np.ndarray, lo: int, hi: int, pr: float, ax: float,
+             ay: float, bx: float, by: float, r2: float, buf: np.ndarray, o: int, t0: int
+             ) -> bool:
+    """``cpPolyShapeSegmentQuery`` for the convex polygon ``verts[lo:hi]`` (its planes'
+    normals ``norms[lo:hi]``, radius ``pr``): the faces (the last one crossed wins, as in
+    C), then the bevelled corners; as :func:`segment_hit`. ``buf[o]`` must hold 1.0 (the
+    blank alpha)."""
+    count = hi - lo
     rsum = pr + r2
     hit = False
     for i in range(count):
-        nx, ny = norms[i, 0], norms[i, 1]
+        v = lo + i
+        nx, ny = norms[v, 0], norms[v, 1]
         an = ax * nx + ay * ny
-        d = an - (verts[i, 0] * nx + verts[i, 1] * ny) - rsum
+        d = an - (verts[v, 0] * nx + verts[v, 1] * ny) - rsum
         if d < 0.0:
             continue
         bn = bx * nx + by * ny
@@ -325,22 +328,23 @@ def poly_hit(verts: np.ndarray, norms: np.ndarray, pr: float, ax: float, ay: flo
         u = 1.0 - t
         px, py = ax * u + bx * t, ay * u + by * t
         dt = nx * py - ny * px
-        j = (i - 1 + count) % count
-        dt_min = nx * verts[j, 1] - ny * verts[j, 0]
-        dt_max = nx * verts[i, 1] - ny * verts[i, 0]
+        w = lo + (i - 1 + count) % count
+        dt_min = nx * verts[w, 1] - ny * verts[w, 0]
+        dt_max = nx * verts[v, 1] - ny * verts[v, 0]
         if dt_min <= dt and dt <= dt_max:
-            out[0] = t
-            out[1] = (ax * u + bx * t) - nx * r2
-            out[2] = (ay * u + by * t) - ny * r2
-            out[3] = nx
-            out[4] = ny
+            buf[o] = t
+            buf[o + 1] = (ax * u + bx * t) - nx * r2
+            buf[o + 2] = (ay * u + by * t) - ny * r2
+            buf[o + 3] = nx
+            buf[o + 4] = ny
             hit = True
     if rsum > 0.0:
-        for i in range(count):
-            tmp[0] = 1.0
-            circle_hit(verts[i, 0], verts[i, 1], pr, ax, ay, bx, by, r2, tmp)
-            if tmp[0] < out[0]:
-                out[:5] = tmp[:5]
+        for v in range(lo, hi):
+            buf[t0] = 1.0
+            circle_hit(verts[v, 0], verts[v, 1], pr, ax, ay, bx, by, r2, buf, t0)
+            if buf[t0] < buf[o]:
+                for e in range(5):
+                    buf[o + e] = buf[t0 + e]
                 hit = True
     return hit
 
@@ -399,25 +403,23 @@ def nearest_point(k: int, kind: np.ndarray, geo: np.ndarray, rad: np.ndarray,
 @_inl
 def shape_hit(k: int, kind: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
               verts: np.ndarray, norms: np.ndarray, ax: float, ay: float, bx: float,
-              by: float, r2: float, inside: bool, out: np.ndarray, tmp: np.ndarray) -> bool:
+              by: float, r2: float, inside: bool, buf: np.ndarray, o: int) -> bool:
     """Shape ``k``'s ``cpShapeSegmentQuery`` (a -> b, sweep radius ``r2``): True on a hit,
-    with alpha, point, normal in ``out[:5]``. ``inside``: a lies in the shape's box grown
-    by more than ``r2`` (elsewhere no point of the shape is within ``r2`` of it, and
-    Chipmunk's point query there is skipped)."""
-    out[0] = 1.0  # the blank result's alpha
+    with alpha, point, normal in ``buf[o:o+5]`` (``buf[0:10]``: scratch, ``o`` >= 10).
+    ``inside``: a lies in the shape's box grown by more than ``r2`` (elsewhere no point of
+    the shape is within ``r2`` of it, and Chipmunk's point query there is skipped)."""
+    buf[o] = 1.0  # the blank result's alpha
     if inside:  # a start this near may lie within the sweep radius: then a hit at alpha 0
         dist, qx, qy = nearest_point(k, kind, geo, rad, vptr, verts, norms, ax, ay)
         if dist <= r2:  # (the point is left at b, as Chipmunk leaves it)
             nx, ny = normalize(ax - qx, ay - qy)
-            out[0], out[1], out[2], out[3], out[4] = 0.0, bx, by, nx, ny
+            buf[o], buf[o + 1], buf[o + 2], buf[o + 3], buf[o + 4] = 0.0, bx, by, nx, ny
             return True
     if kind[k] == 0:
-        return circle_hit(geo[k, 0], geo[k, 1], geo[k, 2], ax, ay, bx, by, r2, out)
+        return circle_hit(geo[k, 0], geo[k, 1], geo[k, 2], ax, ay, bx, by, r2, buf, o)
     if kind[k] == 1:
-        return segment_hit(geo[k], rad[k], ax, ay, bx, by, r2, out, tmp)
-    lo, hi = vptr[k], vptr[k + 1]
-    return poly_hit(verts[lo:hi], norms[lo:hi], rad[k], ax, ay, bx, by, r2, out, tmp)
-
+        return segment_hit(geo, k, rad[k], ax, ay, bx, by, r2, buf, o, 0)
+    return poly_hit(verts, norms, vptr[k], vptr[k + 1], rad[k], ax, ay, bx, by, r2, buf, o, 0)
 
 @_jit
 def _cull(starts: np.ndarray, ends: np.ndarray, lo: int, hi: int, idx: np.ndarray, n: int,
@@ -475,7 +477,7 @@ def cast_first(starts: np.ndarray, ends: np.ndarray, r2: float, group: int,
             n_mine = _cull(starts, ends, j, min(j + group, n_rays), near, n_near, box, mine)
         shape[j] = first_hit(starts[j, 0], starts[j, 1], ends[j, 0], ends[j, 1], r2, mine,
                              n_mine, near, box, kind, bb, geo, rad, vptr, verts, norms,
-                             res[j], tmp, entry, entry_k)
+                             res, j, tmp, entry, entry_k)
     return shape, res
 
 
@@ -483,17 +485,16 @@ def cast_first(starts: np.ndarray, ends: np.ndarray, r2: float, group: int,
 def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.ndarray,
               n_mine: int, near: np.ndarray, box: np.ndarray, kind: np.ndarray,
               bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
-              verts: np.ndarray, norms: np.ndarray, res: np.ndarray, tmp: np.ndarray,
-              entry: np.ndarray, entry_k: np.ndarray) -> int:
+              verts: np.ndarray, norms: np.ndarray, res: np.ndarray, row: int,
+              tmp: np.ndarray, entry: np.ndarray, entry_k: np.ndarray) -> int:
     """``cpSpaceSegmentQueryFirst`` for one ray a -> b (m, world, sweep radius ``r2``) over
     the shapes ``near[mine[:n_mine]]`` (grown boxes ``box`` in ``near``'s slots): the table
-    index of the shape hit (alpha, point, normal in ``res[:5]``), -1 for none, -2 where
+    index of the shape hit (alpha, point, normal in ``res[row]``), -1 for none, -2 where
     the tree's order could decide. ``tmp`` (15,), ``entry``, ``entry_k`` (>= n_mine,):
     scratch."""
     lx, hx = _fmin(ax, bx), _fmax(ax, bx)
     ly, hy = _fmin(ay, by), _fmax(ay, by)
     best, second, best_bb, best_k = 2.0, 2.0, 2.0, -1
-    out = tmp[10:15]
     # The entries into the grown boxes the centre line meets before alpha = 1 (a box it
     # never enters is never visited: the tree's bound starts at 1)...
     dx, dy = bx - ax, by - ay
@@ -529,12 +530,13 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
         inside = (bb[k, 0] - g <= ax and ax <= bb[k, 2] + g and bb[k, 1] - g <= ay
                   and ay <= bb[k, 3] + g)
         if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ax, ay, bx, by, r2, inside,
-                         out, tmp):
+                         tmp, 10):
             continue
-        a = out[0]
+        a = tmp[10]
         if a < best:
             second, best, best_bb, best_k = best, a, t_bb, k
-            res[:5] = out
+            for e in range(5):
+                res[row, e] = tmp[10 + e]
         elif a < second:
             second = a
     if best_k < 0:
@@ -648,7 +650,7 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
     n_all = kind.shape[0]
     every = np.arange(n_all)
     tmp = np.empty(15)
-    res = np.empty(5)
+    res = np.empty((1, 5))
     entry = np.empty(n_all)
     entry_k = np.empty(n_all, np.int64)
     done = -1
@@ -676,7 +678,7 @@ def thin_first(ax: float, ay: float, bx: float, by: float, every: np.ndarray,
     the one compiled copy the cone solvers call (inlining it there too would double the
     compile time for a few queries a scan)."""
     return first_hit(ax, ay, bx, by, 0.0, every, every.shape[0], every, bb, kind, bb, geo,
-                     rad, vptr, verts, norms, res, tmp, entry, entry_k)
+                     rad, vptr, verts, norms, res, 0, tmp, entry, entry_k)
 
 
 @_jit
@@ -728,7 +730,7 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
     n_all = kind.shape[0]
     every = np.arange(n_all)
     tmp = np.empty(15)
-    res = np.empty(5)
+    res = np.empty((1, 5))
     entry = np.empty(n_all)
     entry_k = np.empty(n_all, np.int64)
     slot, b, best = -1, -1, math.inf
@@ -773,15 +775,15 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
         for side in (-1.0, 1.0):
             dx, dy = ca * ch - side * sa * sh, sa * ch + side * ca * sh
             if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ox, oy, ox + dx * reach,
-                             oy + dy * reach, 0.0, True, res, tmp):
+                             oy + dy * reach, 0.0, True, tmp, 10):
                 continue
-            rr = res[0] * reach
+            rr = tmp[10] * reach
             if not rr < found:
                 continue
-            audible = not noise or -(dx * res[3] + dy * res[4]) >= cos_spec
+            audible = not noise or -(dx * tmp[13] + dy * tmp[14]) >= cos_spec
             if not audible:  # a vertex is heard from anywhere
                 for v in range(vptr[k], vptr[k + 1]):
-                    if py_hypot(verts[v, 0] - res[1], verts[v, 1] - res[2]) < 1e-9:
+                    if py_hypot(verts[v, 0] - tmp[11], verts[v, 1] - tmp[12]) < 1e-9:
                         audible = True
                         break
             if audible:
