@@ -42,8 +42,10 @@ try:  # the optional 'fast' extra; without it these functions run as plain Pytho
     import numba
 
     _jit = numba.njit(cache=True, nogil=True)
-    #: The small helpers, inlined into their callers: a call that passes arrays costs
-    #: numba reference counting (about half the cast's time when they were calls).
+    #: The small helpers and the per-ray loop, inlined into their callers: a call that
+    #: passes arrays costs numba reference counting (the per-ray loop as a call made the
+    #: cast 1.4x slower). The per-shape queries stay calls: inlined too, they doubled the
+    #: compile time (~15 s of CPU for the cast alone) for no measurable speed.
     _inl = numba.njit(cache=True, nogil=True, inline="always")
 except ImportError:  # pragma: no cover - CI has no numba
     def _jit(f):  # type: ignore[no-untyped-def]  # noqa: ANN001, ANN202
@@ -261,7 +263,7 @@ def circle_hit(cx: float, cy: float, r1: float, ax: float, ay: float, bx: float,
     return False
 
 
-@_inl
+@_jit
 def segment_hit(geo: np.ndarray, k: int, sr: float, ax: float, ay: float, bx: float,
                 by: float, r2: float, buf: np.ndarray, o: int, t0: int) -> bool:
     """``cpSegmentShapeSegmentQuery`` for the segment ``geo[k]`` (a, b, normal) of radius
@@ -303,7 +305,7 @@ def segment_hit(geo: np.ndarray, k: int, sr: float, ax: float, ay: float, bx: fl
     return False
 
 
-@_inl
+@_jit
 def poly_hit(verts: np.ndarray, norms: np.ndarray, lo: int, hi: int, pr: float, ax: float,
              ay: float, bx: float, by: float, r2: float, buf: np.ndarray, o: int, t0: int
              ) -> bool:
@@ -359,7 +361,7 @@ def closest_on_segment(px: float, py: float, ax: float, ay: float, bx: float, by
     return bx + dx * t, by + dy * t
 
 
-@_inl
+@_jit
 def nearest_point(k: int, kind: np.ndarray, geo: np.ndarray, rad: np.ndarray,
                   vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray, px: float,
                   py: float) -> tuple[float, float, float]:
@@ -400,7 +402,7 @@ def nearest_point(k: int, kind: np.ndarray, geo: np.ndarray, rad: np.ndarray,
     return dist - r, cx + ((px - cx) * g) * r, cy + ((py - cy) * g) * r
 
 
-@_inl
+@_jit
 def shape_hit(k: int, kind: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
               verts: np.ndarray, norms: np.ndarray, ax: float, ay: float, bx: float,
               by: float, r2: float, inside: bool, buf: np.ndarray, o: int) -> bool:
