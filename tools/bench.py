@@ -1,7 +1,7 @@
 """Benchmarks: ratios measured in one process run, stable on a noisy machine.
 
     python tools/bench.py            # everything
-    python tools/bench.py tick       # one section: tick | scaling | memory | help |
+    python tools/bench.py tick       # one section: tick | sonar | scaling | memory | help |
                                      #   controller | render | sweep
 
 The tick is compared with the bare pymunk work it needs, measured in the same run: the
@@ -179,6 +179,38 @@ def section_tick() -> None:
     wall = time.perf_counter() - t0
     print(f"  standard run 'several' ({s['controller']}): {s['time_s']:.1f} s simulated in "
           f"{wall:.3f} s wall = {s['time_s'] / wall:.0f}x real time")
+
+
+def section_sonar() -> None:
+    """One sonar scan on the compiled path (``sim/raycast.py``, numba) against Chipmunk's
+    queries, the same pose and readings, timed in turns in this process: on the
+    100-obstacle corridor and on 'several', after 150 go-to-goal ticks."""
+    from timing import best_of_each
+
+    print("== sonar scan: compiled (sim/raycast.py) vs Chipmunk's queries, in turns ==")
+    for name, spec in (("100-obstacle corridor", corridor_spec(corridor(100))),
+                       ("'several'", worldfile.load(ROOT / "worlds" / "several.toml"))):
+        sim = Simulation(spec, 0, "go-to-goal")
+        for _ in range(150):
+            sim.tick()
+        ring, pose = sim.sonar, sim.robot.pose
+        if not ring.use_raycast():
+            print(f"  {name}: the space holds a shape the compiled path does not model")
+            continue
+        try:
+            import numba  # noqa: F401
+        except ImportError:
+            print("  numba not installed ('fast' extra): the compiled path runs as plain "
+                  "Python, skipped")
+            return
+        other = Simulation(spec, 0, "go-to-goal").sonar
+        other.use_raycast(False)
+        other.rng.bit_generator.state = ring.rng.bit_generator.state  # the same noise
+        same = ring.scan(*pose)[0].tobytes() == other.scan(*pose)[0].tobytes()
+        t = best_of_each({"new": lambda r=ring, p=pose: r.scan(*p),
+                          "old": lambda r=other, p=pose: r.scan(*p)}, 9, 300)
+        print(f"  {name:24s} compiled {t['new'] * 1e6:6.1f} us, Chipmunk {t['old'] * 1e6:6.1f}"
+              f" us: {t['old'] / t['new']:4.2f}x faster (same readings: {same})")
 
 
 def section_mcl() -> None:
@@ -421,10 +453,10 @@ def section_sweep() -> None:
     bench_sweep()
 
 
-SECTIONS = {"tick": section_tick, "mcl": section_mcl, "irsim": section_irsim,
-            "safety": section_safety, "scaling": section_scaling, "memory": section_memory,
-            "help": section_help, "controller": section_controller, "render": section_render,
-            "sweep": section_sweep}
+SECTIONS = {"tick": section_tick, "sonar": section_sonar, "mcl": section_mcl,
+            "irsim": section_irsim, "safety": section_safety, "scaling": section_scaling,
+            "memory": section_memory, "help": section_help, "controller": section_controller,
+            "render": section_render, "sweep": section_sweep}
 
 
 def main(argv: list[str]) -> None:
