@@ -1,34 +1,41 @@
-"""Chipmunk's thick segment query, re-done over many rays at once: the same doubles.
+"""Chipmunk's sonar queries, re-done over a whole scan at once: the same doubles.
 
-The sonar casts 80 thick sub-rays a scan (:mod:`.sonar`). Through cffi each is one call of
-``cpSpaceSegmentQueryFirst`` plus Python around it (~2 us a ray on the 100-obstacle
-benchmark, most of it Python). Here the static shapes near the robot are culled once per
-scan (their bounding boxes against the rays' box) and every ray is intersected with the
-survivors in one compiled loop (numba, the optional ``fast`` extra; :func:`cast_first`
-also runs as plain Python, which is how CI tests it).
+The sonar casts 80 thick sub-rays a scan and solves the round and thin obstacles' cones
+exactly (:mod:`.sonar`). Through cffi each query is one call into Chipmunk plus Python
+around it (~2 us a ray on the 100-obstacle benchmark, most of it Python). Here the static
+shapes near the robot are culled once per scan (their boxes against the rays' box, then
+per beam) and every ray is intersected with the survivors in compiled loops (numba, the
+optional ``fast`` extra; without it every function here runs as plain Python, which is how
+CI tests them): :func:`sonar_cast` (the sub-rays and each beam's reading),
+:func:`poles_in_cones` and :func:`thin_solve` (the exact cones).
 
 Same result, bit for bit, by construction (checked against Chipmunk on random worlds in
 tests/test_raycast.py):
 
-* the per-shape arithmetic is Chipmunk 7's (``cpCircleShapeSegmentQuery``,
-  ``cpSegmentShapeSegmentQuery``, ``cpPolyShapeSegmentQuery`` with its bevelled corners,
-  ``cpBBSegmentQuery``), operation for operation: ``+ - * /`` and ``sqrt`` in the same
-  order, no fused multiply-add (numba does not contract without ``fastmath``);
-* which shape Chipmunk returns also depends on its bounding-box tree: a leaf is visited
-  only when the ray's thin centre line enters the shape's box before the best hit found so
-  far (``SubtreeSegmentQuery``), and a thick ray can hit a shape *before* its centre line
-  enters that box. The nearest hit S (over shapes whose box the centre line enters before
-  alpha = 1) is the answer whenever that entry lies before every other hit and before 1:
-  then S is visited whatever the tree's order, and nothing beats it. Otherwise (two hits
-  within a sweep radius of each other along the ray, or a tie) the ray is flagged and the
-  caller asks Chipmunk itself.
+* the per-shape arithmetic is Chipmunk 7's as pymunk 7.4 builds it
+  (``cpCircleShapeSegmentQuery``, ``cpSegmentShapeSegmentQuery``,
+  ``cpPolyShapeSegmentQuery`` with its bevelled corners, the point query
+  ``cpShapeSegmentQuery`` makes first, which gives a ray starting within its sweep radius
+  of a shape a hit at alpha 0, and ``cpBBSegmentQuery``), operation for operation:
+  ``+ - * /`` and ``sqrt`` in the same order, no fused multiply-add (numba does not
+  contract without ``fastmath``);
+* which shape ``cpSpaceSegmentQueryFirst`` returns also depends on its bounding-box tree:
+  a leaf is visited only when the ray's centre line enters the shape's box, grown by the
+  sweep radius, before the best hit found so far (measured on pymunk 7.4: a thick ray
+  meets a box its centre line passes within the radius of). The nearest hit S is the
+  answer whenever its entry lies before every other hit and before alpha = 1: then S is
+  visited whatever the tree's order, and nothing beats it. Otherwise (two hits within a
+  sweep radius of each other along the ray, a tie, or a decision within :data:`SLACK`)
+  the ray is flagged and the caller asks Chipmunk itself;
+* Python's ``math.hypot`` is not the C library's ``hypot``: :func:`py_hypot` is CPython's
+  algorithm; numba's ``math.hypot``, ``cos`` and ``sin`` are the C library's, as numpy's
+  ``hypot`` and Python's ``cos`` and ``sin`` are.
 
 Shapes are read once from the space (:class:`ShapeTable`): static circles, segments and
 convex polygons whose body sits at the origin unrotated (the world frame is then the
 shapes' own, with no transform rounding). A space holding anything else the sense filter
 lets through (a moving obstacle) gets no table and keeps Chipmunk's queries.
 """
-
 from __future__ import annotations
 
 import math

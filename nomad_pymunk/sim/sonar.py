@@ -48,8 +48,15 @@ is drawn.
 
 Ranges below the blanking distance read ``min_range``; no echo reads ``max_range``.
 
-One concept, the ring: about 570 lines because its three geometry paths (thick sub-rays,
-exact round poles, exact thin polygons) share the prebuilt C query buffers of the hot loop.
+With the controller's compiled kernels on (numba, the ``fast`` extra; ``NOMAD_PYMUNK_JIT=0``
+turns them off) a scan's queries run in :mod:`.raycast`, which redoes Chipmunk's arithmetic
+and gives the same readings bit for bit; the methods here are then its glue, and what it
+leaves to Chipmunk (a ray whose answer could depend on Chipmunk's tree order) is solved
+here as without it.
+
+One concept, the ring: about 770 lines because its three geometry paths (thick sub-rays,
+exact round poles, exact thin polygons) share the prebuilt C query buffers of the hot loop,
+and each has its compiled twin's glue beside it.
 """
 
 from __future__ import annotations
