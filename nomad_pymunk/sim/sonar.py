@@ -48,8 +48,15 @@ is drawn.
 
 Ranges below the blanking distance read ``min_range``; no echo reads ``max_range``.
 
-One concept, the ring: about 570 lines because its three geometry paths (thick sub-rays,
-exact round poles, exact thin polygons) share the prebuilt C query buffers of the hot loop.
+With the controller's compiled kernels on (numba, the ``fast`` extra; ``NOMAD_PYMUNK_JIT=0``
+turns them off) a scan's queries run in :mod:`.raycast`, which redoes Chipmunk's arithmetic
+and gives the same readings bit for bit; the methods here are then its glue, and what it
+leaves to Chipmunk (a ray whose answer could depend on Chipmunk's tree order) is solved
+here as without it.
+
+One concept, the ring: about 770 lines because its three geometry paths (thick sub-rays,
+exact round poles, exact thin polygons) share the prebuilt C query buffers of the hot loop,
+and each has its compiled twin's glue beside it.
 """
 
 from __future__ import annotations
@@ -63,7 +70,7 @@ import pymunk
 from pymunk._chipmunk_cffi import ffi, lib
 
 from ..worldfile import SonarSpec
-from .world import SENSE_FILTER
+from .world import SENSE_FILTER, shape_key
 
 #: m: the line-of-sight query toward a polygon echo stops this short of the echo point,
 #: so that it meets only what lies in front of it (never the echoing surface itself).
@@ -136,6 +143,7 @@ class SonarRing:
         self._sin_half = math.sin(self.fov / 2.0)
         self._thin_pieces(corridor_gap(spec.max_range, spacing if m > 1 else math.inf,
                                        spec.ray_radius))
+        self._fast_rays()
 
     def _c_buffers(self, n: int, m: int) -> None:
         """What the Chipmunk queries read, converted to C once instead of once per query.
@@ -170,6 +178,44 @@ class SonarRing:
         # cpPointQueryInfo: shape pointer, point (x, y), distance, gradient (x, y).
         assert ffi.offsetof("cpPointQueryInfo", "point") == 8
         self._pq_d = memoryview(ffi.buffer(self._pq_info)).cast("d")
+
+    def _fast_rays(self) -> None:
+        """The compiled geometry (:mod:`.raycast`) when the controller's kernels are on
+        (:func:`..control.jit.kernels`: numba installed, ``NOMAD_PYMUNK_JIT`` not 0);
+        otherwise every query is Chipmunk's."""
+        from ..control import jit
+
+        self._table = None
+        if jit.kernels() is not None:
+            self.use_raycast()
+
+    def use_raycast(self, on: bool = True) -> bool:
+        """Solve the sub-rays and the exact cones with :mod:`.raycast` (``on``) or with
+        Chipmunk's queries; returns whether the raycast path is in use (not when the space
+        holds a shape it does not model). Both give the same doubles (tests/test_raycast.py);
+        without numba the raycast functions run as plain Python, slowly (tests only)."""
+        from . import raycast
+
+        n, m = self.spec.count, self.spec.rays_per_beam
+        table = raycast.shape_table(self.space, SENSE_FILTER) if on else None
+        self._table = table
+        if table is None:
+            return False
+        self._sonar_cast = raycast.sonar_cast
+        self._poles_kernel = raycast.poles_in_cones
+        self._thin_kernel = raycast.thin_solve
+        self._thin_all = np.arange(len(self._thin_shapes))
+        # The table index of each round obstacle's shape -> its (x, y, radius), else None.
+        self._round_of = [self.circles.get(shape_key(k)) for k in table.keys]
+        self._roundish = np.array([r if r is not None else (math.nan,) * 3
+                                   for r in self._round_of], float).reshape(-1, 3)
+        self._ends_flat = self._ends_xy.reshape(n * m, 2)  # a view on the C end points
+        self._ray_beam = np.repeat(np.arange(n), m)
+        self._no_dirs = np.empty((0, 2))
+        # Each pole's and thin piece's shape in the table.
+        self._pole_k = np.array([table.index[p] for p in self._pole_shapes], np.int64)
+        self._thin_k = np.array([table.index[p] for p in self._thin_shapes], np.int64)
+        return True
 
     def _thin_pieces(self, gap: float) -> None:
         """Collect the convex pieces of the thin polygon obstacles in the space: their C
@@ -222,10 +268,14 @@ class SonarRing:
             beams_l, sel = beams.tolist(), beams
         mount, dirs = self._aim(x, y, heading)
         mount_l = mount.tolist()
-        hits = self._cast(mount_l, dirs.ravel().tolist() if spec.noise else None, beams_l)
+        if self._table is None:
+            hits = self._cast(mount_l, dirs.ravel().tolist() if spec.noise else None, beams_l)
+        else:
+            hits = self._cast_compiled(mount_l, dirs if spec.noise else None, beams_l)
         self._touching(hits, mount, x, y, beams)
         if len(self._poles):
-            self._poles_in_cones(hits, mount, x, y, heading, beams_l, sel)
+            poles = self._poles_in_cones if self._table is None else self._poles_compiled
+            poles(hits, mount, x, y, heading, beams_l, sel)
         if len(self._thin_r):
             self._thin_in_cones(hits, mount_l, x, y, heading, beams_l, sel)
         if spec.noise:
@@ -307,6 +357,77 @@ class SonarRing:
             out[b] = best
         return np.array(out)
 
+    def _cast_compiled(self, mount: list, dirs: np.ndarray | None, beams: list[int]
+                       ) -> np.ndarray:
+        """:meth:`_cast` with the sub-rays intersected by :func:`.raycast.cast_first` and
+        read per beam by :func:`.raycast.beam_echoes`: the same hits (shape, point,
+        normal), so the same readings. A beam one of whose sub-rays could depend on
+        Chipmunk's tree order is read as :meth:`_cast` does, that ray asked of Chipmunk."""
+        spec = self.spec
+        m = spec.rays_per_beam
+        table = self._table
+        if self._groups == 1:
+            rays = None
+            starts, ends = self._mount_xy[self._ray_beam], self._ends_flat
+        else:
+            rays = (np.array(beams)[:, None] * m + np.arange(m)).ravel()
+            starts, ends = self._mount_xy[self._ray_beam[rays]], self._ends_flat[rays]
+        d = self._no_dirs if dirs is None else dirs if rays is None else dirs[rays]
+        shape, res, out, hand = self._sonar_cast(
+            starts, ends, spec.ray_radius, m, table.kind, table.bb, table.geo, table.rad,
+            table.vptr, table.verts, table.norms, d, self._cos_specular, self._roundish,
+            spec.max_range)
+        if self._groups > 1:  # the readings by beam, the others at max range
+            full = np.full(spec.count, spec.max_range)
+            full[rays[::m] // m] = out
+            out = full
+        if hand.any():
+            for i in np.flatnonzero(hand).tolist():
+                b = beams[i]
+                out[b] = self._beam_by_hand(b, mount[b], dirs, shape, res, i * m)
+        return out
+
+    def _beam_by_hand(self, b: int, o: list[float], dirs: np.ndarray | None, shape: np.ndarray,
+                      res: np.ndarray, j: int) -> float:
+        """Beam ``b``'s reading (m) from :func:`.raycast.cast_first`'s rows ``j..j+m`` for
+        it, as :meth:`_cast` computes it, asking Chipmunk for a ray left to it."""
+        m = self.spec.rays_per_beam
+        ox, oy = o
+        best = self.spec.max_range
+        for i in range(m):
+            k = int(shape[j + i])
+            if k == -1:
+                continue
+            if k == -2:  # Chipmunk's own answer
+                k, hit = self._query_one(b, b * m + i)
+                if k == -1:
+                    continue
+            else:
+                hit = res[j + i].tolist()
+            round_ = self._round_of[k]
+            if round_ is not None:
+                r = math.hypot(round_[0] - ox, round_[1] - oy) - round_[2]
+            else:
+                if dirs is not None:
+                    ddx, ddy = dirs[b * m + i].tolist()
+                    if -(ddx * hit[3] + ddy * hit[4]) < self._cos_specular:
+                        continue
+                r = math.hypot(hit[1] - ox, hit[2] - oy)
+            if r < best:
+                best = r
+        return best
+
+    def _query_one(self, b: int, ray: int) -> tuple[int, list[float]]:
+        """Chipmunk's thick query for sub-ray ``ray`` of beam ``b``: (table index of the
+        shape hit or -1, [alpha, point x, y, normal x, y])."""
+        shape = lib.cpSpaceSegmentQueryFirst(self.space._space, self._c_mount[b],
+                                             self._c_ends[ray], self.spec.ray_radius,
+                                             self._filter, self._info)
+        if not shape:
+            return -1, []
+        res = self._info_d
+        return self._table.index[shape], [res[5], res[1], res[2], res[3], res[4]]
+
     def _touching(self, hits: np.ndarray, mount: np.ndarray, x: float, y: float,
                   beams: np.ndarray) -> None:
         """A thick sub-ray that starts within its sweep radius of a surface finds nothing
@@ -355,6 +476,24 @@ class SonarRing:
         # r_echo[cand] lists the candidates row-major, the order of (ii, jj).
         order = sorted(zip(ii.tolist(), r_echo[cand].tolist(), jj.tolist(), strict=True))
         self._line_of_sight(hits, order, beams, near.tolist())
+
+    def _poles_compiled(self, hits: np.ndarray, mount: np.ndarray, x: float, y: float,
+                        heading: float, beams: list[int], sel: slice | np.ndarray) -> None:
+        """:meth:`_poles_in_cones` by :func:`.raycast.poles_in_cones`: the same readings.
+        A beam one of whose line-of-sight queries is left to Chipmunk runs its candidates
+        here, as :meth:`_line_of_sight` does."""
+        ax = self.bearings[sel] + heading  # beam axes, world frame
+        fired = self._all_beams if self._groups == 1 else np.asarray(beams)
+        t = self._table
+        ci, cr, cj, hand = self._poles_kernel(
+            hits, mount, fired, np.cos(ax), np.sin(ax), x, y, self._px, self._py, self._pr,
+            self._pole_covered, self.spec.max_range + self.turret_radius, self._cos_half,
+            self._pole_k, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts, t.norms)
+        if hand.any():
+            keep = hand[ci]
+            order = list(zip(ci[keep].tolist(), cr[keep].tolist(), cj[keep].tolist(),
+                             strict=True))
+            self._line_of_sight(hits, order, beams, list(range(len(self._px))))
 
     def _line_of_sight(self, hits: np.ndarray, order: list[tuple[int, float, int]],
                        beams: list[int], near: list[int]) -> None:
@@ -409,6 +548,9 @@ class SonarRing:
         n = self.spec.count
         proj = (rel @ np.array([[c, -s], [s, c]])) @ self._wedge_dirs_t - self._wedge_offsets
         neg = self._thin_neg if near is None else self._thin_neg[near]  # (pieces, 1), m
+        if self._table is not None:
+            self._thin_compiled(hits, proj, neg, near, x, y, heading, beams, sel, mount_l)
+            return
         ok = proj >= neg
         lower = proj[:, 2 * n:] + neg  # axis projection minus radius: no point is nearer, m
         cand = ok[:, :n] & ok[:, n:2 * n] & ok[:, 2 * n:] & (lower < hits - 1e-6)
@@ -421,6 +563,37 @@ class SonarRing:
         order = sorted(zip(ii.tolist(), lower[cand].tolist(),
                            (jj if near is None else near[jj]).tolist(), strict=True))
         axes = (self.bearings[sel] + heading).tolist()
+        self._thin_loop(hits, order, mount_l, axes, beams)
+
+    def _thin_compiled(self, hits: np.ndarray, proj: np.ndarray, neg: np.ndarray,
+                       near: np.ndarray | None, x: float, y: float, heading: float,
+                       beams: list[int], sel: slice | np.ndarray, mount_l: list[list[float]]
+                       ) -> None:
+        """The rest of :meth:`_thin_in_cones` after its matrix products (``proj``, ``neg``)
+        by :func:`.raycast.thin_solve`: the same candidates in the same order, solved
+        alike. A beam's candidates from one whose query it left to Chipmunk are solved by
+        :meth:`_thin_loop` (``hits`` holding that beam's reading before it)."""
+        t = self._table
+        fired = self._all_beams if self._groups == 1 else np.asarray(beams)
+        axes = self.bearings[sel] + heading
+        slots, pieces, at = self._thin_kernel(
+            proj, neg, self._thin_all if near is None else near, hits, fired, axes,
+            self._mount_xy, self._thin_cx, self._thin_cy, self._thin_r, self._thin_k,
+            self._cos_half, self._sin_half, self.spec.noise, self._cos_specular,
+            self.spec.max_range, _LOS_SHORT, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts,
+            t.norms)
+        if len(slots) == 0 or at.max() < 0:
+            return
+        at_l = at.tolist()
+        order = [(i, 0.0, k) for p, (i, k) in enumerate(zip(slots.tolist(), pieces.tolist(),
+                                                           strict=True))
+                 if 0 <= at_l[i] <= p]
+        self._thin_loop(hits, order, mount_l, axes.tolist(), beams)
+
+    def _thin_loop(self, hits: np.ndarray, order: list[tuple[int, float, int]],
+                   mount_l: list[list[float]], axes: list[float], beams: list[int]) -> None:
+        """The candidate loop of :meth:`_thin_in_cones`: each (beam slot, bound, piece) of
+        ``order`` (by beam slot, lowest bound first) solved with Chipmunk's queries."""
         cx, cy, rad, shapes = self._thin_cx_l, self._thin_cy_l, self._thin_r_l, self._thin_shapes
         ch, sh = self._cos_half, self._sin_half
         pq, space, filt, info = self._pq_info, self.space._space, self._filter, self._info
