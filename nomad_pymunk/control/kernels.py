@@ -360,3 +360,82 @@ def spline_clearance(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.n
                 if d2 < best:
                     best = d2
     return samp, math.sqrt(best) if best < np.inf else np.inf
+
+
+
+@_jit
+def _bilinear_at(grid: np.ndarray, r: float, c: float, cval: float) -> float:
+    """One point of :func:`bilinear` (row ``r``, column ``c``, cells)."""
+    ny, nx = grid.shape
+    if not (r >= 0.0 and r <= ny - 1 and c >= 0.0 and c <= nx - 1):
+        return cval
+    fr, fc = math.floor(r), math.floor(c)
+    i, j = int(fr), int(fc)
+    wr0 = 1.0 - (r - fr)
+    wr1 = 1.0 - wr0
+    wc0 = 1.0 - (c - fc)
+    wc1 = 1.0 - wc0
+    i1, j1 = i + 1, j + 1
+    if i1 >= ny:  # on the last row: scipy's mirror, weight 0
+        i1 = ny - 2 if ny > 1 else 0
+    if j1 >= nx:
+        j1 = nx - 2 if nx > 1 else 0
+    t = 0.0
+    t += grid[i, j] * wr0 * wc0
+    t += grid[i, j1] * wr0 * wc1
+    t += grid[i1, j] * wr1 * wc0
+    t += grid[i1, j1] * wr1 * wc1
+    return t
+
+
+@_jit
+def bilinear(grid: np.ndarray, rows: np.ndarray, cols: np.ndarray, cval: float,
+             out: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.map_coordinates(grid, [rows, cols], order=1, mode="constant",
+    cval=cval)`` into ``out`` (float64, the size of ``rows``), for
+    :meth:`.route.RouteMap.clearance_at`: the same floats, by scipy's own arithmetic
+    (``ni_interpolation.c``, ``ni_splines.c``): a coordinate outside ``[0, size - 1]`` (or
+    nan) reads ``cval``; the weights are ``w0 = 1 - (x - floor(x))`` and ``w1 = 1 - w0``;
+    the neighbour past the last row or column (a coordinate exactly on it, weight 0) is
+    the mirrored one; the sum runs from 0.0 over the four corners, last axis fastest, each
+    ``(value * w_row) * w_col``. ``grid`` is (rows, cols) float64, coordinates in cells
+    (cell centres on the integers)."""
+    for k in range(rows.size):
+        out[k] = _bilinear_at(grid, rows[k], cols[k], cval)
+    return out
+
+
+@_jit
+def first_surface(grid: np.ndarray, x0: float, y0: float, res: float, px: np.ndarray,
+                  py: np.ndarray, ux: np.ndarray, uy: np.ndarray, r: np.ndarray,
+                  step: float, out: np.ndarray) -> np.ndarray:
+    """:func:`.routewidth.ray_lengths` on a map's distance field ``grid`` (cell (i, j)
+    centred at ``(x0 + (j + 0.5) res, y0 + (i + 0.5) res)``, m): for each point
+    ``(px, py)`` (m, world) and direction ``(ux, uy)``, the distance (m) along the ray to
+    the field's first zero crossing among the samples ``r`` (m), ``out`` (points,
+    directions). The samples are those the numpy code reads, ``p + r u`` then
+    :meth:`.route.RouteMap.clearance_at`'s arithmetic (:func:`_bilinear_at`, cval -1), and
+    the crossing is interpolated as it is there; a ray stops at its first sample at or
+    below 0, since the samples past it do not change its length."""
+    for a in range(px.size):
+        for b in range(ux.size):
+            first = -1
+            d_prev = 0.0
+            d_hit = 0.0
+            for m in range(r.size):
+                qx = px[a] + r[m] * ux[b]
+                qy = py[a] + r[m] * uy[b]
+                d = _bilinear_at(grid, (qy - y0) / res - 0.5, (qx - x0) / res - 0.5, -1.0)
+                if d <= 0.0:
+                    first = m
+                    d_hit = d
+                    break
+                d_prev = d
+            if first < 0:
+                out[a, b] = np.inf
+            elif first == 0:
+                out[a, b] = 0.0
+            else:
+                frac = d_prev / (d_prev - d_hit) if d_prev > d_hit else 1.0
+                out[a, b] = r[first - 1] + frac * step
+    return out

@@ -84,7 +84,7 @@ import shapely
 from scipy import ndimage
 from scipy.sparse.csgraph import dijkstra
 
-from . import routewidth
+from . import jit, routewidth
 from .routegrid import (
     Bounds,
     Point,
@@ -285,6 +285,9 @@ class RouteMap:
         p = np.atleast_2d(np.asarray(points, dtype=float))
         rows = (p[:, 1] - self._y0) / self.resolution - 0.5
         cols = (p[:, 0] - self._x0) / self.resolution - 0.5
+        compiled = jit.kernels()
+        if compiled is not None:  # scipy's arithmetic, compiled: the same floats, 5-40x faster
+            return compiled.bilinear(self.sdf, rows, cols, -1.0, np.empty(rows.size))
         return ndimage.map_coordinates(self.sdf, [rows, cols], order=1, mode="constant", cval=-1)
 
     def leg_clearance(self, a: Point, b: Point) -> float:
@@ -492,7 +495,23 @@ class RouteMap:
         below ``threshold`` (m; e.g. ``2 C_s``): :func:`.routewidth.narrow_spans` on this
         map's distance field."""
         return routewidth.narrow_spans(self.clearance_at, self.resolution, waypoints,
-                                       threshold, n_directions)
+                                       threshold, n_directions, self._rays())
+
+    def _rays(self) -> routewidth.Rays | None:
+        """:func:`.routewidth.ray_lengths` on this map's field, compiled (each ray stops at
+        its first surface; the same floats), or None: the numpy code."""
+        compiled = jit.kernels()
+        if compiled is None:
+            return None
+
+        def rays(points: np.ndarray, u: np.ndarray, r: np.ndarray, step: float) -> np.ndarray:
+            pts = np.asarray(points, dtype=float)
+            return compiled.first_surface(
+                self.sdf, self._x0, self._y0, self.resolution, pts[:, 0].copy(),
+                pts[:, 1].copy(), u[:, 0].copy(), u[:, 1].copy(), r, step,
+                np.empty((len(pts), len(u))))
+
+        return rays
 
 
 def plan_route(

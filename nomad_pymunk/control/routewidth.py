@@ -15,6 +15,9 @@ import numpy as np
 Point = tuple[float, float]
 #: A distance field: (N, 2) points, m -> (N,) distances to the nearest surface, m.
 Clearance = Callable[[np.ndarray], np.ndarray]
+#: Ray lengths: (P, 2) points, (D, 2) directions, (M,) sample distances (m), their step (m)
+#: -> (P, D) distances to the first surface, m (:func:`ray_lengths`).
+Rays = Callable[[np.ndarray, np.ndarray, np.ndarray, float], np.ndarray]
 
 
 def narrow_spans(
@@ -23,6 +26,7 @@ def narrow_spans(
     waypoints: Sequence[Point],
     threshold: float = 1.0,
     n_directions: int = 36,
+    rays: Rays | None = None,
 ) -> list[tuple[float, float, float]]:
     """Intervals of the route where the free width is below ``threshold`` (m; e.g.
     ``2 C_s``): ``[(s0, s1, width), ...]`` with s the arc length (m) from the first
@@ -35,7 +39,9 @@ def narrow_spans(
     clearance, so only points with clearance below ``threshold / 2`` are examined.
     In a door the shortest chord runs from jamb to jamb: the door's width.
     ``clearance_at`` is the map's distance field (N x 2 points, m -> N distances, m,
-    negative inside), sampled at ``resolution`` (m) / 2.
+    negative inside), sampled at ``resolution`` (m) / 2. ``rays``: the ray lengths
+    (:func:`ray_lengths`' numbers by other means, e.g. the compiled
+    :func:`..kernels.first_surface`); default :func:`ray_lengths` on ``clearance_at``.
     """
     res = resolution
     s, p = resample(waypoints, 0.5 * res)
@@ -47,17 +53,10 @@ def narrow_spans(
         th = np.arange(2 * n_directions) * (math.pi / n_directions)
         u = np.column_stack([np.cos(th), np.sin(th)])  # (2K, 2)
         r = np.arange(0.0, threshold + 0.5 * res, 0.5 * res)  # (M,)
-        q = p[cand][:, None, None, :] + r[None, None, :, None] * u[None, :, None, :]
-        d = clearance_at(q.reshape(-1, 2)).reshape(len(cand), len(th), len(r))
-        hit = d <= 0.0
-        first = np.where(hit.any(axis=2), hit.argmax(axis=2), -1)
-        # zero crossing between samples first-1 and first (linear)
-        k = np.clip(first, 1, len(r) - 1)
-        d0 = np.take_along_axis(d, (k - 1)[..., None], axis=2)[..., 0]
-        d1 = np.take_along_axis(d, k[..., None], axis=2)[..., 0]
-        frac = np.where(d0 > d1, d0 / np.where(d0 > d1, d0 - d1, 1.0), 1.0)
-        ray = np.where(first > 0, r[k - 1] + frac * (0.5 * res), np.inf)
-        ray = np.where(first == 0, 0.0, ray)
+        if rays is None:
+            ray = ray_lengths(clearance_at, p[cand], u, r, 0.5 * res)
+        else:
+            ray = rays(p[cand], u, r, 0.5 * res)
         chord = ray[:, :n_directions] + ray[:, n_directions:]
         width[cand] = chord.min(axis=1)
     narrow = width < threshold
@@ -73,6 +72,26 @@ def narrow_spans(
         else:
             k += 1
     return spans
+
+
+def ray_lengths(clearance_at: Clearance, points: np.ndarray, u: np.ndarray, r: np.ndarray,
+                step: float) -> np.ndarray:
+    """Distance (m) from each of ``points`` (P, 2; m, world) along each direction ``u``
+    (D, 2; unit) to the first mapped surface, (P, D): the field ``clearance_at`` sampled at
+    ``r`` (M,; m, ``step`` m apart from 0), the surface its first sample at or below 0 with
+    the crossing interpolated linearly from the sample before; 0 when the point itself is
+    not free, inf when no sample is."""
+    q = points[:, None, None, :] + r[None, None, :, None] * u[None, :, None, :]
+    d = clearance_at(q.reshape(-1, 2)).reshape(len(points), len(u), len(r))
+    hit = d <= 0.0
+    first = np.where(hit.any(axis=2), hit.argmax(axis=2), -1)
+    # zero crossing between samples first-1 and first (linear)
+    k = np.clip(first, 1, len(r) - 1)
+    d0 = np.take_along_axis(d, (k - 1)[..., None], axis=2)[..., 0]
+    d1 = np.take_along_axis(d, k[..., None], axis=2)[..., 0]
+    frac = np.where(d0 > d1, d0 / np.where(d0 > d1, d0 - d1, 1.0), 1.0)
+    ray = np.where(first > 0, r[k - 1] + frac * step, np.inf)
+    return np.where(first == 0, 0.0, ray)
 
 
 def samples(a: Sequence[float], b: Sequence[float], spacing: float) -> np.ndarray:
