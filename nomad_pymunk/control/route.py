@@ -76,8 +76,10 @@ from __future__ import annotations
 
 import itertools
 import math
+from collections import OrderedDict
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 import shapely
@@ -145,6 +147,26 @@ class Route:
     notes: tuple[str, ...] = ()
 
 
+#: Built maps by their constructor's arguments (polygons as WKB, every number by repr): a
+#: sweep worker runs the same floor plan many times (seeds x controllers), and building
+#: its grid, distance field and graph was 35-55 ms of a generated room's 60 ms set-up.
+#: A map is never written after it is built (its arrays are made read-only, so that a
+#: write would raise rather than reach the next run); a hit hands the new map the same
+#: attributes, the same numbers as a fresh build. The last few maps only.
+_BUILT: OrderedDict[tuple[Any, ...], dict[str, Any]] = OrderedDict()
+_BUILT_KEPT = 4
+
+
+def _keep_built(key: tuple[Any, ...], m: RouteMap) -> None:
+    for name in ("occupied", "sdf", "free", "cell_cost"):
+        getattr(m, name).flags.writeable = False
+    for a in (m._graph.data, m._graph.indices, m._graph.indptr):
+        a.flags.writeable = False
+    _BUILT[key] = dict(m.__dict__)
+    while len(_BUILT) > _BUILT_KEPT:
+        _BUILT.popitem(last=False)
+
+
 def _as_geometry(p: object) -> shapely.Geometry:
     g = p if isinstance(p, shapely.Geometry) else shapely.Polygon([tuple(v) for v in p])
     return g if g.is_valid else shapely.make_valid(g)
@@ -178,6 +200,14 @@ class RouteMap:
         clearance_weight: float = 4.0,
     ) -> None:
         geoms = [_as_geometry(p) for p in polygons]
+        key = (tuple(shapely.to_wkb(geoms)) if geoms else (), repr(bounds), repr(
+            (float(radius), float(margin), float(resolution), float(preferred_clearance),
+             float(clearance_weight))))
+        built = _BUILT.get(key)
+        if built is not None:  # this floor plan again (another seed, another controller)
+            _BUILT.move_to_end(key)
+            self.__dict__.update(built)
+            return
         if bounds is None:
             if not geoms:
                 raise ValueError("bounds are needed when there are no polygons")
@@ -199,6 +229,7 @@ class RouteMap:
         self.polygons: tuple[shapely.Geometry, ...] = tuple(geoms)
         self._tree = shapely.STRtree(geoms) if geoms else None
         self._finish(occ, radius, margin, preferred_clearance, clearance_weight)
+        _keep_built(key, self)
 
     @classmethod
     def from_occupancy(
