@@ -110,8 +110,9 @@ def test_compiled_narrow_spans_are_numpys(seed: int, monkeypatch: pytest.MonkeyP
 
 def test_a_mapped_run_is_the_same_with_and_without_the_kernels(
         monkeypatch: pytest.MonkeyPatch) -> None:
-    """A fused run with the building navigator and MCL on the shipped office: the same
-    records and events, bit for bit."""
+    """A fused run with the building navigator and MCL on the shipped office, with every
+    kernel (the route map's and the filter's, tests/test_mcl_kernels.py) and with none:
+    the same records and events, bit for bit."""
     _compiled()
     from nomad_pymunk import worldfile
     from nomad_pymunk.sim import Simulation

@@ -439,3 +439,64 @@ def first_surface(grid: np.ndarray, x0: float, y0: float, res: float, px: np.nda
                 frac = d_prev / (d_prev - d_hit) if d_prev > d_hit else 1.0
                 out[a, b] = r[first - 1] + frac * step
     return out
+
+
+@_jit
+def march(flat: np.ndarray, pw: int, x0: float, y0: float, inv: float, hi_x: float,
+          hi_y: float, ox: np.ndarray, oy: np.ndarray, ux: np.ndarray, uy: np.ndarray,
+          zmax: float, half: float, res: float, steps: int) -> np.ndarray:
+    """:meth:`..localization.likelihood.SonarLikelihood._march`: the expected range (m) of
+    each beam (M,), the least over its cone's K directions ``(ux, uy)`` (M, K) from the
+    mounts ``(ox, oy)`` (M,), sphere-traced on the padded float32 field ``flat`` (row
+    length ``pw``; world (x0, y0) m, ``inv`` cells per m, cells clipped to [0, hi]). The
+    numpy code's floats step for step: the point ``t u + o`` in cells, truncated to its
+    cell, the float32 distance compared and stepped in float64; a direction stops when it
+    reads less than ``half`` or reaches ``zmax`` (after that the numpy code leaves its t
+    as it is), at most ``steps`` steps."""
+    m, k = ux.shape
+    out = np.empty(m)
+    for a in range(m):
+        best = np.inf
+        for b in range(k):
+            t = 0.0
+            for _ in range(steps):
+                gx = (t * ux[a, b] + ox[a] - x0) * inv + 1.0
+                gy = (t * uy[a, b] + oy[a] - y0) * inv + 1.0
+                gx = min(max(gx, 0.0), hi_x)
+                gy = min(max(gy, 0.0), hi_y)
+                d = np.float64(flat[int(gy) * pw + int(gx)])
+                if not (d >= half and t < zmax):
+                    break
+                t += max(d - res, half)
+            best = min(best, min(t, zmax))
+        out[a] = best
+    return out
+
+
+@_jit
+def cone_min(flat: np.ndarray, pw: int, hi_x: float, hi_y: float, inside: bool,
+             c: np.ndarray, s: np.ndarray, px: np.ndarray, py: np.ndarray, ex: np.ndarray,
+             ey: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The gather of :meth:`..localization.likelihood.SonarLikelihood.log_likelihood`:
+    for each beam m and particle n the least distance (m, float32) over the K cone
+    directions of the end point ``(c ex - s ey + px, s ex + c ey + py)`` (cells, float32
+    as numpy computes it, in its order), clipped to the padded raster [0, hi] unless
+    ``inside``, truncated to its cell of ``flat`` (row length ``pw``). ``c, s, px, py``:
+    (N,) float32 heading cosines and sines and positions in cells; ``ex, ey``: (K, M)
+    float32 robot-frame end points in cells; ``out``: (M, N) float32."""
+    k, m = ex.shape
+    n = c.size
+    for b in range(m):
+        for q in range(n):
+            best = np.float32(np.inf)
+            for a in range(k):
+                gx = c[q] * ex[a, b] - s[q] * ey[a, b] + px[q]
+                gy = s[q] * ex[a, b] + c[q] * ey[a, b] + py[q]
+                if not inside:
+                    gx = min(max(gx, np.float32(0.0)), np.float32(hi_x))
+                    gy = min(max(gy, np.float32(0.0)), np.float32(hi_y))
+                d = flat[int(gy) * pw + int(gx)]
+                if d < best:
+                    best = d
+            out[b, q] = best
+    return out

@@ -40,6 +40,7 @@ from __future__ import annotations
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from scipy import ndimage
@@ -319,6 +320,10 @@ class SonarLikelihood:
         self._k = offs.size
         self._work = _Workspace()
         self._floor = p.z_rand / sonar.max_range  # density of a random reading, 1/m
+        #: compiled kernels with ``march`` and ``cone_min`` (``nomad_pymunk.control.kernels``,
+        #: set by the simulator's localiser when numba is there), or None: the numpy code.
+        #: The same floats either way (tests/test_mcl_kernels.py).
+        self.compiled: Any = None
 
     def used(self, ranges: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
         """Indices of the readings that carry evidence: fired this scan and not max range."""
@@ -366,6 +371,14 @@ class SonarLikelihood:
         zmax = self.sonar.max_range
         res = f.resolution
         half = 0.5 * res
+        compiled = self.compiled
+        if compiled is not None:  # the same floats, each direction stopping on its own
+            return compiled.march(
+                f._flat, f._pw, f.bounds[0], f.bounds[1], f._inv, f.width + 1.0,
+                f.height + 1.0, np.ascontiguousarray(np.broadcast_to(ox, ux.shape)[:, 0]),
+                np.ascontiguousarray(np.broadcast_to(oy, ux.shape)[:, 0]),
+                np.ascontiguousarray(ux), np.ascontiguousarray(uy), float(zmax), half, res,
+                self.params.march_steps)
         m, k = ux.shape
         o = np.stack([np.broadcast_to(ox, (m, k)), np.broadcast_to(oy, (m, k))])
         u = np.stack([ux, uy])  # (2, M, K)
@@ -461,7 +474,6 @@ class SonarLikelihood:
         n = particles.shape[0]
         if beams.size == 0:
             return np.zeros(n)
-        p = self.params
         f = self.field
         z = np.asarray(ranges, dtype=float)[beams]
         ex = (self._mount[beams, 0] + z * self._ux[beams].T) * f._inv  # (K, M) cells
@@ -480,8 +492,13 @@ class SonarLikelihood:
         py = py.astype(np.float32)
         # Laid out (K, M, N): every elementwise pass runs along the particles (a long
         # inner axis, one operand a scalar), the min over the cone reduces the outer axis.
-        ex, ey = ex.astype(np.float32)[:, :, None], ey.astype(np.float32)[:, :, None]
         g, idx, tmp, dk, dmin, a = self._work.views(self._k, beams.size, n)
+        compiled = self.compiled
+        if compiled is not None:  # the same float32 end points and distances, one pass
+            compiled.cone_min(f._flat, f._pw, f.width + 1.0, f.height + 1.0, inside, c, s,
+                              px, py, ex.astype(np.float32), ey.astype(np.float32), dmin)
+            return self._score(dmin, a, z)
+        ex, ey = ex.astype(np.float32)[:, :, None], ey.astype(np.float32)[:, :, None]
         gx, gy = g[0], g[1]  # (K, M, N) world end points in cells
         np.multiply(c, ex, out=gx)  # c ex - s ey + px, as float32, in this order
         np.multiply(s, ey, out=tmp)
@@ -493,6 +510,12 @@ class SonarLikelihood:
         gy += py
         f.take_cells(g, idx, dk, inside)
         np.minimum.reduce(dk, axis=0, out=dmin)  # (M, N) m
+        return self._score(dmin, a, z)
+
+    def _score(self, dmin: np.ndarray, a: np.ndarray, z: np.ndarray) -> np.ndarray:
+        """The tempered log-likelihood (N,) from the least end-point distances ``dmin``
+        (M, N; m, float32) of the readings ``z`` (M,; m); ``a``: (N, M) float64 scratch."""
+        p = self.params
         a[...] = dmin.T  # (N, M) m, float64 from here, the layout the sum over beams had
         sig = p.sigma_hit + p.sigma_rel * z  # (M,) m
         # Table 6.3: q *= z_hit prob(dist, sigma_hit) + z_random / z_max

@@ -15,6 +15,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from ..control import jit
 from ..localization import (
     LikelihoodField,
     MonteCarloLocalization,
@@ -92,6 +93,7 @@ class Localizer:
             self.mcl = MonteCarloLocalization(
                 field, sonar, MotionNoise.from_odometry(spec.odometry), loc.particles, start,
                 (loc.start_sigma_xy, math.radians(loc.start_sigma_theta_deg)), rng)
+            self.mcl.model.compiled = jit.kernels()  # the same numbers, compiled or not
 
     def update(self, odom_pose: tuple[float, float, float], ranges: np.ndarray,
                fresh: np.ndarray) -> tuple[tuple[float, float, float], float]:
