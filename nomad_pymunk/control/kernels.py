@@ -360,3 +360,143 @@ def spline_clearance(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.n
                 if d2 < best:
                     best = d2
     return samp, math.sqrt(best) if best < np.inf else np.inf
+
+
+
+@_jit
+def _bilinear_at(grid: np.ndarray, r: float, c: float, cval: float) -> float:
+    """One point of :func:`bilinear` (row ``r``, column ``c``, cells)."""
+    ny, nx = grid.shape
+    if not (r >= 0.0 and r <= ny - 1 and c >= 0.0 and c <= nx - 1):
+        return cval
+    fr, fc = math.floor(r), math.floor(c)
+    i, j = int(fr), int(fc)
+    wr0 = 1.0 - (r - fr)
+    wr1 = 1.0 - wr0
+    wc0 = 1.0 - (c - fc)
+    wc1 = 1.0 - wc0
+    i1, j1 = i + 1, j + 1
+    if i1 >= ny:  # on the last row: scipy's mirror, weight 0
+        i1 = ny - 2 if ny > 1 else 0
+    if j1 >= nx:
+        j1 = nx - 2 if nx > 1 else 0
+    t = 0.0
+    t += grid[i, j] * wr0 * wc0
+    t += grid[i, j1] * wr0 * wc1
+    t += grid[i1, j] * wr1 * wc0
+    t += grid[i1, j1] * wr1 * wc1
+    return t
+
+
+@_jit
+def bilinear(grid: np.ndarray, rows: np.ndarray, cols: np.ndarray, cval: float,
+             out: np.ndarray) -> np.ndarray:
+    """``scipy.ndimage.map_coordinates(grid, [rows, cols], order=1, mode="constant",
+    cval=cval)`` into ``out`` (float64, the size of ``rows``), for
+    :meth:`.route.RouteMap.clearance_at`: the same floats, by scipy's own arithmetic
+    (``ni_interpolation.c``, ``ni_splines.c``): a coordinate outside ``[0, size - 1]`` (or
+    nan) reads ``cval``; the weights are ``w0 = 1 - (x - floor(x))`` and ``w1 = 1 - w0``;
+    the neighbour past the last row or column (a coordinate exactly on it, weight 0) is
+    the mirrored one; the sum runs from 0.0 over the four corners, last axis fastest, each
+    ``(value * w_row) * w_col``. ``grid`` is (rows, cols) float64, coordinates in cells
+    (cell centres on the integers)."""
+    for k in range(rows.size):
+        out[k] = _bilinear_at(grid, rows[k], cols[k], cval)
+    return out
+
+
+@_jit
+def first_surface(grid: np.ndarray, x0: float, y0: float, res: float, px: np.ndarray,
+                  py: np.ndarray, ux: np.ndarray, uy: np.ndarray, r: np.ndarray,
+                  step: float, out: np.ndarray) -> np.ndarray:
+    """:func:`.routewidth.ray_lengths` on a map's distance field ``grid`` (cell (i, j)
+    centred at ``(x0 + (j + 0.5) res, y0 + (i + 0.5) res)``, m): for each point
+    ``(px, py)`` (m, world) and direction ``(ux, uy)``, the distance (m) along the ray to
+    the field's first zero crossing among the samples ``r`` (m), ``out`` (points,
+    directions). The samples are those the numpy code reads, ``p + r u`` then
+    :meth:`.route.RouteMap.clearance_at`'s arithmetic (:func:`_bilinear_at`, cval -1), and
+    the crossing is interpolated as it is there; a ray stops at its first sample at or
+    below 0, since the samples past it do not change its length."""
+    for a in range(px.size):
+        for b in range(ux.size):
+            first = -1
+            d_prev = 0.0
+            d_hit = 0.0
+            for m in range(r.size):
+                qx = px[a] + r[m] * ux[b]
+                qy = py[a] + r[m] * uy[b]
+                d = _bilinear_at(grid, (qy - y0) / res - 0.5, (qx - x0) / res - 0.5, -1.0)
+                if d <= 0.0:
+                    first = m
+                    d_hit = d
+                    break
+                d_prev = d
+            if first < 0:
+                out[a, b] = np.inf
+            elif first == 0:
+                out[a, b] = 0.0
+            else:
+                frac = d_prev / (d_prev - d_hit) if d_prev > d_hit else 1.0
+                out[a, b] = r[first - 1] + frac * step
+    return out
+
+
+@_jit
+def march(flat: np.ndarray, pw: int, x0: float, y0: float, inv: float, hi_x: float,
+          hi_y: float, ox: np.ndarray, oy: np.ndarray, ux: np.ndarray, uy: np.ndarray,
+          zmax: float, half: float, res: float, steps: int) -> np.ndarray:
+    """:meth:`..localization.likelihood.SonarLikelihood._march`: the expected range (m) of
+    each beam (M,), the least over its cone's K directions ``(ux, uy)`` (M, K) from the
+    mounts ``(ox, oy)`` (M,), sphere-traced on the padded float32 field ``flat`` (row
+    length ``pw``; world (x0, y0) m, ``inv`` cells per m, cells clipped to [0, hi]). The
+    numpy code's floats step for step: the point ``t u + o`` in cells, truncated to its
+    cell, the float32 distance compared and stepped in float64; a direction stops when it
+    reads less than ``half`` or reaches ``zmax`` (after that the numpy code leaves its t
+    as it is), at most ``steps`` steps."""
+    m, k = ux.shape
+    out = np.empty(m)
+    for a in range(m):
+        best = np.inf
+        for b in range(k):
+            t = 0.0
+            for _ in range(steps):
+                gx = (t * ux[a, b] + ox[a] - x0) * inv + 1.0
+                gy = (t * uy[a, b] + oy[a] - y0) * inv + 1.0
+                gx = min(max(gx, 0.0), hi_x)
+                gy = min(max(gy, 0.0), hi_y)
+                d = np.float64(flat[int(gy) * pw + int(gx)])
+                if not (d >= half and t < zmax):
+                    break
+                t += max(d - res, half)
+            best = min(best, min(t, zmax))
+        out[a] = best
+    return out
+
+
+@_jit
+def cone_min(flat: np.ndarray, pw: int, hi_x: float, hi_y: float, inside: bool,
+             c: np.ndarray, s: np.ndarray, px: np.ndarray, py: np.ndarray, ex: np.ndarray,
+             ey: np.ndarray, out: np.ndarray) -> np.ndarray:
+    """The gather of :meth:`..localization.likelihood.SonarLikelihood.log_likelihood`:
+    for each beam m and particle n the least distance (m, float32) over the K cone
+    directions of the end point ``(c ex - s ey + px, s ex + c ey + py)`` (cells, float32
+    as numpy computes it, in its order), clipped to the padded raster [0, hi] unless
+    ``inside``, truncated to its cell of ``flat`` (row length ``pw``). ``c, s, px, py``:
+    (N,) float32 heading cosines and sines and positions in cells; ``ex, ey``: (K, M)
+    float32 robot-frame end points in cells; ``out``: (M, N) float32."""
+    k, m = ex.shape
+    n = c.size
+    for b in range(m):
+        for q in range(n):
+            best = np.float32(np.inf)
+            for a in range(k):
+                gx = c[q] * ex[a, b] - s[q] * ey[a, b] + px[q]
+                gy = s[q] * ex[a, b] + c[q] * ey[a, b] + py[q]
+                if not inside:
+                    gx = min(max(gx, np.float32(0.0)), np.float32(hi_x))
+                    gy = min(max(gy, np.float32(0.0)), np.float32(hi_y))
+                d = flat[int(gy) * pw + int(gx)]
+                if d < best:
+                    best = d
+            out[b, q] = best
+    return out
