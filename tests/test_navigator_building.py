@@ -184,9 +184,9 @@ def test_c_s_guard_remembers_an_echo_through_a_dropout():
     first = obs(20.0, ranges)
     expect = keep_speed(echo_arcs(first), pose, 0.48, 0.455, 0.5 * nav.limits.max_accel, 2.0)
     assert expect < 0.3
-    assert nav._keep_speed(first) == pytest.approx(expect)
-    assert nav._keep_speed(obs(20.1, np.full(n, 6.5))) == pytest.approx(expect)
-    assert nav._keep_speed(obs(21.0, np.full(n, 6.5))) == math.inf  # forgotten after 0.5 s
+    assert nav._keep_speed(first, 0.5) == pytest.approx(expect)
+    assert nav._keep_speed(obs(20.1, np.full(n, 6.5)), 0.5) == pytest.approx(expect)
+    assert nav._keep_speed(obs(21.0, np.full(n, 6.5)), 0.5) == math.inf  # forgotten after 0.5 s
 
 
 def test_c_s_guard_places_only_fresh_readings():
@@ -234,11 +234,11 @@ def test_c_s_in_force_is_raised_back_after_a_passage_only_as_the_robot_gets_clea
     obs = Observation(5.0, ranges, np.arange(n) * 2 * math.pi / n, math.radians(30.0), 0.15,
                       6.5, 0.225, np.ones(n, bool), (3.0, 3.0, 0.0), (9.0, 3.0), 0.1)
     nav._c_s_prev = 0.4  # the last tick was in a doorway
-    assert nav._commit_c_s(obs) == pytest.approx(0.4)
+    assert nav._commit_c_s(nav._c_s_force(obs)) == pytest.approx(0.4)
     ranges[4] = 0.47 - 0.225
-    assert nav._commit_c_s(obs) == pytest.approx(0.47)
+    assert nav._commit_c_s(nav._c_s_force(obs)) == pytest.approx(0.47)
     ranges[4] = 6.5
-    assert math.isnan(nav._commit_c_s(obs))  # the world's C_s again
+    assert math.isnan(nav._commit_c_s(nav._c_s_force(obs)))  # the world's C_s again
 
 
 def test_reroute_keeps_clear_of_furniture_seen_far_from_the_robot():
@@ -267,3 +267,37 @@ def test_reroute_keeps_clear_of_furniture_seen_far_from_the_robot():
     # both clusters are kept at the inflation (less half a grid cell) at least
     assert line.distance(shapely.MultiPoint(far)) >= nav.map.inflation - 0.025, route
     assert line.distance(shapely.MultiPoint(near)) >= nav.map.inflation - 0.025, route
+
+
+def test_a_leg_that_ends_this_tick_reports_the_c_s_its_speed_cap_used():
+    """On the tick a passage leg ends (the next leg has the world's C_s), the speed cap and
+    the reported C_s in force are both the ending leg's: the action was made under it. The
+    cap used the ending leg's C_s while the report gave the next leg's, before."""
+    import dataclasses
+
+    from nomad_pymunk.control.base import Action
+    from nomad_pymunk.control.navigator import Leg
+
+    spec = world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    nav, _ = _first_route(spec)
+    nav.legs = [Leg((3.0, 3.0), False, c_s=0.4, width=0.8, slow=True), Leg((9.0, 3.0), True)]
+    nav.leg, nav._leg_started, nav._c_s_prev = 0, True, 0.4
+    n = 16
+    obs = Observation(5.0, np.full(n, 6.5), np.arange(n) * 2 * math.pi / n,
+                      math.radians(30.0), 0.15, 6.5, 0.225, np.ones(n, bool),
+                      (2.0, 3.0, 0.0), (9.0, 3.0), 0.1)
+    used: list[float] = []
+    keep = nav._keep_speed
+
+    def spy(o, c_s):
+        used.append(c_s)
+        return keep(o, c_s)
+
+    nav._keep_speed = spy
+    nav.inner.act = lambda o: dataclasses.replace(Action(0.3, 0.0), done=True)
+    nav._note_motion = lambda o: None
+    a = nav.act(obs)
+    assert nav.leg == 1  # the passage leg ended this tick
+    assert used == [pytest.approx(0.4)]
+    assert a.safety_distance == pytest.approx(0.4)

@@ -972,10 +972,11 @@ class Navigator:
             act, evs = self._escape_act(obs)
             events += evs
             if act is not None:
-                v = 0.0 if blind_ahead(obs) else min(act.v, self._keep_speed(obs))
+                c_s = self._c_s_force(obs)
+                v = 0.0 if blind_ahead(obs) else min(act.v, self._keep_speed(obs, c_s))
                 self._v_prev = v
                 return dataclasses.replace(act, v=v, events=tuple(events),
-                                           safety_distance=self._commit_c_s(obs))
+                                           safety_distance=self._commit_c_s(c_s))
             if self.failed:
                 return Action(0.0, 0.0, events=tuple(events))
             if not self._leg_started:
@@ -1021,13 +1022,16 @@ class Navigator:
             v = min(v, self.p.passage_speed)
         if v > 0.0 and blind_ahead(obs):
             v = 0.0
-        v = min(v, self._keep_speed(obs))
+        # the C_s in force this tick, before a leg ends below: the speed cap and the
+        # report are both the leg's that this action was made on
+        c_s = self._c_s_force(obs)
+        v = min(v, self._keep_speed(obs, c_s))
         if act.done and not leg.final:  # reached an intermediate point exactly: next leg
             self.leg += 1
             self._leg_started = False
         self._v_prev = v
         return Action(v, act.omega, s_d=act.s_d, ref=act.ref, d=act.d, done=done,
-                      events=tuple(events), safety_distance=self._commit_c_s(obs))
+                      events=tuple(events), safety_distance=self._commit_c_s(c_s))
 
     def _check_lag(self, obs: Observation) -> list[dict[str, Any]]:
         """Restart the leg from the pose when the reference point has been farther than
@@ -1061,17 +1065,16 @@ class Navigator:
         self.inner.start_leg(self._leg_obs(obs), old)
         return []
 
-    def _keep_speed(self, obs: Observation) -> float:
+    def _keep_speed(self, obs: Observation, c_s: float) -> float:
         """The C_s guard's speed cap (m/s): the braking curve of the hybrid controller's
         speed guard (half the body's acceleration), :func:`keep_speed` for the C_s in force
-        (:meth:`_c_s_force`); inf when off."""
+        ``c_s`` (m, :meth:`_c_s_force`); inf when off."""
         if self.p.keep_slack < 0.0:
             return math.inf
         mem = self._keep_echoes
         mem.append((obs.t, echo_arcs(obs)))
         while mem and obs.t - mem[0][0] > self.p.keep_memory + 1e-9:
             mem.popleft()
-        c_s = self._c_s_force(obs)
         p = self.p
         pts = np.concatenate([q for _, q in mem])
         pose = (float(obs.pose[0]), float(obs.pose[1]), float(obs.pose[2]))
@@ -1088,10 +1091,10 @@ class Navigator:
         nearest = float(obs.ranges[echo].min()) + obs.turret_radius if echo.any() else math.inf
         return restore_c_s(leg, self._c_s_prev, nearest)
 
-    def _commit_c_s(self, obs: Observation) -> float:
-        """:meth:`_c_s_force`, kept for the next tick; as ``Action.safety_distance`` (nan when
-        it is the world's)."""
-        c = self._c_s_prev = self._c_s_force(obs)
+    def _commit_c_s(self, c: float) -> float:
+        """The C_s in force ``c`` (m, :meth:`_c_s_force`), kept for the next tick; as
+        ``Action.safety_distance`` (nan when it is the world's)."""
+        self._c_s_prev = c
         return c if c < self.c_s else math.nan
 
     def _c_s_now(self) -> float:
