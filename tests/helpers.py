@@ -69,3 +69,15 @@ def rebuild_mcl(sim: Any, spec: worldfile.WorldSpec, seed: int, **kw: Any) -> No
         old.model.field, old.model.sonar, old.motion, loc.particles, sim.robot.pose,
         (loc.start_sigma_xy, math.radians(loc.start_sigma_theta_deg)),
         np.random.default_rng(np.random.SeedSequence(seed).spawn(3)[2]), **kw)
+
+
+def tick_trace(sim: Any) -> list[str]:
+    """Run ``sim`` to its end and return every tick's record and event as ``repr`` (every
+    float to the last bit, nan as nan), then the end reason: two runs are the same run
+    exactly when their traces are equal."""
+    out = []
+    while sim.end_reason is None:
+        out.append(repr(sim.tick()))
+        out.extend(repr(e) for e in sim.events)
+        sim.events.clear()
+    return out + [str(sim.end_reason)]

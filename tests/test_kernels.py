@@ -10,6 +10,7 @@ import math
 
 import numpy as np
 import pytest
+from helpers import tick_trace
 from test_echomap import _scans, _state
 
 from nomad_pymunk.control import jit, viapoints
@@ -99,13 +100,7 @@ def test_a_run_is_the_same_with_and_without_the_kernels(monkeypatch: pytest.Monk
     spec = worldfile.load(resources.files("nomad_pymunk") / "worlds" / "several.toml")
 
     def run() -> list[str]:
-        sim = Simulation(spec, 1, "fused")
-        out = []
-        while sim.end_reason is None:
-            out.append(repr(sim.tick()))  # repr: every float to the last bit, nan as nan
-            out.extend(repr(e) for e in sim.events)
-            sim.events.clear()
-        return out + [sim.end_reason]
+        return tick_trace(Simulation(spec, 1, "fused"))
 
     jit.kernels.cache_clear()
     monkeypatch.delenv("NOMAD_PYMUNK_JIT", raising=False)

@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 import shapely
+from helpers import tick_trace
 
 from nomad_pymunk.control import route
 from nomad_pymunk.control.route import RouteMap
@@ -75,13 +76,7 @@ def test_a_mapped_run_after_others_is_the_same_as_alone() -> None:
     other = worldfile.load(worldfile.resolve_world("tb3-sandbox"), over)
 
     def run(spec: object, seed: int, controller: str) -> list[str]:
-        sim = Simulation(spec, seed, controller)
-        out = []
-        while sim.end_reason is None:
-            out.append(repr(sim.tick()))
-            out.extend(repr(e) for e in sim.events)
-            sim.events.clear()
-        return out + [str(sim.end_reason)]
+        return tick_trace(Simulation(spec, seed, controller))
 
     alone = run(office, 3, "fused")
     assert len(route._BUILT) == 1

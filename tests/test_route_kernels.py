@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from helpers import tick_trace
 from scipy import ndimage
 
 from nomad_pymunk.control import jit, routewidth
@@ -124,12 +125,7 @@ def test_a_mapped_run_is_the_same_with_and_without_the_kernels(
     def run() -> list[str]:
         sim = Simulation(spec, 3, "fused")
         assert sim.controller.map is not None  # the navigator, on a route map
-        out = []
-        while sim.end_reason is None:
-            out.append(repr(sim.tick()))
-            out.extend(repr(e) for e in sim.events)
-            sim.events.clear()
-        return out + [str(sim.end_reason)]
+        return tick_trace(sim)
 
     k = _compiled()
     assert _with(k, monkeypatch, run) == _with(None, monkeypatch, run)
