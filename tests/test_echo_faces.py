@@ -247,3 +247,22 @@ def test_a_beam_between_two_that_read_the_same_gets_hypotheses_on_both_sides():
     assert up.min() == pytest.approx(foot, abs=1e-9)
     assert down.max() == pytest.approx(-foot, abs=1e-9)
     assert up.max() < EDGE and down.min() > -EDGE
+
+
+def test_a_beam_whose_two_neighbours_read_shorter_gets_a_guess_at_each_edge():
+    """Beams 15 and 1 read 2.0 m, beam 0 between them 2.9 m: either neighbour's surface may
+    run on into beam 0's cone, whose nearest point is then at its edge toward that
+    neighbour, so beam 0's reading gives two guesses, at +-15 deg off its axis, 2.9 m from
+    its transducer (by hand), each with the whole cone's uncertainty; not one on its axis,
+    where neither surface is."""
+    r = _ranges(b0=2.9, b1=2.0, b15=2.0)
+    pts, rng, sig, gss = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True,
+                                      guesses=True)
+    mine = rng == 2.9
+    assert mine.sum() == 2 and gss[mine].all()
+    want = [[R + 2.9 * math.cos(a), 2.9 * math.sin(a)] for a in (-HALF, HALF)]
+    assert pts[mine] == pytest.approx(np.array(want), abs=1e-12)
+    assert sig[mine] == pytest.approx(2.9 * math.tan(HALF))
+    one = _ranges(b0=2.9, b1=2.0)  # one shorter neighbour: one guess, at its edge
+    pts, rng = place_echoes(one, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV)
+    assert pts[rng == 2.9] == pytest.approx(np.array([want[1]]), abs=1e-12)

@@ -12,7 +12,8 @@ import pytest
 from nomad_pymunk.control.base import Observation
 from nomad_pymunk.control.echomap import EchoMap, place_echoes
 
-ARRAYS = ("_w", "_wx", "_wy", "_best", "_sig", "_alive", "_cx", "_cy", "_reach", "_dr")
+ARRAYS = ("_w", "_wx", "_wy", "_best", "_sig", "_alive", "_firm", "_cx", "_cy", "_reach",
+          "_dr")
 
 
 def _state(m: EchoMap) -> tuple[object, ...]:
@@ -103,3 +104,41 @@ def test_scalar_hypot_is_numpys() -> None:
     b = rng.normal(0.0, 3.0, 20000) * rng.uniform(0.0, 2.0, 20000)
     ours = np.array([EchoMap._hypot(x, y) for x, y in zip(a.tolist(), b.tolist(), strict=True)])
     assert ours.tobytes() == np.hypot(a, b).tobytes()
+
+
+def test_a_guess_is_replaced_only_from_its_own_place() -> None:
+    """A guess (``firm``) 2.06 m away at (2.0, 0.5) with the whole cone's uncertainty
+    (0.55 m): a sharp echo at (2.0, 0.0), 0.5 m off, is another point of the surface and
+    leaves it (a vague cell's reach, max(0.55, 2.06 tan 15 deg) + 0.2 = 0.75 m, would
+    delete it); one 0.15 m off, within the reach's two cells, replaces it."""
+    robot = (0.0, 0.0)
+    guess = np.array([[2.0, 0.5]])
+    r_g = np.hypot(2.0, 0.5)
+    for sharp, kept in (([2.0, 0.0], True), ([2.0, 0.35], False)):
+        m = EchoMap()
+        m.add(guess, np.array([r_g]), robot, np.array([r_g * math.tan(math.radians(15))]),
+              np.array([True]))
+        m.add(np.array([sharp]), np.array([np.hypot(*sharp)]), robot, np.array([0.05]))
+        assert (m.replaced == 0) == kept
+        assert len(m) == (2 if kept else 1)
+    vague = EchoMap()  # the same echo not flagged a guess: replaced from 0.5 m
+    vague.add(guess, np.array([r_g]), robot, np.array([r_g * math.tan(math.radians(15))]))
+    vague.add(np.array([[2.0, 0.0]]), np.array([2.0]), robot, np.array([0.05]))
+    assert vague.replaced == 1 and len(vague) == 1
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_batched_insertion_with_guesses_is_the_plain_loop(seed: int) -> None:
+    """Scans with guesses among their echoes (inserted firm, later replaced only from
+    nearby): the batched insertion and the plain loop still agree bit for bit."""
+    a, b = EchoMap(), EchoMap()
+    flags = np.random.default_rng(seed + 10)
+    for pts, r, robot, sig in _scans(seed):
+        firm = flags.random(len(r)) < 0.3
+        na = a.add(pts, r, robot, sig, firm)
+        b._distances(robot)
+        nb = np.vstack([b._add_each(pts[~firm], r[~firm], robot, sig[~firm], True),
+                        b._add_firm(pts[firm], r[firm], robot, sig[firm])])
+        assert na.tobytes() == nb.tobytes()
+        assert _state(a) == _state(b)
+    assert a._firm.any() and a.replaced > 0

@@ -64,7 +64,12 @@ def place_echoes(
     * j reads longer, or nothing: the echo is not in j's cone (j would read it), so it is
       in the part of the cone j does not cover;
     * j reads shorter: j's nearer surface most likely runs on into this cone, whose nearest
-      point is then at the cone's edge toward j.
+      point is then at the cone's edge toward j. Both neighbours shorter (and neither the
+      same): either surface may be the one, so the reading gives a guess at each edge, not
+      one on the axis between them (where neither surface is). Seen in `several` with noise
+      on (seeds 9, 10, 11, 14): a beam between the L block's face and the small block read
+      the face's corner at its edge; on its axis the echo was 0.77 m off, and a replan cut
+      the corner.
 
     The echo goes at the middle of what is left (on the axis if the constraints conflict),
     at ``range_i`` from the transducer on the turret rim. Both neighbours reading the same
@@ -167,10 +172,14 @@ def place_echoes(
             w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
         a = th + b[i]
         ox, oy = x + turret_radius * math.cos(a), y + turret_radius * math.sin(a)
-        out.append((ox + ri * math.cos(a + off), oy + ri * math.sin(a + off)))
-        rng.append(ri)
-        sig.append(ri * math.tan(w))
-        gss.append(w == half)
+        # both neighbours read shorter: either one's surface may run on into the cone, so
+        # its echo is at one edge or the other, not on the axis: a guess at each edge
+        offs = (-half, half) if (guess and lo == half and hi == -half and same == 0) else (off,)
+        for o in offs:
+            out.append((ox + ri * math.cos(a + o), oy + ri * math.sin(a + o)))
+            rng.append(ri)
+            sig.append(ri * math.tan(w))
+            gss.append(w == half)
         for hedge in hedges:  # one per neighbour that reads the same, on its side
             for psi in _hedge_angles(hedge, xlo, xhi, ri, hedge_step):
                 hyp.append((ox + ri * math.cos(a + psi), oy + ri * math.sin(a + psi)))
@@ -282,6 +291,8 @@ class EchoMap:
         self._best = np.zeros(capacity)  # smallest range the cell was seen from, m
         self._sig = np.zeros(capacity)  # smallest lateral uncertainty of its echoes, m
         self._alive = np.zeros(capacity, dtype=bool)
+        self._firm = np.zeros(capacity, dtype=bool)  # holds a guess (add(..., firm))
+        # replacement reach: max(sigma, range tan(half_cone)) + 2 cell, a guess's 2 cell
         # caches, refreshed when a cell changes (_store): point, replacement reach and
         # distance from ``_dr_from`` (m), the robot position for which _distances() last
         # computed them all (in carve() or add(); add() redoes it for another position)
@@ -331,13 +342,14 @@ class EchoMap:
         """Set cell i's sums (weight ``w``, weighted x and y ``wx``, ``wy``, m), the smallest
         range it was seen from and lateral uncertainty of its echoes (m), and recompute the
         values cached from them: its point ``wx / w``, ``wy / w``, its replacement reach
-        ``max(sigma, range tan(half_cone)) + 2 cell`` (:meth:`_replace`) and its distance
-        from ``robot``."""
+        ``max(sigma, range tan(half_cone)) + 2 cell`` (:meth:`_replace`; ``2 cell`` for a
+        cell holding a guess, :meth:`add`) and its distance from ``robot``."""
         cx, cy = wx / w, wy / w
         self._w[i], self._wx[i], self._wy[i] = w, wx, wy
         self._best[i], self._sig[i] = best, sig
         self._cx[i], self._cy[i] = cx, cy
-        self._reach[i] = reach = max(sig, best * self.tan_half) + 2.0 * self.cell
+        self._reach[i] = reach = (2.0 * self.cell if self._firm[i] else
+                                  max(sig, best * self.tan_half) + 2.0 * self.cell)
         if reach > self._reach_max:
             self._reach_max = reach
         self._dr[i] = self._hypot(cx - robot[0], cy - robot[1])
@@ -398,11 +410,15 @@ class EchoMap:
         its cone's edge because a neighbour reads shorter: the neighbour's surface runs on
         into this cone). Such a reading is not the same point as the neighbour's echo, so
         no cell explains it away: it goes in after the others, neither explained nor
-        replacing others (a later, better-localised echo may still replace it, as any vague
-        cell; kept from that too, `several` looped in seeds 1 and 2). Seen in fig3 with noise on
-        (seeds 23, 27, 28; `box` seed 28): the face's foot on beam 0's axis explained the
-        reading of the beam beside it, the face's extent was lost and the first plan ran
-        0.44 m through the box; with the guess kept it goes round.
+        replacing others. Seen in fig3 with noise on (seeds 23, 27, 28; `box` seed 28): the
+        face's foot on beam 0's axis explained the reading of the beam beside it, the face's
+        extent was lost and the first plan ran 0.44 m through the box; with the guess kept it
+        goes round. A cell holding a guess is replaced later only by a better-localised echo
+        in the cell itself or the next one (within the reach's ``2 cell`` slack): the guess
+        is at its cone's edge, not anywhere in the cone, so an echo farther off is another
+        point of the surface (`several` with noise on, seed 14: the echoes of the L block's
+        face below replaced the guess at its corner, and a replan cut the corner). Kept from
+        replacement altogether, `several` looped (seeds 1 and 2).
 
         The echoes go in one after another, in order: whether an echo is explained
         (:meth:`_explained`) and which cells it replaces (:meth:`_replace`) depend on the
@@ -438,11 +454,11 @@ class EchoMap:
             self._distances(robot)
         new: list[tuple[float, float]] = []
         for (px, py), r, s in zip(pts.tolist(), rng.tolist(), sg.tolist(), strict=True):
-            self._insert(px, py, r, s, robot, new)
+            self._insert(px, py, r, s, robot, new, firm=True)
         return np.array(new).reshape(-1, 2)
 
     def _insert(self, px: float, py: float, r: float, s: float, robot: tuple[float, float],
-                new: list[tuple[float, float]]) -> int:
+                new: list[tuple[float, float]], firm: bool = False) -> int:
         """Put the echo at (px, py) (m), range r, lateral uncertainty s (m) into its cell,
         opening the cell if it is empty (then (px, py) goes to ``new``); return the cell."""
         inv = 1.0 / self.cell
@@ -458,9 +474,12 @@ class EchoMap:
                 self._slot[key] = i
                 self._keys.append(key)
             self._alive[i] = True
+            self._firm[i] = firm
             new.append((px, py))
             self._store(i, w, w * px, w * py, r, s, robot)
         else:
+            if firm:
+                self._firm[i] = True
             self._store(i, self._w.item(i) + w, self._wx.item(i) + w * px,
                         self._wy.item(i) + w * py, min(self._best.item(i), r),
                         min(self._sig.item(i), s), robot)
@@ -587,7 +606,8 @@ class EchoMap:
         n0 = self._n
         n, self._reach_max, replaced, new, opened = self._jit.add_scan(
             self._w, self._wx, self._wy, self._best, self._sig, self._alive, self._cx,
-            self._cy, self._reach, self._dr, n0, pts, rng, sg, np.array(dist, dtype=float),
+            self._cy, self._reach, self._dr, self._firm, n0, pts, rng, sg,
+            np.array(dist, dtype=float),
             np.array(slots, dtype=np.int64), np.array(group, dtype=np.int64),
             float(robot[0]), float(robot[1]), self.vague_ratio, self.tan_half, self.cell,
             self._reach_max)
@@ -663,6 +683,7 @@ class EchoMap:
         keys = [self._keys[i] for i in keep]
         m = keep.size
         for arr in (self._w, self._wx, self._wy, self._best, self._sig, self._alive,
+                    self._firm,
                     self._cx, self._cy, self._reach, self._dr):
             arr[:m] = arr[keep]
             arr[m:] = 0

@@ -156,8 +156,9 @@ def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, th: float,
 @_jit
 def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
              sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
-             reach: np.ndarray, dr: np.ndarray, n: int, pts: np.ndarray, rng: np.ndarray,
-             sg: np.ndarray, dist: np.ndarray, slot: np.ndarray, group: np.ndarray,
+             reach: np.ndarray, dr: np.ndarray, firm: np.ndarray, n: int, pts: np.ndarray,
+             rng: np.ndarray, sg: np.ndarray, dist: np.ndarray, slot: np.ndarray,
+             group: np.ndarray,
              rx: float, ry: float, vague_ratio: float, tan_half: float, cell: float,
              reach_max: float) -> tuple[int, float, int, np.ndarray, np.ndarray]:
     """:meth:`.echomap.EchoMap._add_scan` on the map's arrays (whole capacity, written in
@@ -216,6 +217,7 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
                 opened[i - n0] = j
         if not alive[i]:  # a key not in the map, or a cell deleted since
             alive[i] = True
+            firm[i] = False
             new[q, 0], new[q, 1] = px, py
             q += 1
             tw, twx, twy, tb, ts = wj, wj * px, wj * py, r, s
@@ -225,7 +227,7 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
         # _store
         ccx, ccy = twx / tw, twy / tw
         w[i], wx[i], wy[i], best[i], sig[i], cx[i], cy[i] = tw, twx, twy, tb, ts, ccx, ccy
-        rch = max(ts, tb * tan_half) + 2.0 * cell
+        rch = 2.0 * cell if firm[i] else max(ts, tb * tan_half) + 2.0 * cell
         reach[i] = rch
         if rch > reach_max:
             reach_max = rch
