@@ -48,9 +48,10 @@ def test_the_peaked_model_loses_the_pose_in_the_same_room() -> None:
     """The same run with the sensor and motion models as first written: metres wrong (so
     the test above can fail, and it is the models that make the difference). Seed 2: since
     the navigator's C_s guard and issue 11's echo placement the robot takes other lines
-    through the room; with guesses kept from explanation (issue 11) the peaked model holds
-    in seeds 0, 1, 3, 4 and 5 (p95 0.18-0.43 m) and loses the pose in seeds 2, 6 and 7
-    (p95 5.0-5.9 m, where the default model keeps 0.12-0.13 m and arrives)."""
+    through the room; with issue 11's carving rule (a cell's uncertainty inside the cone)
+    the peaked model holds in seeds 0, 1 and 3-7 (p95 0.17-0.57 m) and loses the pose in
+    seed 2 (p95 5.27 m, no arrival, where the default model keeps 0.11 m and arrives; in
+    seeds 0-7 the default keeps 0.11-0.17 m). Without that rule it held in all eight."""
     s = _scattered_run(2, SensorParams(**PEAKED_SENSOR), per_particle_systematic=False)
     assert s["localization_error_p95_m"] >= 2.0
     assert not s["arrived"]

@@ -608,3 +608,19 @@ def test_echo_placement_tolerance_reaches_place_echoes():
 
     assert beam0_bearing() > 0.5
     assert beam0_bearing(echo_same_abs=0.0, echo_same_rel=0.0) == pytest.approx(0.0, abs=1e-9)
+
+
+@pytest.mark.parametrize("sigma, carved", [(0.05, True), (0.2, False)])
+def test_carving_needs_the_cells_uncertainty_inside_the_cone(sigma, carved):
+    """A cell 1.5 m from the robot, 12 deg off beam 0's axis (half-cone 15 deg), beam 0
+    reading 2.5 m through it: with sigma 0.05 m (1.9 deg at 1.5 m) all of where its echo
+    may be is in the cone, and it is carved; with sigma 0.2 m (7.6 deg, counted up to an
+    overlap echo's 3.75 deg) part of it is outside, the reading does not show it empty, and
+    it stays."""
+    a = math.radians(12.0)
+    p = (0.5 + 1.5 * math.cos(a), 1.5 * math.sin(a))
+    m = EchoMap(map_range=3.0)
+    m.add(np.array([p]), np.array([math.hypot(*p)]), (0.0, 0.0), np.array([sigma]))
+    assert len(m) == 1
+    killed = m.carve(_obs(0.0, (0.5, 0.0, 0.0), _ranges(b0=2.5)))
+    assert killed == (1 if carved else 0) and len(m) == (0 if carved else 1)

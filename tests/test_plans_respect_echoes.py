@@ -25,7 +25,9 @@ both beams' with noise on (the defaults): every first plan is clear; what is lef
 replans in `several` (seeds 9, 10, 11, 14, 16, 21) and one in fig6 (23). 4 of 128 with a
 guess at each edge of a cone whose two neighbours read shorter (place_echoes), and a cell
 holding a guess replaced only from within two cells of it (EchoMap.add): `several` seeds 16,
-21 and 27, fig6 seed 23.
+21 and 27, fig6 seed 23. 3 of 128 with a cell carved only when the carving cone holds its
+lateral uncertainty too, up to an overlap echo's (EchoMap.carve): `several` seeds 21 and 30,
+fig6 seed 23.
 """
 
 from __future__ import annotations
@@ -147,12 +149,9 @@ def _through(plans: list[tuple]) -> list[tuple]:
 
 
 # Open: in `several` with noise on, replans made mid-run from the echoes alone can still cut
-# a heard surface (seed 16: 0.28 m into the box's grown outline at t = 8.3 s: the only beam
-# that heard the box's corner read the same as its neighbour, its other neighbour missed the
-# echo, so the echo went into the overlap 0.16 m beyond the corner, and the next scan carved
-# that empty place; seeds 21 and 27 of 0-31 too, and fig6 seed 23). Strict: a fix makes it
-# XPASS and the marker must go.
-_NOISY_REPLAN = pytest.param("several", True, 16, marks=pytest.mark.xfail(
+# a heard surface (seed 21: 0.38 m into the box's grown outline at t = 8.1 s; seed 30 of
+# 0-31 too, and fig6 seed 23). Strict: a fix makes it XPASS and the marker must go.
+_NOISY_REPLAN = pytest.param("several", True, 21, marks=pytest.mark.xfail(
     strict=True, reason="with noise on a mid-run replan can still cut a heard surface"))
 
 
@@ -161,7 +160,8 @@ _NOISY_REPLAN = pytest.param("several", True, 16, marks=pytest.mark.xfail(
     *[(w, True, s) for w in ("fig3-hidden-extent", "box", "fig6-noisy", "several")
       for s in (0, 1)], ("fig3-hidden-extent", True, 6), ("box", True, 3),
     ("fig3-hidden-extent", True, 23), ("fig6-noisy", True, 18), ("fig6-noisy", True, 24),
-    ("several", True, 10), ("several", True, 11), ("several", True, 14), _NOISY_REPLAN])
+    ("several", True, 10), ("several", True, 11), ("several", True, 14), ("several", True, 16),
+    ("several", True, 27), _NOISY_REPLAN])
 def test_no_chosen_plan_crosses_a_surface_already_heard(world, noise, seed):
     plans = chosen_plans(world, noise, seed)
     assert plans, "the run made no plan"

@@ -624,7 +624,13 @@ class EchoMap:
         (by ``tol_abs + tol_rel * r``, m, above the range noise) holds nothing, if it was
         seen only from farther away than it is now (near echoes are trusted over far ones,
         not the other way round). Only real echoes carve: a max-range reading may be a
-        specular miss. Returns how many cells were deleted."""
+        specular miss. A cell is inside the cone when its point is, by its lateral
+        uncertainty (``sigma / distance`` rad, at most an overlap echo's,
+        :meth:`_spare_max`) to spare: its echo may be anywhere within sigma of its point,
+        and a cone that holds the point but not all of that does not show the echo absent.
+        Seen in `several` with noise on (seeds 16, 27): an echo put 0.16 m beyond a box's
+        corner, sigma 0.19 m, was carved by a beam grazing the corner, and a replan cut it.
+        Returns how many cells were deleted."""
         if self._n == 0:
             return 0
         if self._jit is not None:
@@ -648,7 +654,9 @@ class EchoMap:
         ang = np.arctan2(cy[near], cx[near])[:, None]
         axis = th + np.asarray(obs.bearings, dtype=float)[beams]
         da = np.abs((ang - axis + np.pi) % (2 * np.pi) - np.pi)
-        through = (da < 0.5 * obs.fov) & (dc[near][:, None] < short)
+        # inside the cone with its lateral uncertainty (as an angle, rad) to spare
+        w = np.minimum(self._sig[near] / np.maximum(dc[near], 1e-9), self._spare_max(obs))
+        through = (da + w[:, None] < 0.5 * obs.fov) & (dc[near][:, None] < short)
         kill = near[through.any(axis=1)]
         self._alive[kill] = False
         return int(kill.size)
@@ -669,9 +677,19 @@ class EchoMap:
         self._dr_from = (x, y)
         if near.size == 0:
             return 0
-        return jit.carve_through(near, np.arctan2(oy, ox), dr, th,
+        return jit.carve_through(near, np.arctan2(oy, ox), dr, self._sig[:n],
+                                 self._spare_max(obs), th,
                                  np.asarray(obs.bearings, dtype=float), beams, short,
                                  0.5 * obs.fov, self._alive[:n])
+
+    @staticmethod
+    def _spare_max(obs: Observation) -> float:
+        """The most of a cell's uncertainty :meth:`carve` asks a cone to hold, rad: an
+        overlap echo's, half the overlap of two neighbouring cones (3.75 deg for 30 deg
+        cones 22.5 deg apart). A guess keeps the whole cone's uncertainty, which no other
+        cone would ever hold: its cell could never be carved (`several` with the paper's
+        laws then looped)."""
+        return max(0.0, 0.5 * (obs.fov - 2.0 * math.pi / len(obs.bearings)))
 
     def _evict(self, robot: tuple[float, float]) -> None:
         pts_all = np.column_stack([self._wx[: self._n], self._wy[: self._n]])

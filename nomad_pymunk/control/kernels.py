@@ -132,21 +132,24 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
 
 
 @_jit
-def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, th: float,
-                  bearings: np.ndarray, beams: np.ndarray, short: np.ndarray,
-                  half_fov: float, alive: np.ndarray) -> int:
+def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, sig: np.ndarray,
+                  spare_max: float, th: float, bearings: np.ndarray, beams: np.ndarray,
+                  short: np.ndarray, half_fov: float, alive: np.ndarray) -> int:
     """The second half of :meth:`.echomap.EchoMap.carve`: delete (``alive`` False) the
     cells of ``near`` (their bearings ``ang`` from the robot, rad, by numpy's arctan2;
-    distances ``dr``, m) that lie inside a carving beam's cone (axes ``th + bearings``,
-    rad) nearer than that beam's ``short`` (m); returns how many."""
+    distances ``dr`` and lateral uncertainties ``sig``, m) that lie inside a carving beam's
+    cone (axes ``th + bearings``, rad) with their uncertainty (as an angle, at most
+    ``spare_max``, rad) to spare, nearer than that
+    beam's ``short`` (m); returns how many."""
     m = 0
     two_pi = 2.0 * np.pi
     for q in range(near.size):
         d = dr[near[q]]
+        w = min(sig[near[q]] / max(d, 1e-9), spare_max)
         for b in range(beams.size):
             axis = th + bearings[beams[b]]
             da = abs(np.remainder(ang[q] - axis + np.pi, two_pi) - np.pi)
-            if da < half_fov and d < short[b]:
+            if da + w < half_fov and d < short[b]:
                 alive[near[q]] = False
                 m += 1
                 break
