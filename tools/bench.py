@@ -254,12 +254,85 @@ def corridor_spec(c: dict[str, Any]) -> worldfile.WorldSpec:
     })
 
 
-def irsim_rtf(c: dict[str, Any], speed: float, radius: float, beams: int,
-              max_range: float) -> dict[str, float] | None:
-    """IR-SIM's real-time factor on :func:`corridor`: a circular diff-drive robot of
-    ``radius`` m driving to the goal at ``speed`` m/s with IR-SIM's ``dash`` behaviour and
-    a ``beams``-beam 2D range sensor (``max_range`` m, 360 deg: the sonar ring's bearings),
-    10 Hz steps, no display. None when IR-SIM is not installed."""
+def irsim_world(c: dict[str, Any], speed: float, radius: float, beams: int,
+                max_range: float) -> dict[str, Any]:
+    """:func:`corridor` as an IR-SIM world (its YAML as a dict): a circular diff-drive robot
+    of ``radius`` m driving to the goal at ``speed`` m/s with IR-SIM's ``dash`` behaviour,
+    a ``beams``-beam 2D lidar (``max_range`` m, no noise) on our sonar ring's bearings
+    (k * 360 / beams deg; IR-SIM spreads its beams symmetrically about the heading, so the
+    mount is turned by half a spacing), the obstacles, and the corridor's bounds as one
+    closed linestring obstacle (our world has them as walls the sonar hears), 10 Hz steps
+    with collision checks (``collision_mode: stop``)."""
+    length, width = c["size"]
+    walls = [[0.0, 0.0], [length, 0.0], [length, width], [0.0, width], [0.0, 0.0]]
+    return {
+        "world": {"height": width, "width": length, "step_time": 0.1, "sample_time": 0.1,
+                  "offset": [0, 0], "collision_mode": "stop", "control_mode": "auto"},
+        "robot": [{"kinematics": {"name": "diff"}, "shape": {"name": "circle",
+                                                            "radius": radius},
+                   "state": [*c["start"], 0.0], "goal": [*c["goal"], 0.0],
+                   "vel_max": [speed, 1.0], "behavior": {"name": "dash"},
+                   "goal_threshold": 0.1,
+                   "sensors": [{"name": "lidar2d", "range_min": 0.0, "range_max": max_range,
+                                "angle_range": 2 * math.pi * (beams - 1) / beams,
+                                "number": beams, "noise": False,
+                                "offset": [0.0, 0.0, math.pi / beams]}]}],
+        "obstacle": [
+            *({"shape": ({"name": "circle", "radius": h} if kind == "circle" else
+                         {"name": "rectangle", "length": 2 * h, "width": 2 * h}),
+               "state": [x, y, 0.0]}
+              for kind, x, y, h in c["obstacles"]),
+            {"shape": {"name": "linestring", "vertices": walls}, "state": [0.0, 0.0, 0.0]}],
+    }
+
+
+class _Turns:
+    """One simulator's runs, advanced a chunk of control steps at a time and timed per
+    chunk: ``make()`` builds a fresh run (not timed), ``step()`` advances it one 0.1 s
+    step, ``done()`` says it has ended. ``sim_s`` and ``cpu_s`` / ``wall_s`` sum the
+    simulated and the spent time of the chunks since :meth:`reset`."""
+
+    def __init__(self, make: Any, step: Any, done: Any, dt: float = 0.1):
+        self.make, self._step, self._done, self.dt = make, step, done, dt
+        self.run: Any = None
+        self.last: Any = None  # the run that ended last
+        self.reset()
+
+    def reset(self) -> None:
+        self.sim_s = self.cpu_s = self.wall_s = 0.0
+
+    def chunk(self, n: int) -> bool:
+        """Advance the current run by up to ``n`` steps; True while it has not ended."""
+        if self.run is None:
+            self.run = self.make()
+        step, done, run = self._step, self._done, self.run
+        k = 0
+        c0, w0 = time.process_time(), time.perf_counter()
+        while k < n and not done(run):
+            step(run)
+            k += 1
+        self.cpu_s += time.process_time() - c0
+        self.wall_s += time.perf_counter() - w0
+        self.sim_s += k * self.dt
+        if done(run):
+            self.run, self.last = None, run
+            return False
+        return True
+
+
+def _ours_step(sim: Any) -> None:
+    sim.tick()  # Simulation.run()'s loop without a run directory or callback
+    sim.events.clear()
+
+
+def irsim_turns(c: dict[str, Any], spec: worldfile.WorldSpec, rounds: int = 5,
+                chunk: int = 50) -> dict[str, Any] | None:
+    """Our go-to-goal and IR-SIM's ``dash`` on :func:`corridor`, in turns: chunks of
+    ``chunk`` control steps of our run, then as many of IR-SIM's, and so on until both runs
+    have ended; that is a round. The first round warms both up (imports, numba's kernels,
+    caches) and is not counted; each of the next ``rounds`` rounds gives a ratio of the
+    real-time factors (simulated s per CPU s, ``time.process_time``; and per wall s).
+    None when IR-SIM is not installed."""
     import os
 
     os.environ.setdefault("MPLBACKEND", "Agg")  # IR-SIM imports pyplot; no display here
@@ -271,60 +344,91 @@ def irsim_rtf(c: dict[str, Any], speed: float, radius: float, beams: int,
 
     import yaml
 
-    length, width = c["size"]
-    world = {
-        "world": {"height": width, "width": length, "step_time": 0.1, "sample_time": 0.1,
-                  "offset": [0, 0], "collision_mode": "stop", "control_mode": "auto"},
-        "robot": [{"kinematics": {"name": "diff"}, "shape": {"name": "circle",
-                                                            "radius": radius},
-                   "state": [*c["start"], 0.0], "goal": [*c["goal"], 0.0],
-                   "vel_max": [speed, 1.0], "behavior": {"name": "dash"},
-                   "goal_threshold": 0.1,
-                   "sensors": [{"name": "lidar2d", "range_min": 0.0, "range_max": max_range,
-                                "angle_range": 2 * math.pi * (beams - 1) / beams,
-                                "number": beams, "noise": False}]}],
-        "obstacle": [
-            {"shape": ({"name": "circle", "radius": h} if kind == "circle" else
-                       {"name": "rectangle", "length": 2 * h, "width": 2 * h}),
-             "state": [x, y, 0.0]}
-            for kind, x, y, h in c["obstacles"]],
-    }
+    world = irsim_world(c, spec.controller.v0, spec.robot.radius, spec.sonar.count,
+                        spec.sonar.max_range)
     with tempfile.TemporaryDirectory() as d:
         path = Path(d) / "corridor.yaml"
         path.write_text(yaml.safe_dump(world), encoding="utf-8")
-        env = irsim.make(str(path), display=False, log_level="ERROR")
-        steps = 0
-        t0 = time.perf_counter()
-        while not env.done() and steps < 3000:
-            env.step()
-            steps += 1
-        wall = time.perf_counter() - t0
-        env.end(0)
-    return {"sim_s": steps * 0.1, "wall_s": wall, "rtf": steps * 0.1 / wall}
+
+        def make_ir() -> Any:
+            # headless: no figure at all (display=False still builds an Agg one)
+            return irsim.make(str(path), headless=True, log_level="ERROR")
+
+        ours = _Turns(lambda: Simulation(spec, 0, "go-to-goal"), _ours_step,
+                      lambda s: s.end_reason is not None, 1.0 / spec.sim.control_hz)
+        ir = _Turns(make_ir, lambda e: e.step(), lambda e: bool(e.done()), 0.1)
+        per_round: list[dict[str, float]] = []
+        for r in range(rounds + 1):
+            ours.reset()
+            ir.reset()
+            going = [True, True]
+            while any(going):
+                if going[0]:
+                    going[0] = ours.chunk(chunk)
+                if going[1]:
+                    going[1] = ir.chunk(chunk)
+            if r == 0:
+                continue
+            per_round.append({
+                "ours_cpu": ours.sim_s / ours.cpu_s, "ir_cpu": ir.sim_s / ir.cpu_s,
+                "ours_wall": ours.sim_s / ours.wall_s, "ir_wall": ir.sim_s / ir.wall_s,
+                "ours_sim": ours.sim_s, "ir_sim": ir.sim_s})
+    return {"rounds": per_round, "end_reason": ours.last.end_reason}
 
 
 def section_irsim() -> None:
-    """Go-to-goal real-time factor against IR-SIM's on the same 100-obstacle corridor."""
+    """Go-to-goal real-time factor against IR-SIM's on the same 100-obstacle corridor, the
+    two simulators taking turns in this process (:func:`irsim_turns`).
+
+    The same world: :func:`corridor` (30 x 6 m, 50 boxes and 50 poles of 0.1-0.3 m, the
+    four bounds as walls), the same start, goal (28 m straight along the centre line, which
+    no obstacle comes within 0.9 m of) and path speed (v0, 0.3 m/s), 16 range beams on the
+    same bearings, 6.5 m range, 10 Hz control steps; no rendering, plotting, display, run
+    directory or log output on either side; each side's run built outside the timing.
+
+    Ours, per 0.1 s tick (``Simulation.tick``, as ``Simulation.run`` without a run
+    directory): the sonar ring's scan from the true pose (16 cones of 30 deg, each 5 thick
+    sub-rays of 0.05 m radius through Chipmunk or the compiled cast, exact cone geometry
+    for poles and thin pieces, range noise, 1 in quantum, dropouts, specular loss), the
+    observation, the go-to-goal controller, the tick's record (kept by nobody), then 10
+    physics steps of 0.01 s (motor ramps, Chipmunk's rigid-body step with collision
+    detection, noisy odometry integration, the true clearance by a point query) and the
+    path length, curvature and stuck/loop watch.
+
+    IR-SIM 2.12, per 0.1 s step (``env.step()`` then ``env.done()``, ``headless=True``:
+    no figure is built; ``display=False`` still builds a Matplotlib one): the ``dash``
+    behaviour's velocity, one kinematic diff-drive step, the rebuild of its STRtree of the
+    102 objects, the robot's trajectory sample, one 16-beam 2D lidar scan (thin rays,
+    intersected with the boundary segments of the objects the STRtree returns; no noise),
+    and the batched collision and arrival check.
+
+    IR-SIM does less work per step than we do: 16 thin rays against our 80 thick sub-rays
+    and cone geometry, no range or odometry noise, one kinematic step against 10 rigid-body
+    physics steps, no clearance tracking. (IR-SIM's lidar noise only adds one Gaussian per
+    hit beam.) The bench measured before this one compared best-of-3 whole runs timed one
+    after the other (a load burst hit one side), with our run's set-up inside the timing
+    and IR-SIM's outside, IR-SIM's Matplotlib figure built, no bounds walls in IR-SIM's
+    world (its lidar heard nothing at 3 m to the sides) and its beams half a spacing off
+    ours."""
     c = corridor(100)
     spec = corridor_spec(c)
-    ours: list[float] = []
-    for _ in range(3):
-        t0 = time.perf_counter()
-        s = Simulation(spec, 0, "go-to-goal").run()
-        ours.append(s["time_s"] / (time.perf_counter() - t0))
-    print("== go-to-goal vs IR-SIM: 100-obstacle corridor 30 x 6 m, 16 beams, 10 Hz ==")
-    print(f"  ours     {s['time_s']:.1f} s simulated ({s['end_reason']}), best of 3: "
-          f"{max(ours):.0f}x real time")
-    ir = []
-    for _ in range(3):
-        r = irsim_rtf(c, spec.controller.v0, spec.robot.radius, spec.sonar.count,
-                      spec.sonar.max_range)
-        if r is None:
-            print("  IR-SIM not installed, skipped (pip install ir-sim, or the 'bench' extra)")
-            return
-        ir.append(r["rtf"])
-    print(f"  IR-SIM   {r['sim_s']:.1f} s simulated, best of 3: {max(ir):.0f}x real time")
-    print(f"  ours / IR-SIM   {max(ours) / max(ir):6.2f}x   (target >= 10x)")
+    r = irsim_turns(c, spec)
+    print("== go-to-goal vs IR-SIM: 100-obstacle corridor 30 x 6 m, 16 beams, 10 Hz, "
+          "in turns ==")
+    if r is None:
+        print("  IR-SIM not installed, skipped (pip install ir-sim, or the 'bench' extra)")
+        return
+    rounds = r["rounds"]
+    print(f"  ours {rounds[0]['ours_sim']:.1f} s simulated ({r['end_reason']}), IR-SIM "
+          f"{rounds[0]['ir_sim']:.1f} s; {len(rounds)} rounds after a warm-up round")
+    for q in rounds:
+        print(f"  CPU: ours {q['ours_cpu']:5.0f}x  IR-SIM {q['ir_cpu']:4.0f}x  ratio "
+              f"{q['ours_cpu'] / q['ir_cpu']:5.2f}x   wall: ours {q['ours_wall']:5.0f}x  "
+              f"IR-SIM {q['ir_wall']:4.0f}x  ratio {q['ours_wall'] / q['ir_wall']:5.2f}x")
+    cpu = float(np.median([q["ours_cpu"] / q["ir_cpu"] for q in rounds]))
+    wall = float(np.median([q["ours_wall"] / q["ir_wall"] for q in rounds]))
+    print(f"  ours / IR-SIM real-time factor, median of the rounds: {cpu:5.2f}x on CPU time, "
+          f"{wall:5.2f}x on wall time   (target >= 10x)")
 
 
 SAFETY_ARGS = ["safety", "--kinds", "paper-random,scattered", "--count", "3", "--seeds", "2",
