@@ -66,3 +66,29 @@ def test_slip_against_a_wall_is_odometry_error():
     while sim.t < 12.0:
         sim.tick()
     assert sim.odometry.x - sim.robot.pose[0] > 2.0
+
+
+def test_noise_block_leaves_the_garbage_collector_nothing_to_track():
+    """The normals are drawn 4096 steps at a time. Kept as one small list per step, they
+    were 4096 objects the garbage collector tracks, outliving its young generations: a
+    full collection of the whole heap about every third run (0.1 s in a sweep worker)."""
+    import gc
+
+    odo = Odometry(OdometrySpec(noise=True), (0.0, 0.0, 0.0), np.random.default_rng(0))
+    gc.collect()
+    before = len(gc.get_objects())
+    odo.update(0.01, 0.001)  # draws the first block
+    assert len(gc.get_objects()) - before < 100
+
+
+def test_noise_block_is_read_row_by_row_as_drawn():
+    """Step i of a block uses row i of standard_normal((4096, 3)) as (n1, n2, n3)."""
+    spec = OdometrySpec(noise=True, scale_error=0.0, heading_bias_deg_per_m=0.0,
+                        sigma_distance=0.01, sigma_heading_deg=0.0, sigma_heading_per_m_deg=0.0)
+    odo = Odometry(spec, (0.0, 0.0, 0.0), np.random.default_rng(7))
+    rows = np.random.default_rng(7).standard_normal((4096, 3))
+    x = 0.0
+    for i in range(4096):
+        odo.update(0.01, 0.0)
+        x += 0.01 + 0.01 * math.sqrt(0.01) * float(rows[i, 0])
+    assert odo.x == x

@@ -14,6 +14,7 @@ obstacles; peak memory of a headless run < 200 MB and flat in simulated time; ``
 
 from __future__ import annotations
 
+import gc
 import math
 import subprocess
 import sys
@@ -287,35 +288,47 @@ def irsim_world(c: dict[str, Any], speed: float, radius: float, beams: int,
 
 
 class _Turns:
-    """One simulator's runs, advanced a chunk of control steps at a time and timed per
-    chunk: ``make()`` builds a fresh run (not timed), ``step()`` advances it one 0.1 s
-    step, ``done()`` says it has ended. ``sim_s`` and ``cpu_s`` / ``wall_s`` sum the
-    simulated and the spent time of the chunks since :meth:`reset`."""
+    """One simulator's runs, advanced a slice of control steps at a time and timed per
+    slice: ``make()`` builds a fresh run (not timed), ``step()`` advances it one 0.1 s
+    step, ``done()`` says it has ended. ``sim_s``, ``cpu_s`` (``time.process_time``),
+    ``wall_s`` and ``gc_s`` (the garbage collector's passes, every generation, within this
+    side's slices) sum over the slices since :meth:`reset`."""
 
     def __init__(self, make: Any, step: Any, done: Any, dt: float = 0.1):
         self.make, self._step, self._done, self.dt = make, step, done, dt
         self.run: Any = None
         self.last: Any = None  # the run that ended last
+        self._gc0 = 0.0
         self.reset()
 
     def reset(self) -> None:
-        self.sim_s = self.cpu_s = self.wall_s = 0.0
+        self.sim_s = self.cpu_s = self.wall_s = self.gc_s = 0.0
+        self.ended = 0  # runs ended
 
-    def chunk(self, n: int) -> bool:
+    def _gc(self, phase: str, info: dict[str, int]) -> None:
+        if phase == "start":
+            self._gc0 = time.process_time()
+        else:
+            self.gc_s += time.process_time() - self._gc0
+
+    def slice(self, n: int) -> bool:
         """Advance the current run by up to ``n`` steps; True while it has not ended."""
         if self.run is None:
             self.run = self.make()
         step, done, run = self._step, self._done, self.run
         k = 0
+        gc.callbacks.append(self._gc)
         c0, w0 = time.process_time(), time.perf_counter()
         while k < n and not done(run):
             step(run)
             k += 1
         self.cpu_s += time.process_time() - c0
         self.wall_s += time.perf_counter() - w0
+        gc.callbacks.remove(self._gc)
         self.sim_s += k * self.dt
         if done(run):
             self.run, self.last = None, run
+            self.ended += 1
             return False
         return True
 
@@ -326,13 +339,18 @@ def _ours_step(sim: Any) -> None:
 
 
 def irsim_turns(c: dict[str, Any], spec: worldfile.WorldSpec, rounds: int = 5,
-                chunk: int = 50) -> dict[str, Any] | None:
-    """Our go-to-goal and IR-SIM's ``dash`` on :func:`corridor`, in turns: chunks of
-    ``chunk`` control steps of our run, then as many of IR-SIM's, and so on until both runs
-    have ended; that is a round. The first round warms both up (imports, numba's kernels,
-    caches) and is not counted; each of the next ``rounds`` rounds gives a ratio of the
-    real-time factors (simulated s per CPU s, ``time.process_time``; and per wall s).
-    None when IR-SIM is not installed."""
+                ours_slice: int = 10_000, ir_slice: int = 100) -> dict[str, Any] | None:
+    """Our go-to-goal and IR-SIM's ``dash`` on :func:`corridor`, in turns within this
+    process: ``ours_slice`` of our ticks (by default the rest of the run: one whole run,
+    about 0.2 s of CPU), then ``ir_slice`` of IR-SIM's steps (100: about as much CPU), and
+    so on until IR-SIM's run has ended; that is a round (about ten of our runs and one of
+    IR-SIM's). Slices of about equal time let a burst of load hit both sides alike; slices
+    much shorter than a run cost the side whose slice follows the other's cache misses
+    and garbage collections (measured: 10-step slices took our real-time factor from about
+    570x to 420x and IR-SIM's not at all). The first round warms both up (imports, numba's
+    kernels, caches) and is not counted; each of the next ``rounds`` rounds gives both
+    real-time factors (simulated s per CPU s, and per wall s). None when IR-SIM is not
+    installed."""
     import os
 
     os.environ.setdefault("MPLBACKEND", "Agg")  # IR-SIM imports pyplot; no display here
@@ -361,18 +379,17 @@ def irsim_turns(c: dict[str, Any], spec: worldfile.WorldSpec, rounds: int = 5,
         for r in range(rounds + 1):
             ours.reset()
             ir.reset()
-            going = [True, True]
-            while any(going):
-                if going[0]:
-                    going[0] = ours.chunk(chunk)
-                if going[1]:
-                    going[1] = ir.chunk(chunk)
+            going = True
+            while going:
+                ours.slice(ours_slice)
+                going = ir.slice(ir_slice)
             if r == 0:
                 continue
             per_round.append({
                 "ours_cpu": ours.sim_s / ours.cpu_s, "ir_cpu": ir.sim_s / ir.cpu_s,
                 "ours_wall": ours.sim_s / ours.wall_s, "ir_wall": ir.sim_s / ir.wall_s,
-                "ours_sim": ours.sim_s, "ir_sim": ir.sim_s})
+                "ours_runs": ours.ended, "ours_sim": ours.last.t, "ir_sim": ir.sim_s,
+                "ours_gc": ours.gc_s / ours.cpu_s, "ir_gc": ir.gc_s / ir.cpu_s})
     return {"rounds": per_round, "end_reason": ours.last.end_reason}
 
 
@@ -419,12 +436,14 @@ def section_irsim() -> None:
         print("  IR-SIM not installed, skipped (pip install ir-sim, or the 'bench' extra)")
         return
     rounds = r["rounds"]
-    print(f"  ours {rounds[0]['ours_sim']:.1f} s simulated ({r['end_reason']}), IR-SIM "
-          f"{rounds[0]['ir_sim']:.1f} s; {len(rounds)} rounds after a warm-up round")
+    print(f"  a run: ours {rounds[0]['ours_sim']:.1f} s simulated ({r['end_reason']}), "
+          f"IR-SIM {rounds[0]['ir_sim']:.1f} s; {len(rounds)} rounds after a warm-up round, "
+          f"each one IR-SIM run and {rounds[0]['ours_runs']} of ours")
     for q in rounds:
         print(f"  CPU: ours {q['ours_cpu']:5.0f}x  IR-SIM {q['ir_cpu']:4.0f}x  ratio "
               f"{q['ours_cpu'] / q['ir_cpu']:5.2f}x   wall: ours {q['ours_wall']:5.0f}x  "
-              f"IR-SIM {q['ir_wall']:4.0f}x  ratio {q['ours_wall'] / q['ir_wall']:5.2f}x")
+              f"IR-SIM {q['ir_wall']:4.0f}x  ratio {q['ours_wall'] / q['ir_wall']:5.2f}x   "
+              f"GC {q['ours_gc']:.0%} / {q['ir_gc']:.0%} of CPU")
     cpu = float(np.median([q["ours_cpu"] / q["ir_cpu"] for q in rounds]))
     wall = float(np.median([q["ours_wall"] / q["ir_wall"] for q in rounds]))
     print(f"  ours / IR-SIM real-time factor, median of the rounds: {cpu:5.2f}x on CPU time, "

@@ -48,7 +48,12 @@ class Odometry:
         self._noise = spec.noise
         self._scale = 1.0 + spec.scale_error  # the systematic scale factor on ds
         self._s_d = spec.sigma_distance
-        self._n: list[list[float]] = []
+        # the block's three columns n1, n2, n3 as lists of floats: a list per row (4096
+        # small lists, each tracked by the garbage collector and outliving the young
+        # generations) set off a full collection of the whole heap about every third run
+        self._n1: list[float] = []
+        self._n2: list[float] = []
+        self._n3: list[float] = []
         self._i = 0
 
     def update(self, ds: float, dth: float) -> None:
@@ -61,10 +66,11 @@ class Odometry:
         self.turned += abs(dth)
         if self._noise and (ds or dth):
             i = self._i
-            if i >= len(self._n):
-                self._n = self.rng.standard_normal((_BLOCK, 3)).tolist()  # floats, not views
+            if i >= len(self._n1):
+                # row i is (n1, n2, n3), as drawn; floats, not views
+                self._n1, self._n2, self._n3 = self.rng.standard_normal((_BLOCK, 3)).T.tolist()
                 i = 0
-            n1, n2, n3 = self._n[i]
+            n1, n2, n3 = self._n1[i], self._n2[i], self._n3[i]
             self._i = i + 1
             a_ds, a_th = abs(ds), abs(dth)
             ds, dth = (ds * self._scale + self._s_d * math.sqrt(a_ds) * n1,
