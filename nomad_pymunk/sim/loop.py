@@ -181,7 +181,8 @@ class Simulation:
             step(dt)
             odo_update(robot.ds, robot.dth)
             p = get_position(cp_body)
-            c = within(p.x, p.y, max(min_clearance, min_margin + c_s))
+            look = min_margin + c_s  # max(min_clearance, min_margin + c_s), m
+            c = within(p.x, p.y, look if look > min_clearance else min_clearance)
             if c < min_clearance:
                 min_clearance = c
             if c - c_s < min_margin:

@@ -62,8 +62,9 @@ class Odometry:
         Hot path (10 calls per control tick): the corruption is written out here and the
         spec's numbers are read from attributes set once, the same arithmetic in the same
         order as the module docstring's formula."""
-        self.distance += abs(ds)  # the wheel motion itself, before its errors
-        self.turned += abs(dth)
+        a_ds, a_th = abs(ds), abs(dth)
+        self.distance += a_ds  # the wheel motion itself, before its errors
+        self.turned += a_th
         if self._noise and (ds or dth):
             i = self._i
             if i >= len(self._n1):
@@ -72,7 +73,6 @@ class Odometry:
                 i = 0
             n1, n2, n3 = self._n1[i], self._n2[i], self._n3[i]
             self._i = i + 1
-            a_ds, a_th = abs(ds), abs(dth)
             ds, dth = (ds * self._scale + self._s_d * math.sqrt(a_ds) * n1,
                        dth + self._bias * a_ds + self._s_h * math.sqrt(a_th) * n2
                        + self._s_hm * math.sqrt(a_ds) * n3)

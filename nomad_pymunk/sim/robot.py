@@ -82,10 +82,16 @@ class Nomad200:
         self.ds = self.v_w * dt
         self.dth = self.omega_w * dt
         lim = self.limits
+        # max(-dv, min(dv, change)) written out (the builtins' calls are most of the ramp):
+        # the same value, as min and max return their first argument on a tie
         dv = lim.max_accel * dt
-        self.v_w += max(-dv, min(dv, self.v_cmd - self.v_w))
+        change = self.v_cmd - self.v_w
+        change = change if change < dv else dv
+        self.v_w += change if change > -dv else -dv
         dw = lim.max_steer_accel * dt
-        self.omega_w += max(-dw, min(dw, self.omega_cmd - self.omega_w))
+        change = self.omega_cmd - self.omega_w
+        change = change if change < dw else dw
+        self.omega_w += change if change > -dw else -dw
         # Hot path: the C calls behind pymunk's angle/velocity properties, without the
         # property and __setattr__ overhead (10 calls per control tick).
         a = lib.cpBodyGetAngle(self._cp_body)
@@ -95,5 +101,5 @@ class Nomad200:
     @property
     def pose(self) -> tuple[float, float, float]:
         """True pose (x m, y m, heading rad), world frame."""
-        p = self.body.position
-        return p.x, p.y, self.body.angle
+        p = lib.cpBodyGetPosition(self._cp_body)  # Body.position without its Vec2d
+        return p.x, p.y, lib.cpBodyGetAngle(self._cp_body)

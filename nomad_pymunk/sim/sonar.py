@@ -381,7 +381,7 @@ class SonarRing:
             full = np.full(spec.count, spec.max_range)
             full[rays[::m] // m] = out
             out = full
-        if hand.any():
+        if np.count_nonzero(hand):  # hand.any() without its Python-level wrapper
             for i in np.flatnonzero(hand).tolist():
                 b = beams[i]
                 out[b] = self._beam_by_hand(b, mount[b], dirs, shape, res, i * m)
@@ -489,7 +489,7 @@ class SonarRing:
             hits, mount, fired, np.cos(ax), np.sin(ax), x, y, self._px, self._py, self._pr,
             self._pole_covered, self.spec.max_range + self.turret_radius, self._cos_half,
             self._pole_k, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts, t.norms)
-        if hand.any():
+        if np.count_nonzero(hand):  # hand.any() without its Python-level wrapper
             keep = hand[ci]
             order = list(zip(ci[keep].tolist(), cr[keep].tolist(), cj[keep].tolist(),
                              strict=True))
