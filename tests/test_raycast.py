@@ -190,3 +190,26 @@ def test_a_run_is_the_same_with_the_kernels_on_and_off(world: str, controller: s
         runs.append((sim.end_reason, [r.ranges for r in rows], [(r.x, r.y) for r in rows]))
     jit.kernels.cache_clear()
     assert runs[0] == runs[1]
+
+
+def test_echo_noise_is_the_numpy_noise() -> None:
+    """The compiled noise gives the numpy expression's doubles: echoes, max-range readings,
+    dropouts, and readings exactly half a quantum off (np.rint rounds halves to even)."""
+    spec = _random_world(0, n=5)
+    a, b, _ = _ring_pair(spec, 3)  # a: the raycast path (echo_noise), b: numpy
+    rng = np.random.default_rng(5)
+    mr = spec.sonar.max_range
+    for q in (spec.sonar.quantum, 0.5, 0.0):
+        for ring in (a, b):
+            ring.spec = ring.spec.model_copy(update={"quantum": q, "range_noise": 0.0
+                                                     if q == 0.5 else 0.01})
+        for _ in range(200 if COMPILED else 20):
+            r = rng.uniform(0.0, mr * 1.1, 16)
+            r[::4] = mr
+            if q == 0.5:  # no range error: r / q lands on halves (1.25 -> 1.0, 1.75 -> 2.0)
+                r[1::4] = rng.integers(0, 12, 4) * 0.5 + 0.25
+            assert a._noisy(r.copy()).tobytes() == b._noisy(r.copy()).tobytes()
+        assert a.rng.random() == b.rng.random()  # the same draws were taken
+    half = b.spec.model_copy(update={"quantum": 0.5, "range_noise": 0.0, "dropout": 0.0})
+    a.spec = half
+    assert a._noisy(np.array([1.25, 1.75, mr])).tolist() == [1.0, 2.0, mr]

@@ -7,7 +7,8 @@ shapes near the robot are culled once per scan (their boxes against the rays' bo
 per beam) and every ray is intersected with the survivors in compiled loops (numba, the
 optional ``fast`` extra; without it every function here runs as plain Python, which is how
 CI tests them): :func:`sonar_cast` (the sub-rays and each beam's reading),
-:func:`poles_in_cones` and :func:`thin_solve` (the exact cones).
+:func:`poles_in_cones` and :func:`thin_solve` (the exact cones), and :func:`echo_noise`
+(the readings' noise, on numpy's draws).
 
 Same result, bit for bit, by construction (checked against Chipmunk on random worlds in
 tests/test_raycast.py):
@@ -907,3 +908,26 @@ def thin_solve(proj: np.ndarray, neg: np.ndarray, near: np.ndarray, hits: np.nda
                        piece_k, ch, sh, noise, cos_spec, max_range, los_short, kind, bb, geo,
                        rad, vptr, verts, norms)
     return slots, pieces, at
+
+
+@_jit
+def echo_noise(r: np.ndarray, gauss: np.ndarray, uniform: np.ndarray, dropout: float,
+               sigma: float, quantum: float, max_range: float) -> np.ndarray:
+    """:meth:`.sonar.SonarRing._noisy`'s arithmetic on the readings ``r`` (m) with its
+    draws (``gauss`` standard normal, ``uniform`` in [0, 1), one each per beam): an echo
+    (below ``max_range``) reads r (1 + sigma g) rounded to whole ``quantum`` (np.rint:
+    halves to even, as numba's rint is), a dropout (u < ``dropout``) reads ``max_range``,
+    the rest keep r. The same doubles as the numpy expression, element by element."""
+    out = np.empty_like(r)
+    for i in range(r.shape[0]):
+        v = r[i]
+        if uniform[i] < dropout:
+            out[i] = max_range
+        elif v < max_range:
+            e = v * (1.0 + sigma * gauss[i])
+            if quantum > 0:
+                e = np.rint(e / quantum) * quantum
+            out[i] = e
+        else:
+            out[i] = v
+    return out

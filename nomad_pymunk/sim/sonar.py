@@ -162,6 +162,12 @@ class SonarRing:
         self._c_ends = ffi.new("cpVect[]", n * m)
         self._mount_xy = np.frombuffer(ffi.buffer(self._c_mount), np.float64).reshape(n, 2)
         self._ends_xy = np.frombuffer(ffi.buffer(self._c_ends), np.float64).reshape(n, m, 2)
+        # Scratch for the scan's pose terms: numpy converts a tuple operand afresh on every
+        # call (~1.5 us of a 16-row add), and builds a nested list slower than it fills an
+        # array (tools/bench.py irsim); the same values, so the same arithmetic.
+        self._xy = np.empty(2)  # the robot centre, world, m
+        self._rot = np.empty((2, 2))  # rotation by the heading, row-vector form
+        self._rot_t = np.empty((2, 2))  # its transpose
         self._round = {ffi.cast("cpShape *", k): c for k, c in self.circles.items()}
         # Element views of the C arrays, made once (indexing a cdata array makes a new
         # view object on every call), and the query results as plain doubles: a
@@ -204,6 +210,7 @@ class SonarRing:
         self._sonar_cast = raycast.sonar_cast
         self._poles_kernel = raycast.poles_in_cones
         self._thin_kernel = raycast.thin_solve
+        self._noise_kernel = raycast.echo_noise
         self._thin_all = np.arange(len(self._thin_shapes))
         # The table index of each round obstacle's shape -> its (x, y, radius), else None.
         self._round_of = [self.circles.get(shape_key(k)) for k in table.keys]
@@ -306,8 +313,10 @@ class SonarRing:
         into the C buffers the queries read."""
         n, m = self.spec.count, self.spec.rays_per_beam
         c, s = math.cos(heading), math.sin(heading)
-        rot = np.array([[c, s], [-s, c]])  # row vectors times rot = rotate by heading
-        mount = np.add(self._mount @ rot, (x, y), out=self._mount_xy)
+        rot, xy = self._rot, self._xy  # rot = [[c, s], [-s, c]]: row vectors times rot
+        rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, s, -s, c  # = rotate by heading
+        xy[0], xy[1] = x, y
+        mount = np.add(self._mount @ rot, xy, out=self._mount_xy)
         dirs = self._dir @ rot
         # Sub-ray j = b*m + i starts at transducer b: broadcasting mount over the m sub-rays
         # adds the same two numbers as indexing mount by beam would.
@@ -532,7 +541,9 @@ class SonarRing:
         a numpy version of the vertex/edge algebra over the candidate pairs cost about 4x
         as much (0.22 against 0.055 ms per scan).
         """
-        rel = self._thin_c - (x, y)  # piece centres from the robot centre, world, m
+        xy = self._xy
+        xy[0], xy[1] = x, y
+        rel = self._thin_c - xy  # piece centres from the robot centre, world, m
         near = None
         if len(rel) > 64:  # a cheap range cut pays only when there are many pieces
             d0 = np.hypot(rel[:, 0], rel[:, 1]) - self._thin_r
@@ -546,7 +557,9 @@ class SonarRing:
         # (pieces, n) planes side by side. (Few whole-array operations: each costs ~1 us
         # at this size, a reduction over a short last axis ~10 us.)
         n = self.spec.count
-        proj = (rel @ np.array([[c, -s], [s, c]])) @ self._wedge_dirs_t - self._wedge_offsets
+        rot = self._rot_t
+        rot[0, 0], rot[0, 1], rot[1, 0], rot[1, 1] = c, -s, s, c  # [[c, -s], [s, c]]
+        proj = (rel @ rot) @ self._wedge_dirs_t - self._wedge_offsets
         neg = self._thin_neg if near is None else self._thin_neg[near]  # (pieces, 1), m
         if self._table is not None:
             self._thin_compiled(hits, proj, neg, near, x, y, heading, beams, sel, mount_l)
@@ -691,7 +704,11 @@ class SonarRing:
         spec = self.spec
         n = spec.count
         gauss = self.rng.standard_normal(n)
-        drop = self.rng.random(n) < spec.dropout
+        uniform = self.rng.random(n)
+        if self._table is not None:  # the same arithmetic compiled (a third of the time)
+            return self._noise_kernel(r, gauss, uniform, spec.dropout, spec.range_noise,
+                                      spec.quantum, spec.max_range)
+        drop = uniform < spec.dropout
         echo = r < spec.max_range
         # Error then rounding for every beam, kept only where there was an echo: an echo
         # gets the same arithmetic as masking each step would give it, the rest keeps r.
