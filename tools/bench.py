@@ -4,6 +4,9 @@
     python tools/bench.py tick       # one section: tick | sonar | scaling | memory | help |
                                      #   controller | render | sweep
 
+The ``irsim`` section compares whole go-to-goal runs with IR-SIM's on the same corridor, the
+two simulators taking turns in this process (what each side does: ``section_irsim``).
+
 The tick is compared with the bare pymunk work it needs, measured in the same run: the
 same physics steps and the same sonar ray casts in a tight loop, once through pymunk's
 public API (``Space.segment_query_first``) and once through Chipmunk's C query itself.
@@ -398,10 +401,16 @@ def section_irsim() -> None:
     two simulators taking turns in this process (:func:`irsim_turns`).
 
     The same world: :func:`corridor` (30 x 6 m, 50 boxes and 50 poles of 0.1-0.3 m, the
-    four bounds as walls), the same start, goal (28 m straight along the centre line, which
-    no obstacle comes within 0.9 m of) and path speed (v0, 0.3 m/s), 16 range beams on the
-    same bearings, 6.5 m range, 10 Hz control steps; no rendering, plotting, display, run
-    directory or log output on either side; each side's run built outside the timing.
+    four bounds as walls), the same start, goal (28 m straight along the centre line; the
+    obstacles' centres are kept 0.9 m off it) and path speed (v0, 0.3 m/s), 16 range beams
+    on the same bearings (k * 22.5 deg from the heading), 6.5 m range, 10 Hz control steps;
+    no rendering, plotting, display, run directory or log output on either side; each
+    side's run built outside the timing. Both runs take about 930 steps to the goal.
+
+    The figure is the median over rounds of (our simulated s per CPU s) / (IR-SIM's), each
+    round timed in slices that alternate (:func:`irsim_turns`); the wall-time figure
+    beside it is the same ratio on ``time.perf_counter``. ``GC`` is the share of each
+    side's CPU spent in the garbage collector during its own slices.
 
     Ours, per 0.1 s tick (``Simulation.tick``, as ``Simulation.run`` without a run
     directory): the sonar ring's scan from the true pose (16 cones of 30 deg, each 5 thick
@@ -426,7 +435,8 @@ def section_irsim() -> None:
     after the other (a load burst hit one side), with our run's set-up inside the timing
     and IR-SIM's outside, IR-SIM's Matplotlib figure built, no bounds walls in IR-SIM's
     world (its lidar heard nothing at 3 m to the sides) and its beams half a spacing off
-    ours."""
+    ours. Measured in turns, the walls cost IR-SIM about 17% of its real-time factor
+    (53-61x without, 44-51x with, in one run), the figure nothing measurable."""
     c = corridor(100)
     spec = corridor_spec(c)
     r = irsim_turns(c, spec)
