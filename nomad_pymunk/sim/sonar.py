@@ -163,8 +163,9 @@ class SonarRing:
         self._mount_xy = np.frombuffer(ffi.buffer(self._c_mount), np.float64).reshape(n, 2)
         self._ends_xy = np.frombuffer(ffi.buffer(self._c_ends), np.float64).reshape(n, m, 2)
         # Scratch for the scan's pose terms: numpy converts a tuple operand afresh on every
-        # call (~1.5 us of a 16-row add), and builds a nested list slower than it fills an
-        # array (tools/bench.py irsim); the same values, so the same arithmetic.
+        # call (a 16-row add took 2.8 us with (x, y), 1.2 us with this array) and builds a
+        # 2 x 2 array from nested lists slower than it fills one (0.66 against 0.21 us);
+        # the same values, so the same arithmetic.
         self._xy = np.empty(2)  # the robot centre, world, m
         self._rot = np.empty((2, 2))  # rotation by the heading, row-vector form
         self._rot_t = np.empty((2, 2))  # its transpose
