@@ -249,20 +249,24 @@ def test_a_beam_between_two_that_read_the_same_gets_hypotheses_on_both_sides():
     assert up.max() < EDGE and down.min() > -EDGE
 
 
-def test_a_beam_whose_two_neighbours_read_shorter_gets_a_guess_at_each_edge():
-    """Beams 15 and 1 read 2.0 m, beam 0 between them 2.9 m: either neighbour's surface may
-    run on into beam 0's cone, whose nearest point is then at its edge toward that
-    neighbour, so beam 0's reading gives two guesses, at +-15 deg off its axis, 2.9 m from
-    its transducer (by hand), each with the whole cone's uncertainty; not one on its axis,
-    where neither surface is."""
-    r = _ranges(b0=2.9, b1=2.0, b15=2.0)
+@pytest.mark.parametrize("b1, b15, want", [
+    (2.7, 2.6, (-15.0, 15.0)),  # both within 15 % of 2.9 m: a guess at each edge
+    (2.7, 1.0, (15.0,)),  # beam 15's surface is 1.9 m nearer: only beam 1's can reach
+    (2.0, 2.0, (0.0,)),  # neither (a corridor's side walls): one guess on the axis
+])
+def test_a_beam_whose_two_neighbours_read_shorter(b1, b15, want):
+    """Beam 0 reads 2.9 m and both neighbours shorter: its echo goes at the edge of its
+    cone (+-15 deg off its axis, 2.9 m from its transducer, by hand) toward each neighbour
+    whose reading is within ``edge_ratio`` (0.15) of its own, where that neighbour's
+    surface may run on to it; with none, on its axis. Each is a guess with the whole cone's
+    uncertainty. ``edge_ratio = 0`` (the function's default) always puts it on the axis."""
+    r = _ranges(b0=2.9, b1=b1, b15=b15)
     pts, rng, sig, gss = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV, spread=True,
-                                      guesses=True)
+                                      guesses=True, edge_ratio=0.15)
     mine = rng == 2.9
-    assert mine.sum() == 2 and gss[mine].all()
-    want = [[R + 2.9 * math.cos(a), 2.9 * math.sin(a)] for a in (-HALF, HALF)]
-    assert pts[mine] == pytest.approx(np.array(want), abs=1e-12)
+    assert mine.sum() == len(want) and gss[mine].all()
+    exp = [[R + 2.9 * math.cos(math.radians(a)), 2.9 * math.sin(math.radians(a))] for a in want]
+    assert pts[mine] == pytest.approx(np.array(exp), abs=1e-12)
     assert sig[mine] == pytest.approx(2.9 * math.tan(HALF))
-    one = _ranges(b0=2.9, b1=2.0)  # one shorter neighbour: one guess, at its edge
-    pts, rng = place_echoes(one, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV)
-    assert pts[rng == 2.9] == pytest.approx(np.array([want[1]]), abs=1e-12)
+    pts, rng = place_echoes(r, BEARINGS, (0.0, 0.0, 0.0), R, MAX, FOV)
+    assert pts[rng == 2.9] == pytest.approx(np.array([[R + 2.9, 0.0]]), abs=1e-12)

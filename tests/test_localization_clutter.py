@@ -13,6 +13,8 @@ arrived). The truth only scores here; the filter never sees it.
 
 from __future__ import annotations
 
+from functools import cache
+
 import pytest
 from helpers import PEAKED_SENSOR, rebuild_mcl
 
@@ -21,22 +23,23 @@ from nomad_pymunk.localization import SensorParams
 from nomad_pymunk.sim import Simulation
 
 
-def _scattered_run(seed: int, sensor: SensorParams | None = None,
-                   per_particle_systematic: bool = True) -> dict:
-    """Closed-loop run of ``scattered`` world 4 with ``seed``; the filter rebuilt with the
-    same seed stream when another model is asked for. Returns the run summary."""
+@cache
+def _scattered_run(seed: int, peaked: bool = False) -> dict:
+    """Closed-loop run of ``scattered`` world 4 with ``seed``; with ``peaked`` the filter is
+    rebuilt (same seed stream) with the sensor and motion models as first written
+    (``PEAKED_SENSOR``, one systematic draw for all particles). Returns the run summary."""
     spec = generate("scattered", 0, 4)
     sim = Simulation(spec, seed)
-    if sensor is not None or not per_particle_systematic:
-        rebuild_mcl(sim, spec, seed, sensor=sensor,
-                    per_particle_systematic=per_particle_systematic)
+    if peaked:
+        rebuild_mcl(sim, spec, seed, sensor=SensorParams(**PEAKED_SENSOR),
+                    per_particle_systematic=False)
     return sim.run()
 
 
 @pytest.mark.parametrize("seed", [1, 3, 4])
 def test_mcl_keeps_the_pose_among_unmapped_furniture(seed: int) -> None:
-    """The issue's bounds hold on each run (measured: p95 0.20-0.21 m, max 0.21-0.24 m) and the
-    robot arrives."""
+    """The issue's bounds hold on each run (measured: p95 0.13-0.17 m) and the robot
+    arrives."""
     s = _scattered_run(seed)
     assert s["localization_error_median_m"] <= 0.15
     assert s["localization_error_p95_m"] <= 0.4
@@ -44,14 +47,17 @@ def test_mcl_keeps_the_pose_among_unmapped_furniture(seed: int) -> None:
     assert s["arrived"]
 
 
-def test_the_peaked_model_loses_the_pose_in_the_same_room() -> None:
-    """The same run with the sensor and motion models as first written: metres wrong (so
-    the test above can fail, and it is the models that make the difference). Seed 2: since
-    the navigator's C_s guard and issue 11's echo placement the robot takes other lines
-    through the room; with issue 11's carving rule (a cell's uncertainty inside the cone)
-    the peaked model holds in seeds 0, 1 and 3-7 (p95 0.17-0.57 m) and loses the pose in
-    seed 2 (p95 5.27 m, no arrival, where the default model keeps 0.11 m and arrives; in
-    seeds 0-7 the default keeps 0.11-0.17 m). Without that rule it held in all eight."""
-    s = _scattered_run(2, SensorParams(**PEAKED_SENSOR), per_particle_systematic=False)
-    assert s["localization_error_p95_m"] >= 2.0
-    assert not s["arrived"]
+def test_the_peaked_model_does_worse_in_the_same_room() -> None:
+    """The same runs with the sensor and motion models as first written (so the test above
+    can fail, and it is the models that make the difference), seeds 0-7: the first models'
+    p95 error is the larger in every run but at most one, and in the worst run beyond the
+    issue's 0.4 m, where the default models' worst stays within it. Measured: first models
+    0.21-0.48 m, default 0.11-0.17 m; every run arrives. (With the echo placement and
+    carving of earlier trees the first models lost the pose outright in some seeds, p95
+    5.0-5.9 m, no arrival; the paths through the room move with the controller, so the
+    claim is over eight runs, not one.)"""
+    seeds = range(8)
+    first = [_scattered_run(k, peaked=True)["localization_error_p95_m"] for k in seeds]
+    default = [_scattered_run(k)["localization_error_p95_m"] for k in seeds]
+    assert sum(f > d for f, d in zip(first, default, strict=True)) >= len(first) - 1
+    assert max(first) > 0.4 >= max(default), (first, default)

@@ -7,8 +7,9 @@ heading feedbacks), ``heading_floor = 1`` (v = gamma rho unscaled, eq. (15)),
 default (``oa_tangent = 0``, eq. (3)). Noise off, seed 0.
 
 On the Nomad 200 body here (30 deg/s^2 steering acceleration) those laws collide, do not
-arrive or (`several`, now) arrive through the safety circle in fig2b, fig3, fig5, fig6 and
-`several`; on a body whose steering follows the
+arrive or arrive through the safety circle in fig2b, fig3, fig5 and fig6 (and in `several`
+until the echo placement and carving of issue 11's last rules: it now arrives clear); on a
+body whose steering follows the
 command at once (steering acceleration 1e6 deg/s^2, rate limit 90 deg/s) the same laws reach
 the goals of all five without touching anything. Measured (the end verdicts of
 sim/progress.py), as of commit e992c1f, then with head-on faces placed at their foot
@@ -30,9 +31,10 @@ fig6-noisy         looping at 31.0 s, 2 collisions;             goal, 43.2 s, cl
                                                                 then goal, 48.6 s, 0.726 m
 several            looping at 39.0 s, no collision, 0.26 m;     goal, 62.9 s, clear 0.679 m;
                    then looping at 38.0 s, 0.35 m;              then goal, 57.5 s, 0.742 m;
-                   then goal at 61.7 s, no collision, but       then goal, 58.1 s, 0.746 m
-                   0.228 m from the L block: 3 mm from the
-                   body, far inside C_s = 0.5 m
+                   then goal at 61.7 s, no collision, but       then goal, 58.1 s, 0.746 m;
+                   0.228 m from the L block: 3 mm from the      now goal, 56.8 s, 0.754 m
+                   body, far inside C_s = 0.5 m; now goal at
+                   56.2 s, clear 0.781 m (not in the claim)
 =================  ==========================================  ===========================
 
 Before the face hypotheses, fig6's first plan (t = 3.9 s) ran 0.18 m from the foot of the
@@ -60,6 +62,9 @@ NEUTRAL = {"controller.brake_fraction": 0.0, "controller.heading_floor": 1.0,
 #: A body whose steering follows the command at once.
 IDEAL_STEERING = {"robot.max_steer_accel_deg": 1e6, "robot.max_steer_rate_deg": 90.0}
 WORLDS = ["fig2b-below", "fig3-hidden-extent", "fig5-worst-case", "fig6-noisy", "several"]
+#: Where the paper's laws fail on the real body (`several` arrives clear since issue 11's
+#: carving rule; test_the_paper_laws_now_arrive_in_several_on_the_real_body).
+FAILING = [w for w in WORLDS if w != "several"]
 C_S = 0.5
 
 
@@ -72,13 +77,20 @@ def run(world: str, ideal: bool) -> dict:
     return Simulation(spec, 0, "fused").run()
 
 
-@pytest.mark.parametrize("world", WORLDS)
+@pytest.mark.parametrize("world", FAILING)
 def test_the_paper_laws_fail_on_the_slow_steering_body(world):
     """Fail: a collision, no arrival, or an arrival inside the safety circle C_s that the
     paper's Fig. 5 claim keeps."""
     s = run(world, ideal=False)
     assert (s["collisions"] >= 1 or not s["reached_goal"]
             or s["min_clearance_m"] < C_S), (s["end_reason"], s["min_clearance_m"])
+
+
+def test_the_paper_laws_now_arrive_in_several_on_the_real_body():
+    """Pinned as it is: with the echo map's last rules (issue 11) the unshaped laws reach
+    `several`'s goal on the real body too, clear of C_s (measured 0.781 m)."""
+    s = run("several", ideal=False)
+    assert s["reached_goal"] and s["collisions"] == 0 and s["min_clearance_m"] >= C_S
 
 
 @pytest.mark.parametrize("world", WORLDS)

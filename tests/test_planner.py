@@ -533,6 +533,7 @@ _FED = {
     "echo_face_margin": ("prm.echo_face_margin", 0.03, 0.03),
     "echo_hedge_step": ("prm.echo_hedge_step", 0.2, 0.2),
     "echo_hedge_memory": ("prm.echo_hedge_memory", 0.8, 0.8),
+    "echo_edge_ratio": ("prm.echo_edge_ratio", 0.3, 0.3),
     "carve_tol_abs": ("prm.carve_tol_abs", 0.06, 0.06),
     "carve_tol_rel": ("prm.carve_tol_rel", 0.04, 0.04),
     "echo_vague_ratio": ("echo_map.vague_ratio", 0.4, 0.4),

@@ -40,6 +40,7 @@ def place_echoes(
     map_range: float = 3.0, same_abs: float = 0.03, same_rel: float = 0.02,
     spread: bool = False, range_sigma: float = 0.0, range_quantum: float = 0.0,
     face_margin: float = 0.02, hedge_step: float = 0.0, guesses: bool = False,
+    edge_ratio: float = 0.0,
 ) -> tuple[np.ndarray, ...]:
     """Echo points (k, 2) in the odometry frame and their ranges (k,), m; with ``spread``
     also their lateral uncertainty (k,), m, and with ``guesses`` then which of them are
@@ -65,11 +66,17 @@ def place_echoes(
       in the part of the cone j does not cover;
     * j reads shorter: j's nearer surface most likely runs on into this cone, whose nearest
       point is then at the cone's edge toward j. Both neighbours shorter (and neither the
-      same): either surface may be the one, so the reading gives a guess at each edge, not
-      one on the axis between them (where neither surface is). Seen in `several` with noise
-      on (seeds 9, 10, 11, 14): a beam between the L block's face and the small block read
-      the face's corner at its edge; on its axis the echo was 0.77 m off, and a replan cut
-      the corner.
+      same) is a conflict for one point; then the echo goes at the edge toward each
+      neighbour whose reading is within ``edge_ratio`` times ours (a guess at each, a
+      departure), else on the axis. A surface that runs from j's echo out to our range at
+      our edge recedes by ``r_i - r_j`` over at most the 22.5 deg between the axes: by more
+      than about 0.16 ``r_i`` it would meet our beam beyond the 22.5 deg specular angle
+      of a Polaroid face and give no echo there (a corridor's side walls, read by both
+      neighbours of a beam down the corridor, whose echo is the end wall on its axis: with
+      a guess at each edge instead, the navigator looped by a goal at a corridor's end).
+      Seen in `several` with noise on (seeds 9, 10, 11): a beam between the L block's face
+      (2.87 m) and the small block (0.86 m) read the face's corner at its edge (2.97 m); on
+      its axis the echo was 0.77 m off, and a replan cut the corner.
 
     The echo goes at the middle of what is left (on the axis if the constraints conflict),
     at ``range_i`` from the transducer on the turret rim. Both neighbours reading the same
@@ -133,6 +140,7 @@ def place_echoes(
         w_face = 0.0  # > 0: placed on a face, with an overlap's uncertainty (rad)
         xlo, xhi = -half, half  # what the longer-reading neighbours leave (rad)
         hedges: list[tuple[float, ...]] = []  # face hypotheses: foot, edge, width (rad)
+        edges: list[float] = []  # the edges toward shorter neighbours near our range (rad)
         if n >= 3:
             tol = same_abs + same_rel * ri
             for j, edge, pos in neighbours[i]:
@@ -163,6 +171,8 @@ def place_echoes(
                 else:  # j's nearer surface runs on into our cone: our edge toward j
                     lo, hi = (max(lo, half), hi) if pos else (lo, min(hi, -half))
                     guess = True
+                    if -diff <= edge_ratio * ri:
+                        edges.append(half if pos else -half)
         off = 0.5 * (lo + hi) if lo <= hi else 0.0
         if w_face and lo <= hi:  # as well placed as an overlap echo (it may be a pole)
             w = w_face
@@ -172,9 +182,10 @@ def place_echoes(
             w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
         a = th + b[i]
         ox, oy = x + turret_radius * math.cos(a), y + turret_radius * math.sin(a)
-        # both neighbours read shorter: either one's surface may run on into the cone, so
-        # its echo is at one edge or the other, not on the axis: a guess at each edge
-        offs = (-half, half) if (guess and lo == half and hi == -half and same == 0) else (off,)
+        # both neighbours shorter: a guess at the edge toward each that reads near our range
+        offs = (off,)
+        if edges and guess and lo == half and hi == -half and same == 0:
+            offs = tuple(edges)
         for o in offs:
             out.append((ox + ri * math.cos(a + o), oy + ri * math.sin(a + o)))
             rng.append(ri)

@@ -125,6 +125,7 @@ class HybridController:
             echo_face_margin=_p(params, "echo_face_margin", 0.02),
             echo_hedge_step=_p(params, "echo_hedge_step", 0.15),
             echo_hedge_memory=_p(params, "echo_hedge_memory", 0.5),
+            echo_edge_ratio=_p(params, "echo_edge_ratio", 0.15),
             carve_tol_abs=_p(params, "carve_tol_abs", 0.05),
             carve_tol_rel=_p(params, "carve_tol_rel", 0.03),
         )

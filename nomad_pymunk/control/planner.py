@@ -138,6 +138,7 @@ class PlanParams:
     echo_face_margin: float = 0.02  # a face, not one point: longer by this + the noise, m
     echo_hedge_step: float = 0.15  # face hypotheses every this along the arc, m; 0: none
     echo_hedge_memory: float = 0.5  # the first plan uses the hypotheses of scans this recent, s
+    echo_edge_ratio: float = 0.15  # both neighbours shorter: edges toward those this near, ratio
     carve_tol_abs: float = 0.05  # carve a cell nearer than a reading by this + rel * reach, m
     carve_tol_rel: float = 0.03
 
@@ -441,7 +442,7 @@ class Planner:
                               self.prm.echo_same_abs, self.prm.echo_same_rel, spread=True,
                               range_sigma=obs.range_sigma, range_quantum=obs.range_quantum,
                               face_margin=self.prm.echo_face_margin, hedge_step=step,
-                              guesses=True)
+                              guesses=True, edge_ratio=self.prm.echo_edge_ratio)
         pts, rng, sig, guess = placed[:4]
         self._hyp = self._recent_hypotheses(obs.t, placed[4:]) if step > 0.0 else None
         if len(pts) == 0:

@@ -289,6 +289,12 @@ class ControllerSpec(_Spec):
         "the scans less than this old, s (a pair of beams reads the same in one scan and not "
         "in the next); 0: this scan's only."
     )
+    echo_edge_ratio: float = Field(
+        0.15, ge=0.0, le=1.0, description="Echo placement: a beam whose two neighbours both "
+        "read shorter gets a guess at its cone's edge toward each neighbour whose reading is "
+        "within this fraction of its own (that surface may run on to it there), else one on "
+        "its axis; 0: always on the axis."
+    )
     carve_tol_abs: float = Field(
         0.05, ge=0.0, description="Echo map: a cell in a fresh beam's cone nearer than its "
         "reading by more than this plus carve_tol_rel times the reach is deleted, m."
