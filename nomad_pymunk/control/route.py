@@ -84,8 +84,10 @@ from typing import Any
 import numpy as np
 import shapely
 from scipy import ndimage
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from .. import arraycache
 from . import jit, routewidth
 from .routegrid import (
     Bounds,
@@ -167,6 +169,18 @@ def _keep_built(key: tuple[Any, ...], m: RouteMap) -> None:
         _BUILT.popitem(last=False)
 
 
+#: The modules whose code decides a route map's arrays (their source is in the disk key).
+_SOURCES = ("control/route.py", "control/routegrid.py", "raster.py")
+
+
+def _disk_key(key: tuple[Any, ...], bounds: Bounds) -> str:
+    """The :mod:`..arraycache` entry of the map of constructor key ``key`` (polygons as
+    WKB, the bounds given and the numbers) with the ``bounds`` used."""
+    wkbs, given, numbers = key
+    return arraycache.key("route map", [*wkbs, given.encode(), numbers.encode(),
+                                        repr(bounds).encode()], _SOURCES)
+
+
 def _as_geometry(p: object) -> shapely.Geometry:
     g = p if isinstance(p, shapely.Geometry) else shapely.Polygon([tuple(v) for v in p])
     return g if g.is_valid else shapely.make_valid(g)
@@ -218,17 +232,25 @@ class RouteMap:
         if not (bx1 > bx0 and by1 > by0):
             raise ValueError(f"empty bounds {bounds}")
         res = float(resolution)
-        occ = np.zeros(grid_shape(bounds, res), dtype=bool)  # one ring of wall cells outside
-        occ[[0, -1], :] = True
-        occ[:, [0, -1]] = True
         self._setup_frame(res, (bx0 - res, by0 - res), bounds)
-        for g in geoms:
-            occ |= self._raster(g, thin=True)
-        occ[[0, -1], :] = True
-        occ[:, [0, -1]] = True
         self.polygons: tuple[shapely.Geometry, ...] = tuple(geoms)
         self._tree = shapely.STRtree(geoms) if geoms else None
-        self._finish(occ, radius, margin, preferred_clearance, clearance_weight)
+        disk = _disk_key(key, bounds) if (
+            arraycache.enabled() and math.prod(self._shape) >= arraycache.MIN_CELLS) else None
+        hit = arraycache.load(disk) if disk is not None else None
+        if hit is not None:  # built by an earlier process: the same arrays, bit for bit
+            self._restore(hit, radius, margin, preferred_clearance, clearance_weight)
+        else:
+            occ = np.zeros(self._shape, dtype=bool)  # one ring of wall cells outside
+            occ[[0, -1], :] = True
+            occ[:, [0, -1]] = True
+            for g in geoms:
+                occ |= self._raster(g, thin=True)
+            occ[[0, -1], :] = True
+            occ[:, [0, -1]] = True
+            self._finish(occ, radius, margin, preferred_clearance, clearance_weight)
+            if disk is not None:
+                arraycache.store(disk, self._arrays())
         _keep_built(key, self)
 
     @classmethod
@@ -288,6 +310,24 @@ class RouteMap:
         self.free = self.sdf >= self.inflation
         self.cell_cost = np.where(self.free, self.cost_of_clearance(self.sdf), np.inf)
         self._graph = build_graph(self.free, self.cell_cost, res)
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        """What :meth:`_finish` computed, as the disk cache keeps it."""
+        g = self._graph
+        return {"occupied": self.occupied, "sdf": self.sdf, "free": self.free,
+                "cell_cost": self.cell_cost, "data": g.data, "indices": g.indices,
+                "indptr": g.indptr}
+
+    def _restore(self, a: dict[str, np.ndarray], radius: float, margin: float, clear: float,
+                 weight: float) -> None:
+        """:meth:`_finish` from the arrays :meth:`_arrays` gave (read-only, as a kept map's)."""
+        self.radius, self.margin = float(radius), float(margin)
+        self.inflation = self.radius + self.margin
+        self.preferred_clearance, self.clearance_weight = float(clear), float(weight)
+        self.occupied, self.sdf, self.free = a["occupied"], a["sdf"], a["free"]
+        self.cell_cost = a["cell_cost"]
+        n = self.occupied.size
+        self._graph = csr_matrix((a["data"], a["indices"], a["indptr"]), shape=(n, n))
 
     def cost_of_clearance(self, d: np.ndarray | float) -> np.ndarray:
         """Cost per metre at clearance ``d`` (m): 1 at ``C`` or more, ``1 + w`` at ``r_i``."""

@@ -38,7 +38,7 @@ Frames: the field is in the world (map) frame, m; beam geometry is in the robot 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,25 +72,21 @@ class LikelihoodField:
     def __init__(self, polygons: Sequence[Polygon],
                  bounds: tuple[float, float, float, float] | None = None,
                  resolution: float = 0.05, margin: float = 1.0,
-                 outside: float = math.inf):
-        if resolution <= 0.0:
-            raise ValueError(f"resolution must be > 0 m, got {resolution}")
+                 outside: float = math.inf, arrays: Mapping[str, np.ndarray] | None = None):
+        """``arrays``: what :attr:`arrays` gave for the same arguments (a cached build: the
+        caller vouches for them), taken as they are instead of rasterising."""
         polys = [np.asarray(p, dtype=float).reshape(-1, 2) for p in polygons]
-        if bounds is None:
-            if not polys:
-                raise ValueError("give bounds when there are no polygons")
-            allv = np.concatenate(polys)
-            lo, hi = allv.min(0) - margin, allv.max(0) + margin
-            bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        bounds, self.width, self.height = self.frame(polys, bounds, resolution, margin)
         x0, y0, x1, y1 = bounds
-        if not (x1 > x0 and y1 > y0):
-            raise ValueError(f"bounds must be (xmin, ymin, xmax, ymax) with max > min, got "
-                             f"{bounds}")
         self.resolution = float(resolution)
         self.bounds = (float(x0), float(y0), float(x1), float(y1))
         self.outside = float(outside)
-        self.width = max(1, math.ceil((x1 - x0) / resolution))  # columns (x)
-        self.height = max(1, math.ceil((y1 - y0) / resolution))  # rows (y)
+        self._pw = self.width + 2
+        self._inv = 1.0 / resolution
+        if arrays is not None:
+            self.occupied, self.grid = arrays["occupied"], arrays["grid"]
+            self._flat = arrays["padded"].reshape(-1)
+            return
         occ = np.zeros((self.height, self.width), dtype=bool)
         for p in polys:
             # Pixel coordinates with cell centres on the integers.
@@ -110,8 +106,35 @@ class LikelihoodField:
         padded = np.full((self.height + 2, self.width + 2), self.outside, dtype=np.float32)
         padded[1:-1, 1:-1] = self.grid
         self._flat = padded.ravel()
-        self._pw = self.width + 2
-        self._inv = 1.0 / resolution
+
+    @staticmethod
+    def frame(polygons: Sequence[np.ndarray], bounds: tuple[float, float, float, float] | None,
+              resolution: float, margin: float
+              ) -> tuple[tuple[float, float, float, float], int, int]:
+        """The raster's bounds (m; given, or the polygons' (K, 2) vertices' box grown by
+        ``margin`` m), columns and rows, as the constructor sets them. Raises ValueError
+        for a resolution <= 0, empty bounds, or no bounds and no polygons."""
+        if resolution <= 0.0:
+            raise ValueError(f"resolution must be > 0 m, got {resolution}")
+        if bounds is None:
+            if not len(polygons):
+                raise ValueError("give bounds when there are no polygons")
+            allv = np.concatenate(polygons)
+            lo, hi = allv.min(0) - margin, allv.max(0) + margin
+            bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        x0, y0, x1, y1 = bounds
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"bounds must be (xmin, ymin, xmax, ymax) with max > min, got "
+                             f"{bounds}")
+        return (bounds, max(1, math.ceil((x1 - x0) / resolution)),  # columns (x)
+                max(1, math.ceil((y1 - y0) / resolution)))  # rows (y)
+
+    @property
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The built raster: occupied cells, distances (m) and the padded float32 copy the
+        lookups read; what ``arrays=`` takes back."""
+        return {"occupied": self.occupied, "grid": self.grid,
+                "padded": self._flat.reshape(self.height + 2, self.width + 2)}
 
     def distance(self, xy: np.ndarray) -> np.ndarray:
         """Distance (m) to the nearest mapped surface for points ``xy`` (..., 2), world

@@ -15,6 +15,7 @@ from collections import OrderedDict
 
 import numpy as np
 
+from .. import arraycache
 from ..control import jit
 from ..localization import (
     LikelihoodField,
@@ -69,12 +70,36 @@ def likelihood_field(polygons: tuple[Polygon, ...], resolution: float) -> Likeli
     key = (polygons, float(resolution))
     field = _FIELDS.get(key)
     if field is None:
-        field = LikelihoodField(polygons, resolution=resolution)
+        field = _field_from_disk(polygons, float(resolution))
         _FIELDS[key] = field
         while len(_FIELDS) > _FIELDS_KEPT:
             _FIELDS.popitem(last=False)
     else:
         _FIELDS.move_to_end(key)
+    return field
+
+
+#: The modules whose code decides a likelihood field's arrays (their source is in the key).
+_FIELD_SOURCES = ("localization/likelihood.py", "raster.py")
+
+
+def _field_from_disk(polygons: tuple[Polygon, ...], resolution: float) -> LikelihoodField:
+    """``LikelihoodField(polygons, resolution=resolution)``, read back from the
+    :mod:`..arraycache` when an earlier process built it (a large map only), else built
+    (and stored). The same arrays, bit for bit."""
+    polys = [np.asarray(p, dtype=float).reshape(-1, 2) for p in polygons]
+    _, w, h = LikelihoodField.frame(polys, None, resolution, 1.0)
+    if not arraycache.enabled() or (w + 2) * (h + 2) < arraycache.MIN_CELLS:
+        return LikelihoodField(polygons, resolution=resolution)
+    name = arraycache.key("likelihood field", [repr((polygons, resolution)).encode()],
+                          _FIELD_SOURCES)
+    hit = arraycache.load(name)
+    if hit is not None:
+        return LikelihoodField(polygons, resolution=resolution, arrays=hit)
+    field = LikelihoodField(polygons, resolution=resolution)
+    for a in field.arrays.values():
+        a.flags.writeable = False
+    arraycache.store(name, field.arrays)
     return field
 
 

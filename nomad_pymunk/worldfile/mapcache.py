@@ -34,6 +34,8 @@ import tempfile
 from importlib import metadata
 from pathlib import Path
 
+from ..arraycache import cache_dir, enabled  # noqa: F401 (re-exported: one switch, one folder)
+
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
 #: Bumped when the entry's layout changes.
@@ -41,20 +43,6 @@ FORMAT = 1
 #: The modules whose code decides the polygons (their source bytes are in the key).
 _SOURCES = ("mapserver.py", "occupancy.py", "hausdorff.py", "loading.py")
 _LIBS = ("numpy", "scipy", "shapely", "pillow", "pyyaml")
-
-
-def enabled() -> bool:
-    """False when ``NOMAD_PYMUNK_CACHE`` is ``0`` (or ``off``, ``false``, ``no``)."""
-    return os.environ.get("NOMAD_PYMUNK_CACHE", "1").strip().lower() not in (
-        "0", "off", "false", "no")
-
-
-def cache_dir() -> Path:
-    """The folder of the map entries (see the module docstring)."""
-    if os.environ.get("NOMAD_PYMUNK_CACHE_DIR"):
-        return Path(os.environ["NOMAD_PYMUNK_CACHE_DIR"])
-    base = os.environ.get("XDG_CACHE_HOME") or str(Path.home() / ".cache")
-    return Path(base) / "nomad_pymunk" / "maps"
 
 
 @functools.cache
