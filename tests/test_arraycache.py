@@ -136,3 +136,17 @@ def test_an_unwritable_folder_is_no_error(tmp_path: Path, monkeypatch: pytest.Mo
         assert _fresh_map().free.any()
     finally:
         route._BUILT.clear()
+
+
+def test_a_kept_first_route_is_read_back_the_same(cache: Path, monkeypatch: pytest.MonkeyPatch):
+    a, b = (1.0, 1.0), (5.0, 3.0)
+    fresh = _fresh_map().plan(a, b)  # keep=False: nothing on disk but the map
+    assert len(list(cache.iterdir())) == 1
+    kept = _fresh_map().plan(a, b, keep=True)
+    assert len(list(cache.iterdir())) == 2 and kept == fresh
+    monkeypatch.setattr(route, "dijkstra", lambda *a, **k: pytest.fail("planned again"))
+    m = _fresh_map()
+    assert m.plan(a, b, keep=True) == fresh  # from disk
+    assert m.plan(a, b) == fresh  # from the map's memory
+    with pytest.raises(pytest.fail.Exception):
+        m.plan((1.0, 3.0), b)  # another start cell: planned

@@ -442,7 +442,7 @@ class Navigator:
             try:
                 for s in stops:
                     try:
-                        r = self._plan_wide(pts[-1], s)
+                        r = self._plan_wide(pts[-1], s, keep=kind == "route")
                     except (NoRoute, RouteError):
                         if not self._regions():
                             raise
@@ -483,9 +483,10 @@ class Navigator:
         events.append(ev)
         return events
 
-    def _plan_wide(self, a: Point, b: Point) -> Any:
+    def _plan_wide(self, a: Point, b: Point, keep: bool = False) -> Any:
         """A route a -> b (m) keeping C_s + ``BLOCK_WIDEN`` from the blocked regions where
-        one exists, else the inflation alone (:meth:`.route.RouteMap.plan` raises)."""
+        one exists, else the inflation alone (:meth:`.route.RouteMap.plan` raises; ``keep``:
+        the run's first route, see there)."""
         assert self.map is not None
         extra = self.c_s + BLOCK_WIDEN - self.map.inflation
         regions = self._regions()
@@ -494,7 +495,7 @@ class Navigator:
                 return self.map.plan(a, b, [g.buffer(extra) for g in regions])
             except (NoRoute, RouteError):
                 pass
-        return self.map.plan(a, b, regions)
+        return self.map.plan(a, b, regions, keep=keep)
 
     def _regions(self) -> list[shapely.Geometry]:
         """The blocked regions and the furniture seen (m, world)."""

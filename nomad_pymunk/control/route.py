@@ -181,6 +181,23 @@ def _disk_key(key: tuple[Any, ...], bounds: Bounds) -> str:
                                         repr(bounds).encode()], _SOURCES)
 
 
+#: Grid paths a map remembers (see :meth:`RouteMap._grid_path`).
+_PATHS_KEPT = 16
+
+
+def _dijkstra_path(graph: csr_matrix, s_idx: int, g_idx: int) -> list[int] | None:
+    """The flat cells of the shortest path s_idx -> g_idx on ``graph`` (scipy's Dijkstra
+    from s_idx over the whole graph, back along its predecessors), or None: unreachable."""
+    dist, pred = dijkstra(graph, indices=s_idx, return_predecessors=True)
+    if not math.isfinite(dist[g_idx]):
+        return None
+    cells = [g_idx]
+    while cells[-1] != s_idx:
+        cells.append(int(pred[cells[-1]]))
+    cells.reverse()
+    return cells
+
+
 def _as_geometry(p: object) -> shapely.Geometry:
     g = p if isinstance(p, shapely.Geometry) else shapely.Polygon([tuple(v) for v in p])
     return g if g.is_valid else shapely.make_valid(g)
@@ -237,6 +254,8 @@ class RouteMap:
         self._tree = shapely.STRtree(geoms) if geoms else None
         disk = _disk_key(key, bounds) if (
             arraycache.enabled() and math.prod(self._shape) >= arraycache.MIN_CELLS) else None
+        self._disk: str | None = disk  # the map's entry on disk (None: not cached there)
+        self._paths: dict[tuple[int, int], tuple[int, ...]] = {}  # shared by the kept maps
         hit = arraycache.load(disk) if disk is not None else None
         if hit is not None:  # built by an earlier process: the same arrays, bit for bit
             self._restore(hit, radius, margin, preferred_clearance, clearance_weight)
@@ -279,6 +298,7 @@ class RouteMap:
         self._setup_frame(res, (ox - res, oy - res), bounds)
         self.polygons = ()
         self._tree = None
+        self._disk, self._paths = None, {}
         self._finish(padded, radius, margin, preferred_clearance, clearance_weight)
         return self
 
@@ -441,10 +461,42 @@ class RouteMap:
         )
         return cell, note
 
-    def plan(self, start: Point, goal: Point, blocked: Iterable[object] = ()) -> Route:
+    def _grid_path(self, graph: csr_matrix, s_idx: int, g_idx: int, keep: bool
+                   ) -> list[int] | None:
+        """:func:`_dijkstra_path` on the map's own graph (no blocked cells), remembered:
+        in the process for every pair of cells (a sweep worker plans the same first route
+        for every seed), and with ``keep`` on disk too for a map the disk cache holds
+        (:mod:`..arraycache`: the next run of the world plans it again). The same cells."""
+        memo = self._paths
+        found = memo.get((s_idx, g_idx))
+        if found is not None:
+            return list(found)
+        name = None
+        if keep and self._disk is not None and arraycache.enabled():
+            name = arraycache.key("route path", [self._disk.encode(), repr(
+                (s_idx, g_idx)).encode()], _SOURCES)
+            hit = arraycache.load(name)
+            if hit is not None:
+                found = [int(c) for c in hit["cells"]]
+        if found is None:
+            found = _dijkstra_path(graph, s_idx, g_idx)
+            if found is None:
+                return None
+            if name is not None:
+                arraycache.store(name, {"cells": np.asarray(found, dtype=np.int64)})
+        while len(memo) >= _PATHS_KEPT:
+            memo.pop(next(iter(memo)))
+        memo[(s_idx, g_idx)] = tuple(found)
+        return found
+
+    def plan(self, start: Point, goal: Point, blocked: Iterable[object] = (),
+             keep: bool = False) -> Route:
         """Route from start to goal (m, world) avoiding the mapped obstacles and ``blocked``
         (shapely geometries or vertex lists, kept ``r_i`` away like a mapped obstacle but not
-        counted as mapped surfaces). Raises :class:`RouteError` or :class:`NoRoute`."""
+        counted as mapped surfaces). ``keep``: a route the next run will plan again (a
+        run's first, from its given start), whose grid path is worth keeping on disk (see
+        :meth:`_grid_path`; the same route either way). Raises :class:`RouteError` or
+        :class:`NoRoute`."""
         start = (float(start[0]), float(start[1]))
         goal = (float(goal[0]), float(goal[1]))
         bl = [g if isinstance(g, shapely.Geometry) else _as_geometry(g) for g in blocked]
@@ -460,8 +512,9 @@ class RouteMap:
         s_idx, g_idx = s_cell[0] * nxc + s_cell[1], g_cell[0] * nxc + g_cell[1]
         cells = [s_idx]
         if s_idx != g_idx:
-            dist, pred = dijkstra(graph, indices=s_idx, return_predecessors=True)
-            if not math.isfinite(dist[g_idx]):
+            found = self._grid_path(graph, s_idx, g_idx, keep) if bmask is None else (
+                _dijkstra_path(graph, s_idx, g_idx))
+            if found is None:
                 raise NoRoute(
                     f"no collision-free route for the disc grown to {self.inflation:.3f} m "
                     f"from {start} to {goal}"
@@ -469,10 +522,7 @@ class RouteMap:
                     start,
                     goal,
                 )
-            cells = [g_idx]
-            while cells[-1] != s_idx:
-                cells.append(int(pred[cells[-1]]))
-            cells.reverse()
+            cells = found
         ci, cj = np.divmod(np.asarray(cells), nxc)
         pts = np.column_stack(
             [self._x0 + (cj + 0.5) * self.resolution, self._y0 + (ci + 0.5) * self.resolution]

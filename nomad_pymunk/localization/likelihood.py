@@ -537,19 +537,59 @@ class SonarLikelihood:
 
     def _score(self, dmin: np.ndarray, a: np.ndarray, z: np.ndarray) -> np.ndarray:
         """The tempered log-likelihood (N,) from the least end-point distances ``dmin``
-        (M, N; m, float32) of the readings ``z`` (M,; m); ``a``: (N, M) float64 scratch."""
+        (M, N; m, float32) of the readings ``z`` (M,; m); ``a``: (N, M) float64 scratch.
+
+        Elementwise in the (M, N) layout of ``dmin`` (each pass runs along the particles),
+        the sum over the beams as numpy's ``sum(axis=1)`` of the (N, M) layout adds (see
+        :func:`row_sum`): the same floats as that sum, without its per-particle calls."""
         p = self.params
-        a[...] = dmin.T  # (N, M) m, float64 from here, the layout the sum over beams had
-        sig = p.sigma_hit + p.sigma_rel * z  # (M,) m
+        m, n = dmin.shape
+        b = a.reshape(-1)[:m * n].reshape(m, n)
+        b[...] = dmin  # m, float64 from here
+        sig = (p.sigma_hit + p.sigma_rel * z)[:, None]  # (M, 1) m
         # Table 6.3: q *= z_hit prob(dist, sigma_hit) + z_random / z_max
         amp = p.z_hit / (math.sqrt(2.0 * math.pi) * sig)
-        a *= a
-        a *= -0.5 / (sig * sig)
-        np.exp(a, out=a)
-        a *= amp
-        a += self._floor
-        np.log(a, out=a)
-        return p.temper * a.sum(axis=1)
+        b *= b
+        b *= -0.5 / (sig * sig)
+        np.exp(b, out=b)
+        b *= amp
+        b += self._floor
+        np.log(b, out=b)
+        return p.temper * row_sum(b)
+
+
+def row_sum(rows: np.ndarray) -> np.ndarray:
+    """``rows.T.sum(axis=1)`` of a C-ordered copy, bit for bit, for (M, N) ``rows``: the
+    sum over the M rows, each of the N sums added in the order numpy's pairwise summation
+    adds a contiguous run of M doubles (the identity 0, then: M < 8 one after another; up
+    to 128, eight running partial sums combined as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) +
+    (r6 + r7)), then the rest one after another; ``numpy/_core/src/umath/loops_utils.h``).
+    One pass per row instead of one reduction call per column (16 x 1000: 8x faster)."""
+    m = rows.shape[0]
+    if not 1 <= m <= 128:
+        return np.ascontiguousarray(rows.T).sum(axis=1)
+    if m < 8:
+        res = rows[0] + 0.0
+        for i in range(1, m):
+            res += rows[i]
+    else:
+        r = [rows[j].copy() for j in range(8)]
+        i = 8
+        while i < m - m % 8:
+            for j in range(8):
+                r[j] += rows[i + j]
+            i += 8
+        r[0] += r[1]
+        r[2] += r[3]
+        r[4] += r[5]
+        r[6] += r[7]
+        r[0] += r[2]
+        r[4] += r[6]
+        res = r[0]
+        res += r[4]
+        for rest in range(i, m):
+            res += rows[rest]
+    return 0.0 + res  # the identity the reduction starts from (-0.0 becomes 0.0, as there)
 
 
 class _Workspace:

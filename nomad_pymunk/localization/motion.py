@@ -189,7 +189,10 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
     if r is not None:
         px += r
     px += math.pi
-    np.remainder(px, 2.0 * math.pi, out=px)
+    # np.remainder changes nothing in [0, 2 pi) (fmod is exact; a -0.0 it would make +0.0
+    # is -pi either way below): two reductions instead of its per-element division
+    if not (px.min() >= 0.0 and px.max() < 2.0 * math.pi):
+        np.remainder(px, 2.0 * math.pi, out=px)
     np.subtract(px, math.pi, out=th)
 
 
