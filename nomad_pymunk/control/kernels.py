@@ -9,7 +9,9 @@ When `numba <https://numba.pydata.org>`_ is installed (``pip install '.[fast]'``
 which then run these kernels in place of their numpy / Python code (the code CI runs).
 The two give the same floats bit for bit: the kernels do the same IEEE operations in the
 same order (``+ - * /``, ``abs``, ``min`` / ``max``, comparisons and the C library's
-``hypot``, which numpy's ``np.hypot`` and Python's complex ``abs`` call too). Python's
+``hypot``, which numpy's ``np.hypot`` and Python's complex ``abs`` call too; the C
+library's float64 ``sin`` and ``cos``, which numpy's ``np.sin`` / ``np.cos`` call: MCL's
+motion, tests/test_mcl_fastpaths.py). Python's
 ``math.hypot`` (another algorithm) and numpy's ``arctan2`` (its own SIMD version) are not
 the C library's, so the values they give are computed by the callers and passed in.
 tests/test_kernels.py compares both paths when numba is present.
@@ -500,3 +502,52 @@ def cone_min(flat: np.ndarray, pw: int, hi_x: float, hi_y: float, inside: bool,
                     best = d
             out[b, q] = best
     return out
+
+
+@_jit
+def motion(x: np.ndarray, y: np.ndarray, th: np.ndarray, g0: np.ndarray, g1: np.ndarray,
+           sd_t: float, sd_r: float, sys_e: np.ndarray, sys_b: np.ndarray, use_sys: bool,
+           dx: float, dy: float, dth: float, ds: float, ux: float, uy: float,
+           c: np.ndarray, s: np.ndarray, have_trig: bool, c_out: np.ndarray,
+           s_out: np.ndarray) -> None:
+    """:func:`..localization.motion.sample_motion`'s noisy move, in place, per particle in
+    its order of operations: the distance and heading errors ``t = g0 sd_t (+ e ds)``,
+    ``r = g1 sd_r (+ b ds)`` from numpy's normal draws ``g0, g1`` (N,); the chord turned
+    by r / 2; the robot-frame move rotated by the heading (cosines and sines ``c, s`` of
+    the headings before the move when ``have_trig``, else computed); the heading wrapped
+    as ``np.remainder`` wraps it (in [0, 2 pi) it changes nothing; beyond, fmod and
+    numpy's sign rule, which numba's float ``%`` shares). ``x, y, th`` (N,) m, m, rad
+    (views of the particle array); ``c_out, s_out`` (N,) receive the moved headings'
+    cosines and sines. sin and cos are the C library's, as numpy's float64 ``np.sin`` /
+    ``np.cos`` (tests/test_mcl_fastpaths.py compares the two paths)."""
+    two_pi = 2.0 * math.pi
+    for i in range(x.size):
+        t = g0[i] * sd_t
+        r = g1[i] * sd_r
+        if use_sys:
+            t = t + sys_e[i] * ds
+            r = r + sys_b[i] * ds
+        px = t * ux + dx
+        py = t * uy + dy
+        h = r * 0.5
+        sh = math.sin(h)
+        ch = math.cos(h)
+        qx = ch * px - sh * py
+        qy = sh * px + ch * py
+        if have_trig:
+            cc = c[i]
+            ss = s[i]
+        else:
+            cc = math.cos(th[i])
+            ss = math.sin(th[i])
+        x[i] = x[i] + (cc * qx - ss * qy)
+        y[i] = y[i] + (ss * qx + cc * qy)
+        v = th[i] + dth
+        v = v + r
+        v = v + math.pi
+        if not (v >= 0.0 and v < two_pi):
+            v = v % two_pi  # Python's float %: fmod, then numpy's (and CPython's) sign rule
+        v = v - math.pi
+        th[i] = v
+        c_out[i] = math.cos(v)
+        s_out[i] = math.sin(v)

@@ -149,6 +149,7 @@ class MonteCarloLocalization:
         # update serves the motion, the likelihood and both estimates; used only while
         # the particles still have exactly those headings (checked: 2 us)
         self._trig: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._moved = (np.empty(self.n), np.empty(self.n))  # the compiled move's cos, sin
 
     def _headings_trig(self) -> tuple[np.ndarray, np.ndarray] | None:
         """cos and sin of the particles' headings kept from the last update, if the
@@ -170,10 +171,12 @@ class MonteCarloLocalization:
         if self._since_d is None or self._since_a is None:  # first call: every fired beam counts
             self._since_d = np.full(n_beams, math.inf)
             self._since_a = np.full(n_beams, math.inf)
+        moved_trig = False
         if self._odom is not None:
             inc = odometry_increment(self._odom, odom)
-            sample_motion(self.particles, inc, self.motion, self.rng, self._work,
-                          self._headings_trig(), self.systematic)
+            moved_trig = sample_motion(self.particles, inc, self.motion, self.rng, self._work,
+                                       self._headings_trig(), self.systematic,
+                                       self.model.compiled, self._moved)
             self._since_d += math.hypot(inc[0], inc[1])
             self._since_a += abs(inc[2])
         self._odom = odom
@@ -186,7 +189,10 @@ class MonteCarloLocalization:
         beams = self.model.used(ranges, due)
         rejected = 0
         th = self.particles[:, 2]
-        trig = (np.cos(th), np.sin(th))  # the moved headings: for all that follows
+        # the moved headings' cos and sin: for all that follows (the compiled move wrote
+        # them; fresh arrays, as the kept trig and resampling hold on to them)
+        trig = ((self._moved[0].copy(), self._moved[1].copy()) if moved_trig
+                else (np.cos(th), np.sin(th)))
         if beams.size:
             prior, _, _ = estimate(self.particles, self.weights, trig)
             short = self.model.unexpected_short(prior, ranges, beams)

@@ -31,7 +31,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
-from typing import Protocol
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -113,7 +113,8 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
                   noise: MotionNoise, rng: np.random.Generator,
                   work: np.ndarray | None = None,
                   trig: tuple[np.ndarray, np.ndarray] | None = None,
-                  systematic: np.ndarray | None = None) -> None:
+                  systematic: np.ndarray | None = None, compiled: Any = None,
+                  trig_out: tuple[np.ndarray, np.ndarray] | None = None) -> bool:
     """Move every particle (N, 3: x m, y m, theta rad, world frame) in place by the robot-
     frame ``increment`` (dx, dy m, dtheta rad), each with its own sampled error.
 
@@ -127,6 +128,11 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
     biases (2, N) from :func:`draw_systematic`, applied as ``e_i ds`` along the motion and
     ``b_i ds`` in heading in place of the white-noise spreads ``noise.scale_error`` and
     ``noise.heading_bias`` (None: those spreads, drawn afresh per increment).
+    ``compiled``: the kernels module with ``motion`` (:mod:`nomad_pymunk.control.kernels`,
+    handed in by the simulator) or None; with it and ``trig_out`` ((N,) cosine and sine
+    buffers), a noisy move runs as one compiled pass, the same floats, and also writes the
+    moved headings' cosines and sines to ``trig_out``. Returns whether it did (False:
+    ``trig_out`` untouched).
     """
     dx, dy, dth = increment
     ds = math.hypot(dx, dy)
@@ -134,7 +140,7 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
     n = particles.shape[0]
     th = particles[:, 2]
     if not moving:
-        return
+        return False
     if work is None or work.shape != (6, n):
         work = np.empty((6, n))
     px, py, qx, qy, c, s = work
@@ -147,6 +153,14 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
                  + b2 + noise.floor_theta**2)
         g = rng.standard_normal((2, n))
         t, r = g
+        if compiled is not None and trig_out is not None:
+            ux, uy = (dx / ds, dy / ds) if ds > 0.0 else (1.0, 0.0)
+            sys_e, sys_b = (systematic[0], systematic[1]) if systematic is not None else (t, r)
+            tc, ts = trig if trig is not None else (c, s)
+            compiled.motion(particles[:, 0], particles[:, 1], th, t, r, math.sqrt(var_t),
+                            math.sqrt(var_r), sys_e, sys_b, systematic is not None, dx, dy,
+                            dth, ds, ux, uy, tc, ts, trig is not None, *trig_out)
+            return True
         t *= math.sqrt(var_t)
         r *= math.sqrt(var_r)
         if systematic is not None:  # t += e_i ds, r += b_i ds (qx, qy: scratch here)
@@ -194,6 +208,7 @@ def sample_motion(particles: np.ndarray, increment: tuple[float, float, float],
     if not (px.min() >= 0.0 and px.max() < 2.0 * math.pi):
         np.remainder(px, 2.0 * math.pi, out=px)
     np.subtract(px, math.pi, out=th)
+    return False
 
 
 _ZERO = MotionNoise.zero()
