@@ -58,6 +58,8 @@ class World:
             self.space.add(*bounds_shapes(self.space.static_body, spec.bounds.min,
                                           spec.bounds.max))
         self._pq_info = ffi.new("cpPointQueryInfo *")
+        #: (x m, y m, clearance m) of the last :meth:`clearance`: its next search's hint
+        self._last_clearance: tuple[float, float, float] | None = None
         # SENSE_FILTER as a C struct, made once: cffi would convert the tuple on every
         # query (clearance_within runs every physics step; ~0.5 us a call saved).
         self._sense_ref = ffi.new("cpShapeFilter *", SENSE_FILTER)
@@ -105,17 +107,35 @@ class World:
     def clearance(self, x: float, y: float, max_distance: float = 2.0) -> float:
         """True distance in m from (x, y) to the nearest obstacle surface (negative inside).
 
-        Searches ``max_distance`` first (cheap in the BB tree) and then the whole world;
-        returns ``inf`` in a world with no obstacles at all.
+        Searches a radius hinted by the last call first: the distance to a static world
+        changes by at most the distance moved (1-Lipschitz), so the last answer plus that
+        (plus 1e-9 m for rounding) holds the nearest surface; a search of radius r answers
+        the least distance below r, which is then the world's nearest whatever moved (a
+        hint too small finds nothing and costs one cheap query). Then ``max_distance``
+        (cheap in the BB tree) and then the whole world, which in an open warehouse floor
+        more than 2 m from every wall took 0.6 ms of its 2600 shapes. The same distance
+        either way; ``inf`` in a world with no obstacles at all.
         """
-        info = self._pq_info
-        if lib.cpSpacePointQueryNearest(self.space._space, (x, y), max_distance,
-                                        self._sense, info) != ffi.NULL:
-            return info.distance
-        if lib.cpSpacePointQueryNearest(self.space._space, (x, y), math.inf,
-                                        self._sense, info) != ffi.NULL:
-            return info.distance
-        return math.inf
+        info, space = self._pq_info, self.space._space
+        last = self._last_clearance
+        self._last_clearance = None
+        if last is not None:
+            r = last[2] + math.hypot(x - last[0], y - last[1]) + 1e-9
+            if 0.0 < r < math.inf and lib.cpSpacePointQueryNearest(
+                    space, (x, y), r, self._sense, info) != ffi.NULL:
+                d = info.distance
+                self._last_clearance = (x, y, d)
+                return d
+        if lib.cpSpacePointQueryNearest(space, (x, y), max_distance, self._sense,
+                                        info) != ffi.NULL:
+            d = info.distance
+        elif lib.cpSpacePointQueryNearest(space, (x, y), math.inf, self._sense,
+                                          info) != ffi.NULL:
+            d = info.distance
+        else:
+            return math.inf
+        self._last_clearance = (x, y, d)
+        return d
 
     def clearance_within(self, x: float, y: float, radius: float) -> float:
         """Like :meth:`clearance`, but looking only ``radius`` m around: ``inf`` when no
