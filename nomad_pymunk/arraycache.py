@@ -20,8 +20,10 @@ Safe by construction, never stale:
 * the arrays come back memory-mapped read-only (``np.load(mmap_mode="r")``): nothing is
   copied, the page cache serves them, and a write raises instead of reaching the file.
 
-Only grids of at least :data:`MIN_CELLS` cells are worth it (a generated room's grid
-builds in milliseconds; its entry would only fill the folder).
+Only grids of at least :data:`MIN_CELLS` cells are kept: the warehouse's route grid (700 000
+cells, a 60 MB entry, 0.2-0.35 s to build). tb3-sandbox's (180 000 cells, 0.04 s) is not,
+nor any generated world's (rooms and corridors under 90 000 cells, offices up to 170 000):
+a sweep's or safety study's many distinct worlds would only fill the folder.
 
 Where: the folder ``arrays`` of :func:`cache_dir` (``$NOMAD_PYMUNK_CACHE_DIR``, else
 ``$XDG_CACHE_HOME/nomad_pymunk/maps``, else ``~/.cache/nomad_pymunk/maps``), shared with
