@@ -74,21 +74,54 @@ def narrow_spans(
     return spans
 
 
+#: Samples per ray evaluated at a time by :func:`ray_lengths` (then only the rays that
+#: have not met a surface go on).
+RAY_CHUNK = 8
+
+
 def ray_lengths(clearance_at: Clearance, points: np.ndarray, u: np.ndarray, r: np.ndarray,
                 step: float) -> np.ndarray:
     """Distance (m) from each of ``points`` (P, 2; m, world) along each direction ``u``
     (D, 2; unit) to the first mapped surface, (P, D): the field ``clearance_at`` sampled at
     ``r`` (M,; m, ``step`` m apart from 0), the surface its first sample at or below 0 with
     the crossing interpolated linearly from the sample before; 0 when the point itself is
-    not free, inf when no sample is."""
-    q = points[:, None, None, :] + r[None, None, :, None] * u[None, :, None, :]
-    d = clearance_at(q.reshape(-1, 2)).reshape(len(points), len(u), len(r))
-    hit = d <= 0.0
-    first = np.where(hit.any(axis=2), hit.argmax(axis=2), -1)
-    # zero crossing between samples first-1 and first (linear)
-    k = np.clip(first, 1, len(r) - 1)
-    d0 = np.take_along_axis(d, (k - 1)[..., None], axis=2)[..., 0]
-    d1 = np.take_along_axis(d, k[..., None], axis=2)[..., 0]
+    not free, inf when no sample is.
+
+    The samples are taken :data:`RAY_CHUNK` at a time along every ray still going, so a ray
+    that meets a wall early costs no more samples (``clearance_at`` is pointwise: the same
+    floats as sampling every ray to the end, tests/test_route.py)."""
+    pts = np.asarray(points, dtype=float)
+    n_p, n_d, m = len(pts), len(u), len(r)
+    first = np.full(n_p * n_d, -1)
+    d0 = np.ones(n_p * n_d)  # the field at the samples first - 1 and first (k - 1, k)
+    d1 = np.zeros(n_p * n_d)
+    origin = np.repeat(pts, n_d, axis=0)  # (P D, 2), ray by ray
+    direction = np.tile(np.asarray(u, dtype=float), (n_p, 1))
+    going = np.arange(n_p * n_d)
+    prev = None  # the field at the last sample of the chunk before, for the rays going
+    for j0 in range(0, m, RAY_CHUNK):
+        rr = r[j0:j0 + RAY_CHUNK]
+        q = origin[going][:, None, :] + rr[None, :, None] * direction[going][:, None, :]
+        d = clearance_at(q.reshape(-1, 2)).reshape(len(going), len(rr))
+        hit = d <= 0.0
+        met = hit.any(axis=1)
+        at = hit.argmax(axis=1)[met]
+        rays = going[met]
+        first[rays] = j0 + at
+        # k = clip(first, 1, M - 1): first 0 reads samples 0 and 1 (its ray is 0 anyway)
+        k = np.clip(j0 + at, 1, m - 1) - j0
+        dm = d[met]
+        before = np.where(k >= 1, dm[np.arange(len(k)), np.maximum(k - 1, 0)],
+                          prev[met] if prev is not None else 0.0)
+        d0[rays] = before
+        d1[rays] = np.where(k < len(rr), dm[np.arange(len(k)), np.minimum(k, len(rr) - 1)],
+                            1.0)
+        going, prev = going[~met], d[~met, -1]
+        if not len(going):
+            break
+    first = first.reshape(n_p, n_d)
+    d0, d1 = d0.reshape(n_p, n_d), d1.reshape(n_p, n_d)
+    k = np.clip(first, 1, m - 1)
     frac = np.where(d0 > d1, d0 / np.where(d0 > d1, d0 - d1, 1.0), 1.0)
     ray = np.where(first > 0, r[k - 1] + frac * step, np.inf)
     return np.where(first == 0, 0.0, ray)
