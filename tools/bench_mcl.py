@@ -18,8 +18,10 @@ world file + set-up + loop (the figure with the target >= 50x), all from the sam
 the whole command as a user types it, ``nomad-sim run WORLD --out DIR`` in its own process
 from the interpreter's start to the run directory written (the package's imports, about
 0.5 s of numpy, scipy, shapely, pydantic and pymunk, are in this one only). This tree is
-run with the map cache off (a first run: the floor plan is vectorised) and warm (a later
-run: it is read back, :mod:`nomad_pymunk.worldfile.mapcache`).
+run with the map cache off (a first run: the floor plan is vectorised, the grids built) and
+warm (a later run: the polygons are read back, :mod:`nomad_pymunk.worldfile.mapcache`, and
+for the warehouse its route grid, likelihood field and first grid path too,
+:mod:`nomad_pymunk.arraycache`).
 
     PYTHONPATH=. python tools/bench_mcl.py [--particles 1000] [--ticks 600] [--repeat 3]
     PYTHONPATH=. python tools/bench_mcl.py --runs [--seed 0] [--before /path/to/old/tree]
