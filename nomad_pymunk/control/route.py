@@ -84,8 +84,10 @@ from typing import Any
 import numpy as np
 import shapely
 from scipy import ndimage
+from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
+from .. import arraycache
 from . import jit, routewidth
 from .routegrid import (
     Bounds,
@@ -167,6 +169,35 @@ def _keep_built(key: tuple[Any, ...], m: RouteMap) -> None:
         _BUILT.popitem(last=False)
 
 
+#: The modules whose code decides a route map's arrays (their source is in the disk key).
+_SOURCES = ("control/route.py", "control/routegrid.py", "raster.py")
+
+
+def _disk_key(key: tuple[Any, ...], bounds: Bounds) -> str:
+    """The :mod:`..arraycache` entry of the map of constructor key ``key`` (polygons as
+    WKB, the bounds given and the numbers) with the ``bounds`` used."""
+    wkbs, given, numbers = key
+    return arraycache.key("route map", [*wkbs, given.encode(), numbers.encode(),
+                                        repr(bounds).encode()], _SOURCES)
+
+
+#: Grid paths a map remembers (see :meth:`RouteMap._grid_path`).
+_PATHS_KEPT = 16
+
+
+def _dijkstra_path(graph: csr_matrix, s_idx: int, g_idx: int) -> list[int] | None:
+    """The flat cells of the shortest path s_idx -> g_idx on ``graph`` (scipy's Dijkstra
+    from s_idx over the whole graph, back along its predecessors), or None: unreachable."""
+    dist, pred = dijkstra(graph, indices=s_idx, return_predecessors=True)
+    if not math.isfinite(dist[g_idx]):
+        return None
+    cells = [g_idx]
+    while cells[-1] != s_idx:
+        cells.append(int(pred[cells[-1]]))
+    cells.reverse()
+    return cells
+
+
 def _as_geometry(p: object) -> shapely.Geometry:
     g = p if isinstance(p, shapely.Geometry) else shapely.Polygon([tuple(v) for v in p])
     return g if g.is_valid else shapely.make_valid(g)
@@ -218,17 +249,27 @@ class RouteMap:
         if not (bx1 > bx0 and by1 > by0):
             raise ValueError(f"empty bounds {bounds}")
         res = float(resolution)
-        occ = np.zeros(grid_shape(bounds, res), dtype=bool)  # one ring of wall cells outside
-        occ[[0, -1], :] = True
-        occ[:, [0, -1]] = True
         self._setup_frame(res, (bx0 - res, by0 - res), bounds)
-        for g in geoms:
-            occ |= self._raster(g, thin=True)
-        occ[[0, -1], :] = True
-        occ[:, [0, -1]] = True
         self.polygons: tuple[shapely.Geometry, ...] = tuple(geoms)
         self._tree = shapely.STRtree(geoms) if geoms else None
-        self._finish(occ, radius, margin, preferred_clearance, clearance_weight)
+        disk = _disk_key(key, bounds) if (
+            arraycache.enabled() and math.prod(self._shape) >= arraycache.MIN_CELLS) else None
+        self._disk: str | None = disk  # the map's entry on disk (None: not cached there)
+        self._paths: dict[tuple[int, int], tuple[int, ...]] = {}  # shared by the kept maps
+        hit = arraycache.load(disk) if disk is not None else None
+        if hit is not None:  # built by an earlier process: the same arrays, bit for bit
+            self._restore(hit, radius, margin, preferred_clearance, clearance_weight)
+        else:
+            occ = np.zeros(self._shape, dtype=bool)  # one ring of wall cells outside
+            occ[[0, -1], :] = True
+            occ[:, [0, -1]] = True
+            for g in geoms:
+                occ |= self._raster(g, thin=True)
+            occ[[0, -1], :] = True
+            occ[:, [0, -1]] = True
+            self._finish(occ, radius, margin, preferred_clearance, clearance_weight)
+            if disk is not None:
+                arraycache.store(disk, self._arrays())
         _keep_built(key, self)
 
     @classmethod
@@ -257,6 +298,7 @@ class RouteMap:
         self._setup_frame(res, (ox - res, oy - res), bounds)
         self.polygons = ()
         self._tree = None
+        self._disk, self._paths = None, {}
         self._finish(padded, radius, margin, preferred_clearance, clearance_weight)
         return self
 
@@ -288,6 +330,24 @@ class RouteMap:
         self.free = self.sdf >= self.inflation
         self.cell_cost = np.where(self.free, self.cost_of_clearance(self.sdf), np.inf)
         self._graph = build_graph(self.free, self.cell_cost, res)
+
+    def _arrays(self) -> dict[str, np.ndarray]:
+        """What :meth:`_finish` computed, as the disk cache keeps it."""
+        g = self._graph
+        return {"occupied": self.occupied, "sdf": self.sdf, "free": self.free,
+                "cell_cost": self.cell_cost, "data": g.data, "indices": g.indices,
+                "indptr": g.indptr}
+
+    def _restore(self, a: dict[str, np.ndarray], radius: float, margin: float, clear: float,
+                 weight: float) -> None:
+        """:meth:`_finish` from the arrays :meth:`_arrays` gave (read-only, as a kept map's)."""
+        self.radius, self.margin = float(radius), float(margin)
+        self.inflation = self.radius + self.margin
+        self.preferred_clearance, self.clearance_weight = float(clear), float(weight)
+        self.occupied, self.sdf, self.free = a["occupied"], a["sdf"], a["free"]
+        self.cell_cost = a["cell_cost"]
+        n = self.occupied.size
+        self._graph = csr_matrix((a["data"], a["indices"], a["indptr"]), shape=(n, n))
 
     def cost_of_clearance(self, d: np.ndarray | float) -> np.ndarray:
         """Cost per metre at clearance ``d`` (m): 1 at ``C`` or more, ``1 + w`` at ``r_i``."""
@@ -401,10 +461,42 @@ class RouteMap:
         )
         return cell, note
 
-    def plan(self, start: Point, goal: Point, blocked: Iterable[object] = ()) -> Route:
+    def _grid_path(self, graph: csr_matrix, s_idx: int, g_idx: int, keep: bool
+                   ) -> list[int] | None:
+        """:func:`_dijkstra_path` on the map's own graph (no blocked cells), remembered:
+        in the process for every pair of cells (a sweep worker plans the same first route
+        for every seed), and with ``keep`` on disk too for a map the disk cache holds
+        (:mod:`..arraycache`: the next run of the world plans it again). The same cells."""
+        memo = self._paths
+        found = memo.get((s_idx, g_idx))
+        if found is not None:
+            return list(found)
+        name = None
+        if keep and self._disk is not None and arraycache.enabled():
+            name = arraycache.key("route path", [self._disk.encode(), repr(
+                (s_idx, g_idx)).encode()], _SOURCES)
+            hit = arraycache.load(name)
+            if hit is not None:
+                found = [int(c) for c in hit["cells"]]
+        if found is None:
+            found = _dijkstra_path(graph, s_idx, g_idx)
+            if found is None:
+                return None
+            if name is not None:
+                arraycache.store(name, {"cells": np.asarray(found, dtype=np.int64)})
+        while len(memo) >= _PATHS_KEPT:
+            memo.pop(next(iter(memo)))
+        memo[(s_idx, g_idx)] = tuple(found)
+        return found
+
+    def plan(self, start: Point, goal: Point, blocked: Iterable[object] = (),
+             keep: bool = False) -> Route:
         """Route from start to goal (m, world) avoiding the mapped obstacles and ``blocked``
         (shapely geometries or vertex lists, kept ``r_i`` away like a mapped obstacle but not
-        counted as mapped surfaces). Raises :class:`RouteError` or :class:`NoRoute`."""
+        counted as mapped surfaces). ``keep``: a route the next run will plan again (a
+        run's first, from its given start), whose grid path is worth keeping on disk (see
+        :meth:`_grid_path`; the same route either way). Raises :class:`RouteError` or
+        :class:`NoRoute`."""
         start = (float(start[0]), float(start[1]))
         goal = (float(goal[0]), float(goal[1]))
         bl = [g if isinstance(g, shapely.Geometry) else _as_geometry(g) for g in blocked]
@@ -420,8 +512,9 @@ class RouteMap:
         s_idx, g_idx = s_cell[0] * nxc + s_cell[1], g_cell[0] * nxc + g_cell[1]
         cells = [s_idx]
         if s_idx != g_idx:
-            dist, pred = dijkstra(graph, indices=s_idx, return_predecessors=True)
-            if not math.isfinite(dist[g_idx]):
+            found = self._grid_path(graph, s_idx, g_idx, keep) if bmask is None else (
+                _dijkstra_path(graph, s_idx, g_idx))
+            if found is None:
                 raise NoRoute(
                     f"no collision-free route for the disc grown to {self.inflation:.3f} m "
                     f"from {start} to {goal}"
@@ -429,10 +522,7 @@ class RouteMap:
                     start,
                     goal,
                 )
-            cells = [g_idx]
-            while cells[-1] != s_idx:
-                cells.append(int(pred[cells[-1]]))
-            cells.reverse()
+            cells = found
         ci, cj = np.divmod(np.asarray(cells), nxc)
         pts = np.column_stack(
             [self._x0 + (cj + 0.5) * self.resolution, self._y0 + (ci + 0.5) * self.resolution]

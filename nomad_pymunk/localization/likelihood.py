@@ -38,7 +38,7 @@ Frames: the field is in the world (map) frame, m; beam geometry is in the robot 
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -72,25 +72,21 @@ class LikelihoodField:
     def __init__(self, polygons: Sequence[Polygon],
                  bounds: tuple[float, float, float, float] | None = None,
                  resolution: float = 0.05, margin: float = 1.0,
-                 outside: float = math.inf):
-        if resolution <= 0.0:
-            raise ValueError(f"resolution must be > 0 m, got {resolution}")
+                 outside: float = math.inf, arrays: Mapping[str, np.ndarray] | None = None):
+        """``arrays``: what :attr:`arrays` gave for the same arguments (a cached build: the
+        caller vouches for them), taken as they are instead of rasterising."""
         polys = [np.asarray(p, dtype=float).reshape(-1, 2) for p in polygons]
-        if bounds is None:
-            if not polys:
-                raise ValueError("give bounds when there are no polygons")
-            allv = np.concatenate(polys)
-            lo, hi = allv.min(0) - margin, allv.max(0) + margin
-            bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        bounds, self.width, self.height = self.frame(polys, bounds, resolution, margin)
         x0, y0, x1, y1 = bounds
-        if not (x1 > x0 and y1 > y0):
-            raise ValueError(f"bounds must be (xmin, ymin, xmax, ymax) with max > min, got "
-                             f"{bounds}")
         self.resolution = float(resolution)
         self.bounds = (float(x0), float(y0), float(x1), float(y1))
         self.outside = float(outside)
-        self.width = max(1, math.ceil((x1 - x0) / resolution))  # columns (x)
-        self.height = max(1, math.ceil((y1 - y0) / resolution))  # rows (y)
+        self._pw = self.width + 2
+        self._inv = 1.0 / resolution
+        if arrays is not None:
+            self.occupied, self.grid = arrays["occupied"], arrays["grid"]
+            self._flat = arrays["padded"].reshape(-1)
+            return
         occ = np.zeros((self.height, self.width), dtype=bool)
         for p in polys:
             # Pixel coordinates with cell centres on the integers.
@@ -110,8 +106,35 @@ class LikelihoodField:
         padded = np.full((self.height + 2, self.width + 2), self.outside, dtype=np.float32)
         padded[1:-1, 1:-1] = self.grid
         self._flat = padded.ravel()
-        self._pw = self.width + 2
-        self._inv = 1.0 / resolution
+
+    @staticmethod
+    def frame(polygons: Sequence[np.ndarray], bounds: tuple[float, float, float, float] | None,
+              resolution: float, margin: float
+              ) -> tuple[tuple[float, float, float, float], int, int]:
+        """The raster's bounds (m; given, or the polygons' (K, 2) vertices' box grown by
+        ``margin`` m), columns and rows, as the constructor sets them. Raises ValueError
+        for a resolution <= 0, empty bounds, or no bounds and no polygons."""
+        if resolution <= 0.0:
+            raise ValueError(f"resolution must be > 0 m, got {resolution}")
+        if bounds is None:
+            if not len(polygons):
+                raise ValueError("give bounds when there are no polygons")
+            allv = np.concatenate(polygons)
+            lo, hi = allv.min(0) - margin, allv.max(0) + margin
+            bounds = (float(lo[0]), float(lo[1]), float(hi[0]), float(hi[1]))
+        x0, y0, x1, y1 = bounds
+        if not (x1 > x0 and y1 > y0):
+            raise ValueError(f"bounds must be (xmin, ymin, xmax, ymax) with max > min, got "
+                             f"{bounds}")
+        return (bounds, max(1, math.ceil((x1 - x0) / resolution)),  # columns (x)
+                max(1, math.ceil((y1 - y0) / resolution)))  # rows (y)
+
+    @property
+    def arrays(self) -> dict[str, np.ndarray]:
+        """The built raster: occupied cells, distances (m) and the padded float32 copy the
+        lookups read; what ``arrays=`` takes back."""
+        return {"occupied": self.occupied, "grid": self.grid,
+                "padded": self._flat.reshape(self.height + 2, self.width + 2)}
 
     def distance(self, xy: np.ndarray) -> np.ndarray:
         """Distance (m) to the nearest mapped surface for points ``xy`` (..., 2), world
@@ -514,19 +537,59 @@ class SonarLikelihood:
 
     def _score(self, dmin: np.ndarray, a: np.ndarray, z: np.ndarray) -> np.ndarray:
         """The tempered log-likelihood (N,) from the least end-point distances ``dmin``
-        (M, N; m, float32) of the readings ``z`` (M,; m); ``a``: (N, M) float64 scratch."""
+        (M, N; m, float32) of the readings ``z`` (M,; m); ``a``: (N, M) float64 scratch.
+
+        Elementwise in the (M, N) layout of ``dmin`` (each pass runs along the particles),
+        the sum over the beams as numpy's ``sum(axis=1)`` of the (N, M) layout adds (see
+        :func:`row_sum`): the same floats as that sum, without its per-particle calls."""
         p = self.params
-        a[...] = dmin.T  # (N, M) m, float64 from here, the layout the sum over beams had
-        sig = p.sigma_hit + p.sigma_rel * z  # (M,) m
+        m, n = dmin.shape
+        b = a.reshape(-1)[:m * n].reshape(m, n)
+        b[...] = dmin  # m, float64 from here
+        sig = (p.sigma_hit + p.sigma_rel * z)[:, None]  # (M, 1) m
         # Table 6.3: q *= z_hit prob(dist, sigma_hit) + z_random / z_max
         amp = p.z_hit / (math.sqrt(2.0 * math.pi) * sig)
-        a *= a
-        a *= -0.5 / (sig * sig)
-        np.exp(a, out=a)
-        a *= amp
-        a += self._floor
-        np.log(a, out=a)
-        return p.temper * a.sum(axis=1)
+        b *= b
+        b *= -0.5 / (sig * sig)
+        np.exp(b, out=b)
+        b *= amp
+        b += self._floor
+        np.log(b, out=b)
+        return p.temper * row_sum(b)
+
+
+def row_sum(rows: np.ndarray) -> np.ndarray:
+    """``rows.T.sum(axis=1)`` of a C-ordered copy, bit for bit, for (M, N) ``rows``: the
+    sum over the M rows, each of the N sums added in the order numpy's pairwise summation
+    adds a contiguous run of M doubles (the identity 0, then: M < 8 one after another; up
+    to 128, eight running partial sums combined as ((r0 + r1) + (r2 + r3)) + ((r4 + r5) +
+    (r6 + r7)), then the rest one after another; ``numpy/_core/src/umath/loops_utils.h``).
+    One pass per row instead of one reduction call per column (16 x 1000: 8x faster)."""
+    m = rows.shape[0]
+    if not 1 <= m <= 128:
+        return np.ascontiguousarray(rows.T).sum(axis=1)
+    if m < 8:
+        res = rows[0] + 0.0
+        for i in range(1, m):
+            res += rows[i]
+    else:
+        r = [rows[j].copy() for j in range(8)]
+        i = 8
+        while i < m - m % 8:
+            for j in range(8):
+                r[j] += rows[i + j]
+            i += 8
+        r[0] += r[1]
+        r[2] += r[3]
+        r[4] += r[5]
+        r[6] += r[7]
+        r[0] += r[2]
+        r[4] += r[6]
+        res = r[0]
+        res += r[4]
+        for rest in range(i, m):
+            res += rows[rest]
+    return 0.0 + res  # the identity the reduction starts from (-0.0 becomes 0.0, as there)
 
 
 class _Workspace:
