@@ -6,6 +6,7 @@ is what every other test runs); the switch itself is tested everywhere."""
 
 from __future__ import annotations
 
+import functools
 import math
 
 import numpy as np
@@ -149,6 +150,97 @@ def test_compiled_via_points_are_pythons(monkeypatch: pytest.MonkeyPatch) -> Non
             ours = _with(k, monkeypatch, viapoints.via_points, cluster, 4.0, 0.5, side)
             ref = _with(None, monkeypatch, viapoints.via_points, cluster, 4.0, 0.5, side)
             assert ours.shape == ref.shape and ours.tobytes() == ref.tobytes()
+
+
+def _rings(seed: int, count: int) -> list[tuple]:  # noqa: ANN202 (place_echoes' arguments)
+    """Random rings for :func:`place_echoes`: 16 beams mostly (also 1, 2, 5, 8 and 24),
+    cones of 15-45 deg, poses anywhere, and readings of four kinds: uniform with max-range
+    misses; all about the same (faces, overlaps, hypotheses); the same on a 1 in quantum
+    (equal readings); a wall with gaps. Exact and noisy sonar settings, fresh or not."""
+    rng = np.random.default_rng(seed)
+    out = []
+    for t in range(count):
+        n = int(rng.choice([16, 16, 16, 8, 24, 1, 2, 5]))
+        fov = math.radians(float(rng.choice([22.5, 30.0, 15.0, 45.0])))
+        bearings = np.radians(np.arange(n) * 360.0 / n) + float(rng.uniform(-1.0, 1.0))
+        base = rng.uniform(0.3, 3.5)
+        kind = t % 4
+        if kind == 0:
+            ranges = np.minimum(rng.uniform(0.2, 4.5, n), 4.0)
+        elif kind == 1:
+            ranges = base + rng.normal(0.0, 0.03, n)
+        elif kind == 2:
+            ranges = np.round((base + rng.normal(0.0, 0.05, n)) / 0.0254) * 0.0254
+        else:
+            ranges = np.where(rng.random(n) < 0.3, 4.0, base + rng.normal(0.0, 0.2, n))
+        fresh = None if t % 3 == 0 else rng.random(n) < 0.85
+        pose = (float(rng.uniform(-9.0, 9.0)), float(rng.uniform(-9.0, 9.0)),
+                float(rng.uniform(-7.0, 7.0)))
+        noisy = bool(t % 2)
+        out.append((ranges, bearings, pose, 0.2, 4.0, fov, fresh,
+                    float(rng.choice([2.5, 3.0, 4.0])), 0.03, 0.02, True,
+                    0.01 if noisy else 0.0, 0.0254 if noisy else 0.0, 0.02,
+                    float(rng.choice([0.0, 0.05, 0.1])), True))
+    return out
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_compiled_placement_is_pythons(seed: int, monkeypatch: pytest.MonkeyPatch) -> None:
+    """:func:`place_echoes` by the kernel and in Python on random rings: the same echoes,
+    ranges, uncertainties, guesses and face hypotheses, bit for bit (dtype and shape too),
+    and each kind of placement occurs (faces, overlaps, guesses, lone beams, hypotheses)."""
+    from nomad_pymunk.control.echomap import _place_python
+
+    k = _compiled()
+    seen = {"echoes": 0, "guesses": 0, "hypotheses": 0, "faces": 0}
+    for args in _rings(seed, 1500):
+        ours = _with(k, monkeypatch, place_echoes, *args)
+        ref = _place_python(*args)
+        assert len(ours) == len(ref)
+        for a, b in zip(ours, ref, strict=True):
+            assert a.dtype == b.dtype and a.shape == b.shape and a.tobytes() == b.tobytes()
+        pts, r, sig, gss = ref[:4]
+        seen["echoes"] += len(r)
+        seen["guesses"] += int(gss.sum())
+        seen["hypotheses"] += len(ref[5]) if len(ref) > 4 else 0
+        # an echo on a face keeps the overlap's uncertainty off the overlap's bisector
+        seen["faces"] += int(np.count_nonzero(~gss & (sig < r * math.tan(args[5] / 4)
+                                                      * 1.01)))
+    assert all(v > 50 for v in seen.values()), seen
+    # the other return shapes: without spread, guesses or hypotheses
+    for args in _rings(seed + 10, 40):
+        ranges, bearings, pose, tr, mr, fov, fresh = args[:7]
+        for kw in ({}, {"spread": True}, {"hedge_step": 0.05},
+                   {"spread": True, "guesses": True, "hedge_step": 0.05}):
+            call = functools.partial(place_echoes, **kw)
+            ours = _with(k, monkeypatch, call, ranges, bearings, pose, tr, mr, fov, fresh)
+            ref = _with(None, monkeypatch, call, ranges, bearings, pose, tr, mr, fov, fresh)
+            assert [a.tobytes() for a in ours] == [b.tobytes() for b in ref]
+            assert [a.shape for a in ours] == [b.shape for b in ref]
+
+
+def test_compiled_face_foot_is_pythons() -> None:
+    """The face's foot (the bisection of :func:`echomap._face_foot`) on random pairs of
+    readings, margins and cone geometries: the same angle bit for bit, and None as nan."""
+    from nomad_pymunk.control.echomap import _face_foot
+
+    k = _compiled()
+    rng = np.random.default_rng(5)
+    found = 0
+    for _ in range(4000):
+        near = float(rng.uniform(0.2, 3.5))
+        far = near + float(rng.choice([0.0, rng.uniform(0.0, 0.05), rng.uniform(0.0, 0.6)]))
+        half = math.radians(float(rng.choice([7.5, 11.25, 15.0])))
+        edge = float(rng.uniform(-half, half))
+        margin = float(rng.choice([0.0, 0.02, rng.uniform(0.0, 0.1)]))
+        ref = _face_foot(near, far, edge, half, 0.2, margin)
+        ours = k.face_foot(near, far, edge, half, 0.2, margin)
+        if ref is None:
+            assert math.isnan(ours)
+        else:
+            found += 1
+            assert np.float64(ours).tobytes() == np.float64(ref).tobytes()
+    assert found > 500
 
 
 def _plan_digest(p: object) -> str:

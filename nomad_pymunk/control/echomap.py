@@ -100,7 +100,44 @@ def place_echoes(
     it and an echo placed on a face keep the overlap's 3.75 deg. The echoes that keep the
     whole cone are the *guesses* flagged with ``guesses``: the echo map does not let a
     better-localised cell explain them away (:meth:`EchoMap.add`, ``firm``).
+
+    With the compiled kernels (:mod:`.jit`) the ring is placed by :func:`.kernels.place`,
+    the same floats bit for bit (tests/test_kernels.py); else by :func:`_place_python`.
     """
+    k = jit.kernels()
+    if k is None:
+        return _place_python(ranges, bearings, pose, turret_radius, max_range, fov, fresh,
+                             map_range, same_abs, same_rel, spread, range_sigma,
+                             range_quantum, face_margin, hedge_step, guesses)
+    r = np.ascontiguousarray(ranges, dtype=float)
+    n = r.size
+    fr = (np.ones(n, dtype=bool) if fresh is None
+          else np.ascontiguousarray(fresh, dtype=bool))
+    nb_j, nb_edge, nb_pos = _neighbour_table(tuple(np.asarray(bearings, dtype=float)
+                                                   .tolist()), fov)
+    x, y, th = pose
+    pts, rng, sig, gss, hyp, hyp_r, hyp_s = k.place(
+        r, np.ascontiguousarray(bearings, dtype=float), fr, nb_j, nb_edge, nb_pos,
+        float(x), float(y), float(th), float(turret_radius), float(max_range), float(fov),
+        float(map_range), float(same_abs), float(same_rel), float(range_quantum),
+        float(face_margin), float(hedge_step), 3.0 * math.sqrt(2.0) * range_sigma)
+    res: tuple[np.ndarray, ...] = (pts, rng)
+    if spread:
+        res += (sig,)
+        if guesses:
+            res += (gss,)
+    if hedge_step > 0.0:
+        res += (hyp, hyp_r, hyp_s)
+    return res
+
+
+def _place_python(
+    ranges: np.ndarray, bearings: np.ndarray, pose: tuple[float, float, float],
+    turret_radius: float, max_range: float, fov: float, fresh: np.ndarray | None,
+    map_range: float, same_abs: float, same_rel: float, spread: bool, range_sigma: float,
+    range_quantum: float, face_margin: float, hedge_step: float, guesses: bool,
+) -> tuple[np.ndarray, ...]:
+    """:func:`place_echoes` in Python (the reference, and the code without numba)."""
     r: list[float] = np.asarray(ranges, dtype=float).tolist()
     b: tuple[float, ...] = tuple(np.asarray(bearings, dtype=float).tolist())
     n = len(r)
@@ -218,6 +255,23 @@ def _overlapping_neighbours(bearings: tuple[float, ...], fov: float
                 row.append((j, gap - math.copysign(half, gap), gap > 0.0))
         out.append(tuple(row))
     return tuple(out)
+
+
+@functools.lru_cache(maxsize=8)
+def _neighbour_table(bearings: tuple[float, ...], fov: float
+                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`_overlapping_neighbours` as arrays for :func:`.kernels.place`, (n, 2) each:
+    the neighbour (-1 where a beam has fewer than two), its cone edge nearest our axis
+    (rad) and whether it lies on the positive side."""
+    n = len(bearings)
+    nb_j = np.full((n, 2), -1, dtype=np.int64)
+    nb_edge = np.zeros((n, 2))
+    nb_pos = np.zeros((n, 2), dtype=bool)
+    if n >= 3:
+        for i, row in enumerate(_overlapping_neighbours(bearings, fov)):
+            for q, (j, edge, pos) in enumerate(row):
+                nb_j[i, q], nb_edge[i, q], nb_pos[i, q] = j, edge, pos
+    return nb_j, nb_edge, nb_pos
 
 
 def _face_foot(r_near: float, r_far: float, edge: float, half: float, turret: float,

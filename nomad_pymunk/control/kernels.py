@@ -500,3 +500,173 @@ def cone_min(flat: np.ndarray, pw: int, hi_x: float, hi_y: float, inside: bool,
                     best = d
             out[b, q] = best
     return out
+
+
+# --------------------------------------------------------------------------- echo placement
+
+
+@_jit
+def _pmin(a: float, b: float) -> float:
+    """Python's ``min(a, b)`` of two floats: ``a`` unless ``b < a`` (so the same float on
+    ties and signed zeros, where the C ``fmin`` may choose the other)."""
+    return b if b < a else a
+
+
+@_jit
+def _pmax(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` of two floats: ``a`` unless ``b > a``."""
+    return b if b > a else a
+
+
+@_jit
+def _face_far(psi: float, r_near: float, c1: float, s1: float, e: float) -> float:
+    """``far(psi)`` of :func:`.echomap._face_foot`, m: its operations in its order."""
+    return (r_near + c1 * math.cos(psi) - s1 * math.sin(psi)) / math.cos(e - psi)
+
+
+@_jit
+def face_foot(r_near: float, r_far: float, edge: float, half: float, turret: float,
+              margin: float) -> float:
+    """:func:`.echomap._face_foot`, rad, with nan for its None (its answer is never nan:
+    a nan reading fails both its tests and ends its bisection on a finite angle)."""
+    e = abs(edge)
+    g = e + half
+    c1, s1 = turret * (1.0 - math.cos(g)), turret * math.sin(g)
+    if r_far <= _face_far(e, r_near, c1, s1, e) + margin:
+        return np.nan
+    lo, hi = -half, e
+    if r_far >= _face_far(lo, r_near, c1, s1, e):
+        return lo
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if _face_far(mid, r_near, c1, s1, e) > r_far:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@_jit
+def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, nb_j: np.ndarray,
+          nb_edge: np.ndarray, nb_pos: np.ndarray, x: float, y: float, th: float,
+          turret: float, max_range: float, fov: float, map_range: float, same_abs: float,
+          same_rel: float, range_quantum: float, face_margin: float, hedge_step: float,
+          noise_k: float
+          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
+                     np.ndarray, np.ndarray]:
+    """:func:`.echomap.place_echoes` of one ring (ranges ``r``, bearings ``b`` (n,), rad,
+    ``fr`` fresh (n,) bool), its floats step for step: echo points (k, 2), ranges (k,),
+    lateral uncertainties (k,), guesses (k,) bool, and the face hypotheses' points (h, 2),
+    ranges (h,) and uncertainties (h,), m. The ring's fixed geometry comes from
+    :func:`.echomap._overlapping_neighbours` as arrays (n, 2): neighbour ``nb_j`` (-1: no
+    more), its edge ``nb_edge`` (rad) and side ``nb_pos``; ``noise_k`` is the caller's
+    ``3 sqrt(2) range_sigma`` (Python's float)."""
+    n = r.size
+    no_echo = max_range - 1e-6
+    half = 0.5 * fov
+    out = np.empty((n, 2))
+    rng = np.empty(n)
+    sig = np.empty(n)
+    gss = np.empty(n, np.bool_)
+    cap = 4 * n + 16
+    hyp = np.empty((cap, 2))
+    hyp_r = np.empty(cap)
+    hyp_s = np.empty(cap)
+    hedges = np.empty((2, 3))
+    k = 0
+    h = 0
+    for i in range(n):
+        ri = r[i]
+        if not (ri < no_echo and fr[i] and ri <= map_range):
+            continue
+        lo, hi = -half, half
+        guess = False
+        same = 0
+        w_face = 0.0
+        xlo, xhi = -half, half
+        nh = 0
+        if n >= 3:
+            tol = same_abs + same_rel * ri
+            for q in range(2):
+                j = nb_j[i, q]
+                if j < 0:
+                    break
+                edge, pos = nb_edge[i, q], nb_pos[i, q]
+                rj = r[j]
+                diff = rj - ri if rj < no_echo else np.inf
+                face = np.nan
+                if abs(diff) <= tol:
+                    face = face_foot(_pmin(ri, rj), _pmax(ri, rj), edge, half, turret,
+                                     face_margin + noise_k * _pmax(ri, rj) + range_quantum)
+                if not np.isnan(face):
+                    at = (face if diff > 0.0 else half) * (1.0 if pos else -1.0)
+                    lo, hi = _pmax(lo, at), _pmin(hi, at)
+                    w_face = 0.5 * (half - abs(edge))
+                elif abs(diff) <= tol:
+                    if pos:
+                        lo = _pmax(lo, edge)
+                    else:
+                        hi = _pmin(hi, edge)
+                    same += 1
+                    if hedge_step > 0.0 and (diff >= 0.0 or -diff <= noise_k * ri
+                                             + range_quantum):
+                        far = rj if diff > 0.0 else ri + 0.5 * range_quantum
+                        foot = face_foot(ri, far, edge, half, turret, 0.0)
+                        if not np.isnan(foot):
+                            sgn = 1.0 if pos else -1.0
+                            hedges[nh, 0] = foot * sgn
+                            hedges[nh, 1] = abs(edge) * sgn
+                            hedges[nh, 2] = 0.5 * (half - abs(edge))
+                            nh += 1
+                elif diff > tol:
+                    if pos:
+                        hi = _pmin(hi, edge)
+                        xhi = _pmin(xhi, edge)
+                    else:
+                        lo = _pmax(lo, edge)
+                        xlo = _pmax(xlo, edge)
+                else:
+                    if pos:
+                        lo = _pmax(lo, half)
+                    else:
+                        hi = _pmin(hi, -half)
+                    guess = True
+        off = 0.5 * (lo + hi) if lo <= hi else 0.0
+        if w_face != 0.0 and lo <= hi:
+            w = w_face
+        elif same == 2 and not guess:
+            w = 0.5 * (half - abs(nb_edge[i, 0]))
+        else:
+            w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
+        a = th + b[i]
+        ox, oy = x + turret * math.cos(a), y + turret * math.sin(a)
+        out[k, 0] = ox + ri * math.cos(a + off)
+        out[k, 1] = oy + ri * math.sin(a + off)
+        rng[k] = ri
+        sig[k] = ri * math.tan(w)
+        gss[k] = w == half
+        k += 1
+        for t in range(nh):  # _hedge_angles
+            foot, edge = hedges[t, 0], hedges[t, 1]
+            a0, a1 = _pmax(_pmin(foot, edge), xlo), _pmin(_pmax(foot, edge), xhi)
+            if a1 <= a0:
+                continue
+            m = max(1, math.ceil(ri * (a1 - a0) / hedge_step))
+            start = a0 if foot <= edge else a1
+            d = (a1 - a0) / m if foot <= edge else -(a1 - a0) / m
+            if h + m > cap:
+                cap = 2 * (h + m)
+                hyp2, hyp_r2, hyp_s2 = np.empty((cap, 2)), np.empty(cap), np.empty(cap)
+                hyp2[:h] = hyp[:h]
+                hyp_r2[:h] = hyp_r[:h]
+                hyp_s2[:h] = hyp_s[:h]
+                hyp, hyp_r, hyp_s = hyp2, hyp_r2, hyp_s2
+            hs = ri * math.tan(hedges[t, 2])
+            for q in range(m):
+                psi = start + q * d
+                hyp[h, 0] = ox + ri * math.cos(a + psi)
+                hyp[h, 1] = oy + ri * math.sin(a + psi)
+                hyp_r[h] = ri
+                hyp_s[h] = hs
+                h += 1
+    return out[:k], rng[:k], sig[:k], gss[:k], hyp[:h], hyp_r[:h], hyp_s[:h]
