@@ -62,6 +62,33 @@ def test_compiled_insertion_is_numpys(seed: int) -> None:
     assert a.replaced > 0  # the scans did exercise replacement
 
 
+@pytest.mark.parametrize("seed", range(6))
+def test_compiled_insertion_with_firm_echoes_is_numpys(seed: int) -> None:
+    """Scans with some echoes firm (guesses: inserted after the others, never explained,
+    replacing nothing), in one kernel call: the same cells, keys, slots, sums and new
+    echoes as numpy's two passes; also where a firm echo shares a new cell with an earlier
+    echo of the scan, and near the capacity (where the map falls back to the loop)."""
+    rng = np.random.default_rng(100 + seed)
+    a, b = _pair()
+    small_a, small_b = _pair()
+    for m in (small_a, small_b):
+        m.__init__(capacity=40)
+    small_a._jit, small_b._jit = _compiled(), None
+    firms = full = 0
+    for pts, r, robot, sig in _scans(seed):
+        firm = rng.random(len(r)) < 0.3
+        if len(r) > 1 and rng.random() < 0.3:
+            pts = pts.copy()
+            pts[-1] = pts[0] + 0.01  # the same new cell as the first echo, maybe firm
+        firms += int(firm.sum())
+        full += small_a._n + len(r) > small_a.capacity
+        for x, y in ((a, b), (small_a, small_b)):
+            nx, ny = x.add(pts, r, robot, sig, firm), y.add(pts, r, robot, sig, firm)
+            assert nx.shape == ny.shape and nx.tobytes() == ny.tobytes()
+            assert _state(x) == _state(y)
+    assert firms > 50 and a.replaced > 0 and full > 5
+
+
 @pytest.mark.parametrize("seed", range(3))
 def test_compiled_carving_is_numpys(seed: int) -> None:
     """Ring scans from a moving, turning robot among random echoes: cells carved (so both
@@ -217,6 +244,30 @@ def test_compiled_placement_is_pythons(seed: int, monkeypatch: pytest.MonkeyPatc
             ref = _with(None, monkeypatch, call, ranges, bearings, pose, tr, mr, fov, fresh)
             assert [a.tobytes() for a in ours] == [b.tobytes() for b in ref]
             assert [a.shape for a in ours] == [b.shape for b in ref]
+
+
+def test_compiled_neighbours_are_pythons() -> None:
+    """The ring's overlapping neighbours (Python's float ``%`` and ``copysign``) on random
+    rings, evenly spaced or not, cones narrower and wider than the spacing: the same
+    neighbours, edges (bit for bit) and sides."""
+    from nomad_pymunk.control.echomap import _overlapping_neighbours
+
+    k = _compiled()
+    rng = np.random.default_rng(8)
+    for t in range(300):
+        n = int(rng.integers(3, 30))
+        b = (np.radians(np.arange(n) * 360.0 / n) if t % 2
+             else np.sort(rng.uniform(-7.0, 7.0, n)))
+        fov = float(rng.uniform(0.05, 1.5))
+        nb_j = np.zeros((n, 2), dtype=np.int64)
+        nb_edge, nb_pos = np.zeros((n, 2)), np.zeros((n, 2), dtype=bool)
+        k.neighbours(b, fov, nb_j, nb_edge, nb_pos)
+        ref = _overlapping_neighbours(tuple(b.tolist()), fov)
+        for i, row in enumerate(ref):
+            got = [(int(nb_j[i, q]), float(nb_edge[i, q]), bool(nb_pos[i, q]))
+                   for q in range(2) if nb_j[i, q] >= 0]
+            assert [(j, np.float64(e).tobytes(), p) for j, e, p in got] == [
+                (j, np.float64(e).tobytes(), p) for j, e, p in row]
 
 
 def test_compiled_face_foot_is_pythons() -> None:

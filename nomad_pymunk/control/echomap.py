@@ -113,21 +113,26 @@ def place_echoes(
     n = r.size
     fr = (np.ones(n, dtype=bool) if fresh is None
           else np.ascontiguousarray(fresh, dtype=bool))
-    nb_j, nb_edge, nb_pos = _neighbour_table(tuple(np.asarray(bearings, dtype=float)
-                                                   .tolist()), fov)
+    bb = np.ascontiguousarray(bearings, dtype=float)
     x, y, th = pose
-    pts, rng, sig, gss, hyp, hyp_r, hyp_s = k.place(
-        r, np.ascontiguousarray(bearings, dtype=float), fr, nb_j, nb_edge, nb_pos,
-        float(x), float(y), float(th), float(turret_radius), float(max_range), float(fov),
-        float(map_range), float(same_abs), float(same_rel), float(range_quantum),
-        float(face_margin), float(hedge_step), 3.0 * math.sqrt(2.0) * range_sigma)
-    res: tuple[np.ndarray, ...] = (pts, rng)
+    args = (r, bb, fr, float(x), float(y), float(th), float(turret_radius), float(max_range),
+            float(fov), float(map_range), float(same_abs), float(same_rel),
+            float(range_quantum), float(face_margin), float(hedge_step),
+            3.0 * math.sqrt(2.0) * range_sigma)
+    out, rs, gss = np.empty((n, 2)), np.empty((2, n)), np.empty(n, dtype=bool)
+    room = 4 * n + 16 if hedge_step > 0.0 else 0
+    hyp, hrs = np.empty((room, 2)), np.empty((2, room))
+    m, h = k.place(*args, out, rs, gss, hyp, hrs)
+    if h < 0:  # more hypotheses than room for them: again, with room
+        hyp, hrs = np.empty((-h, 2)), np.empty((2, -h))
+        m, h = k.place(*args, out, rs, gss, hyp, hrs)
+    res: tuple[np.ndarray, ...] = (out[:m], rs[0, :m])
     if spread:
-        res += (sig,)
+        res += (rs[1, :m],)
         if guesses:
-            res += (gss,)
+            res += (gss[:m],)
     if hedge_step > 0.0:
-        res += (hyp, hyp_r, hyp_s)
+        res += (hyp[:h], hrs[0, :h], hrs[1, :h])
     return res
 
 
@@ -255,23 +260,6 @@ def _overlapping_neighbours(bearings: tuple[float, ...], fov: float
                 row.append((j, gap - math.copysign(half, gap), gap > 0.0))
         out.append(tuple(row))
     return tuple(out)
-
-
-@functools.lru_cache(maxsize=8)
-def _neighbour_table(bearings: tuple[float, ...], fov: float
-                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """:func:`_overlapping_neighbours` as arrays for :func:`.kernels.place`, (n, 2) each:
-    the neighbour (-1 where a beam has fewer than two), its cone edge nearest our axis
-    (rad) and whether it lies on the positive side."""
-    n = len(bearings)
-    nb_j = np.full((n, 2), -1, dtype=np.int64)
-    nb_edge = np.zeros((n, 2))
-    nb_pos = np.zeros((n, 2), dtype=bool)
-    if n >= 3:
-        for i, row in enumerate(_overlapping_neighbours(bearings, fov)):
-            for q, (j, edge, pos) in enumerate(row):
-                nb_j[i, q], nb_edge[i, q], nb_pos[i, q] = j, edge, pos
-    return nb_j, nb_edge, nb_pos
 
 
 def _face_foot(r_near: float, r_far: float, edge: float, half: float, turret: float,
@@ -466,6 +454,9 @@ class EchoMap:
         the plain loop, used when the map may fill up during the scan (an eviction
         renumbers the cells) or without replacement. tests/test_echomap.py checks that
         the two give the same map, bit for bit."""
+        if (self._jit is not None and sig is not None and self.vague_ratio > 0.0
+                and self._n + len(rng) <= self.capacity):
+            return self._add_jit(pts, rng, robot, sig, firm)
         if firm is not None and firm.any():
             keep = ~firm
             sg = np.asarray(sig, dtype=float) if sig is not None else np.zeros(len(rng))
@@ -626,31 +617,56 @@ class EchoMap:
     def _add_scan_jit(self, pl: list[list[float]], pts: np.ndarray, rng: np.ndarray,
                       robot: tuple[float, float], sg: np.ndarray, dist: list[float]
                       ) -> np.ndarray:
-        """:meth:`_add_scan` by the compiled kernel (:func:`.kernels.add_scan`), the cell
-        keys and the key -> slot dictionary kept here: each echo's key and slot (-1: a key
-        not in the map; the echoes of one new key share the first one's slot)."""
+        """:meth:`_add_scan` by the compiled kernel (:func:`.kernels.add_echoes`, all the
+        echoes judged; it takes the distances ``dist`` again itself, the same floats)."""
+        return self._add_jit(pts, rng, robot, sg, None)
+
+    def _add_jit(self, pts: np.ndarray, rng: np.ndarray, robot: tuple[float, float],
+                 sig: np.ndarray, firm: np.ndarray | None) -> np.ndarray:
+        """:meth:`add` with replacement when no eviction can happen (``n + k`` within the
+        capacity), by the compiled kernel (:func:`.kernels.add_echoes`): the echoes not
+        ``firm`` as :meth:`_add_scan` adds them, then the firm ones as :meth:`_add_firm`
+        does, in one call. The cell keys and the key -> slot dictionary are kept here:
+        each echo's key and slot (-1: a key not in the map; the echoes of one new key
+        share the first one's slot), in the order the echoes go in."""
+        if self._dr_from != (robot[0], robot[1]):  # else carve() has just computed them
+            self._distances(robot)
+        k = len(rng)
+        if firm is None:
+            order = list(range(k))
+            judged = k
+        else:
+            fl = firm.tolist()
+            order = [j for j in range(k) if not fl[j]]
+            judged = len(order)
+            order += [j for j in range(k) if fl[j]]
+        pl = pts.tolist()
         inv = 1.0 / self.cell
         floor, get = math.floor, self._slot.get
         keys, slots, group, first = [], [], [], {}
-        for j, (px, py) in enumerate(pl):
+        for p, j in enumerate(order):
+            px, py = pl[j]
             key = (floor(px * inv), floor(py * inv))  # as _insert keys the cell
             keys.append(key)
             i = get(key)
             slots.append(-1 if i is None else i)
-            group.append(j if i is not None else first.setdefault(key, j))
+            group.append(p if i is not None else first.setdefault(key, p))
         n0 = self._n
-        n, self._reach_max, replaced, new, opened = self._jit.add_scan(
+        new = np.empty((k, 2))
+        opened = np.empty(k, dtype=np.int64)
+        n, self._reach_max, replaced, q = self._jit.add_echoes(
             self._w, self._wx, self._wy, self._best, self._sig, self._alive, self._cx,
-            self._cy, self._reach, self._dr, n0, pts, rng, sg, np.array(dist, dtype=float),
-            np.array(slots, dtype=np.int64), np.array(group, dtype=np.int64),
-            float(robot[0]), float(robot[1]), self.vague_ratio, self.tan_half, self.cell,
-            self._reach_max)
-        for i, j in enumerate(opened.tolist(), start=n0):
-            self._slot[keys[j]] = i
-            self._keys.append(keys[j])
+            self._cy, self._reach, self._dr, n0, np.ascontiguousarray(pts, dtype=float),
+            np.ascontiguousarray(rng, dtype=float), np.ascontiguousarray(sig, dtype=float),
+            np.array(order, dtype=np.int64), judged, np.array(slots, dtype=np.int64),
+            np.array(group, dtype=np.int64), float(robot[0]), float(robot[1]),
+            self.vague_ratio, self.tan_half, self.cell, self._reach_max, new, opened)
+        for i, p in enumerate(opened[:n - n0].tolist(), start=n0):
+            self._slot[keys[p]] = i
+            self._keys.append(keys[p])
         self._n = n
         self.replaced += replaced
-        return new
+        return new[:q]
 
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
         """Delete cells that this scan shows are empty. A reading is the nearest echo in the
@@ -694,18 +710,22 @@ class EchoMap:
         n, jit = self._n, self._jit
         x, y, th = obs.pose
         dr = self._dr[:n]
-        any_beam, near, ox, oy, beams, short = jit.carve_near(
-            np.asarray(obs.ranges, dtype=float), np.asarray(obs.fresh, dtype=bool),
-            obs.max_range, obs.turret_radius, tol_abs, tol_rel, self.map_range,
-            self._cx[:n], self._cy[:n], self._alive[:n], self._best[:n], x, y, dr)
-        if not any_beam:
+        ranges = np.ascontiguousarray(obs.ranges, dtype=float)
+        nb = ranges.size
+        near, ox, oy = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
+        beams, short = np.empty(nb, dtype=np.int64), np.empty(nb)
+        b, m = jit.carve_near(
+            ranges, np.ascontiguousarray(obs.fresh, dtype=bool), obs.max_range,
+            obs.turret_radius, tol_abs, tol_rel, self.map_range, self._cx[:n], self._cy[:n],
+            self._alive[:n], self._best[:n], x, y, dr, near, ox, oy, beams, short)
+        if b == 0:
             return 0
         self._dr_from = (x, y)
-        if near.size == 0:
+        if m == 0:
             return 0
-        return jit.carve_through(near, np.arctan2(oy, ox), dr, th,
-                                 np.asarray(obs.bearings, dtype=float), beams, short,
-                                 0.5 * obs.fov, self._alive[:n])
+        return jit.carve_through(near[:m], np.arctan2(oy[:m], ox[:m]), dr, th,
+                                 np.ascontiguousarray(obs.bearings, dtype=float), beams[:b],
+                                 short[:b], 0.5 * obs.fov, self._alive[:n])
 
     def _evict(self, robot: tuple[float, float]) -> None:
         pts_all = np.column_stack([self._wx[: self._n], self._wy[: self._n]])

@@ -27,6 +27,8 @@ import math
 import numba
 import numpy as np
 
+from ..sim.raycast import py_hypot
+
 _jit = numba.njit(cache=True, nogil=True)
 
 
@@ -89,17 +91,16 @@ def scan_pairs(dr: np.ndarray, alive: np.ndarray, sig: np.ndarray, reach: np.nda
 def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: float,
                tol_abs: float, tol_rel: float, map_range: float, cxa: np.ndarray,
                cya: np.ndarray, alive: np.ndarray, best: np.ndarray, x: float, y: float,
-               dr: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray,
-                                        np.ndarray, np.ndarray]:
+               dr: np.ndarray, near: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+               beams: np.ndarray, short: np.ndarray) -> tuple[int, int]:
     """The first half of :meth:`.echomap.EchoMap.carve` over ``n`` cells (the map's arrays
-    sliced to its ``n``): the beams that carve (fresh, an echo) and their ``short`` (m);
-    if there are any (else False and nothing written), every cell's distance from (x, y)
-    written into ``dr`` (m), and the cells alive, nearer than the largest ``short`` and the
-    map range, and seen only from farther than they are now, with their offsets from
-    (x, y), m. Returns (any beam, cells, offsets x, offsets y, beams, short)."""
+    sliced to its ``n``): the beams that carve (fresh, an echo) into ``beams`` and their
+    ``short`` (m) into ``short`` (both (nb,)); if there are any (else nothing more
+    written), every cell's distance from (x, y) written into ``dr`` (m), and the cells
+    alive, nearer than the largest ``short`` and the map range, and seen only from farther
+    than they are now into ``near``, with their offsets from (x, y) into ``ox``, ``oy``
+    (m; all (n,)). Returns how many beams and how many cells."""
     nb = ranges.size
-    beams = np.empty(nb, np.int64)
-    short = np.empty(nb)
     no_echo = max_range - 1e-6
     b = 0
     for i in range(nb):
@@ -108,12 +109,9 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
             beams[b] = i
             short[b] = reach - tol_abs - tol_rel * reach
             b += 1
-    n = cxa.size
-    near = np.empty(n, np.int64)
-    ox = np.empty(n)
-    oy = np.empty(n)
     if b == 0:
-        return False, near[:0], ox[:0], oy[:0], beams[:0], short[:0]
+        return 0, 0
+    n = cxa.size
     limit = map_range + turret
     smax = short[0]
     for i in range(1, b):
@@ -128,7 +126,7 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
         if alive[i] and d < limit and best[i] + turret > d:
             near[m], ox[m], oy[m] = i, dx, dy
             m += 1
-    return True, near[:m], ox[:m], oy[:m], beams[:b], short[:b]
+    return b, m
 
 
 @_jit
@@ -154,24 +152,38 @@ def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, th: float,
 
 
 @_jit
-def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
-             sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
-             reach: np.ndarray, dr: np.ndarray, n: int, pts: np.ndarray, rng: np.ndarray,
-             sg: np.ndarray, dist: np.ndarray, slot: np.ndarray, group: np.ndarray,
-             rx: float, ry: float, vague_ratio: float, tan_half: float, cell: float,
-             reach_max: float) -> tuple[int, float, int, np.ndarray, np.ndarray]:
-    """:meth:`.echomap.EchoMap._add_scan` on the map's arrays (whole capacity, written in
-    place; ``n`` cells in use): the scan's pair tests (:func:`scan_pairs`), then its echoes
-    in order, each skipped if explained, else stored into its cell (:meth:`_insert` and
-    :meth:`_store`'s arithmetic), then replacing. The dictionary from cell keys to slots
-    stays in Python: ``slot`` (k,) is echo j's cell's slot, -1 for a key not in the map,
-    and ``group`` (k,) the first echo of the scan with the same new key. ``rx, ry``: the
-    robot, m. Returns the new ``n``, the new reach bound, the cells replaced, the echoes
-    that opened an empty cell (q, 2) and, per cell opened at ``n`` and beyond, the echo
-    whose key it has."""
-    ec, ep, rc, rp = scan_pairs(dr[:n], alive[:n], sig[:n], reach[:n], cx[:n], cy[:n], pts,
-                                rng, sg, dist, vague_ratio, tan_half, cell, reach_max)
-    k = rng.size
+def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
+               sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+               reach: np.ndarray, dr: np.ndarray, n: int, pts: np.ndarray, rng: np.ndarray,
+               sg: np.ndarray, order: np.ndarray, judged: int, slot: np.ndarray,
+               group: np.ndarray, rx: float, ry: float, vague_ratio: float, tan_half: float,
+               cell: float, reach_max: float, new: np.ndarray, opened: np.ndarray
+               ) -> tuple[int, float, int, int]:
+    """:meth:`.echomap.EchoMap.add` on the map's arrays (whole capacity, written in place;
+    ``n`` cells in use), when no eviction can happen: the echoes ``order[:judged]`` as
+    :meth:`_add_scan` adds them (the pair tests of :func:`scan_pairs` against the cells as
+    they were before the scan, each echo in turn skipped if explained, else stored into
+    its cell (:meth:`_insert` and :meth:`_store`'s arithmetic), then replacing), then the
+    firm ones ``order[judged:]`` as :meth:`_add_firm` does (stored, no tests). Each
+    echo's distance from the robot (rx, ry), m, is Python's ``math.hypot``
+    (:func:`..sim.raycast.py_hypot`). The dictionary from cell keys to slots stays in
+    Python: ``slot`` (k,) is the slot of the cell of the echo ``order[p]``, -1 for a key
+    not in the map, and ``group`` (k,) the first position with the same new key.
+    Writes the echoes that opened an empty cell into ``new`` (k, 2) and, per cell opened
+    at ``n`` and beyond, the position whose key it has into ``opened`` (k,). Returns the
+    new ``n``, the new reach bound, the cells replaced and how many echoes went into
+    ``new``."""
+    k = order.size
+    jp = np.empty((judged, 2))
+    jr = np.empty(judged)
+    js = np.empty(judged)
+    dist = np.empty(judged)
+    for p in range(judged):
+        j = order[p]
+        jp[p, 0], jp[p, 1], jr[p], js[p] = pts[j, 0], pts[j, 1], rng[j], sg[j]
+        dist[p] = py_hypot(pts[j, 0] - rx, pts[j, 1] - ry)
+    ec, ep, rc, rp = scan_pairs(dr[:n], alive[:n], sig[:n], reach[:n], cx[:n], cy[:n], jp,
+                                jr, js, dist, vague_ratio, tan_half, cell, reach_max)
     cap = w.size
     stored = np.zeros(cap, np.bool_)  # in the scan's ``now``: stored into by this scan
     dead = np.zeros(cap, np.bool_)  # deleted by this scan and not stored since
@@ -179,41 +191,42 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
     now = np.empty(k, np.int64)  # the cells stored into, in order
     n_now = 0
     alloc = np.full(k, -1, np.int64)  # per group leader: the slot it opened
-    opened = np.empty(k, np.int64)
-    new = np.empty((k, 2))
     q = 0
     n0 = n
     replaced = 0
-    for j in range(k):
-        px, py, r, s, dj = pts[j, 0], pts[j, 1], rng[j], sg[j], dist[j]
-        skip = False
-        for e in range(ep[j], ep[j + 1]):
-            if not changed[ec[e]]:
-                skip = True  # explained by a cell the scan has not changed
-                break
-        if skip:
-            continue
-        if n_now:
-            vs, tol, arc = vague_ratio * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
-            for t in range(n_now):
-                c = now[t]
-                if (sig[c] <= vs and abs(dr[c] - dj) <= tol
-                        and math.hypot(cx[c] - px, cy[c] - py) <= arc and not dead[c]):
-                    skip = True  # explained by a cell this scan stored into
+    for p in range(k):
+        j = order[p]
+        px, py, r, s = pts[j, 0], pts[j, 1], rng[j], sg[j]
+        if p < judged:
+            dj = dist[p]
+            skip = False
+            for e in range(ep[p], ep[p + 1]):
+                if not changed[ec[e]]:
+                    skip = True  # explained by a cell the scan has not changed
                     break
             if skip:
                 continue
+            if n_now:
+                vs, tol, arc = vague_ratio * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
+                for t in range(n_now):
+                    c = now[t]
+                    if (sig[c] <= vs and abs(dr[c] - dj) <= tol
+                            and math.hypot(cx[c] - px, cy[c] - py) <= arc and not dead[c]):
+                        skip = True  # explained by a cell this scan stored into
+                        break
+                if skip:
+                    continue
         # _insert
         wj = 1.0 / (r * r + 0.01)
-        i = slot[j]
+        i = slot[p]
         if i < 0:
-            g = group[j]
+            g = group[p]
             i = alloc[g]
             if i < 0:
                 i = n
                 n += 1
                 alloc[g] = i
-                opened[i - n0] = j
+                opened[i - n0] = p
         if not alive[i]:  # a key not in the map, or a cell deleted since
             alive[i] = True
             new[q, 0], new[q, 1] = px, py
@@ -230,6 +243,8 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
         if rch > reach_max:
             reach_max = rch
         dr[i] = math.hypot(ccx - rx, ccy - ry)
+        if p >= judged:
+            continue  # a firm echo: it replaces nothing
         if not stored[i]:
             stored[i] = True
             now[n_now] = i
@@ -237,7 +252,7 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
         dead[i] = False
         changed[i] = True
         # replacing: the cells the scan has not changed, then those it stored into
-        for e in range(rp[j], rp[j + 1]):
+        for e in range(rp[p], rp[p + 1]):
             c = rc[e]
             if not changed[c]:
                 alive[c] = False
@@ -251,7 +266,7 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
                 alive[c] = False
                 dead[c] = True
                 replaced += 1
-    return n, reach_max, replaced, new[:q], opened[:n - n0]
+    return n, reach_max, replaced, q
 
 
 @_jit
@@ -547,31 +562,50 @@ def face_foot(r_near: float, r_far: float, edge: float, half: float, turret: flo
 
 
 @_jit
-def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, nb_j: np.ndarray,
-          nb_edge: np.ndarray, nb_pos: np.ndarray, x: float, y: float, th: float,
+def neighbours(b: np.ndarray, fov: float, nb_j: np.ndarray, nb_edge: np.ndarray,
+               nb_pos: np.ndarray) -> None:
+    """:func:`.echomap._overlapping_neighbours` of the bearings ``b`` (n >= 3, rad) into
+    (n, 2) arrays: each beam's neighbours whose cones overlap it (-1 where there are fewer
+    than two), their cone edge nearest its axis (rad) and side; Python's float ``%``
+    (numba's is CPython's ``float_rem``) and ``copysign``, the same floats."""
+    n = b.size
+    half = 0.5 * fov
+    for i in range(n):
+        q = 0
+        for j in ((i - 1) % n, (i + 1) % n):
+            gap = (b[j] - b[i] + math.pi) % (2.0 * math.pi) - math.pi
+            if abs(gap) < fov:
+                nb_j[i, q] = j
+                nb_edge[i, q] = gap - math.copysign(half, gap)
+                nb_pos[i, q] = gap > 0.0
+                q += 1
+        for t in range(q, 2):
+            nb_j[i, t] = -1
+
+
+@_jit
+def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, x: float, y: float, th: float,
           turret: float, max_range: float, fov: float, map_range: float, same_abs: float,
           same_rel: float, range_quantum: float, face_margin: float, hedge_step: float,
-          noise_k: float
-          ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray,
-                     np.ndarray, np.ndarray]:
+          noise_k: float, out: np.ndarray, rs: np.ndarray, gss: np.ndarray, hyp: np.ndarray,
+          hrs: np.ndarray) -> tuple[int, int]:
     """:func:`.echomap.place_echoes` of one ring (ranges ``r``, bearings ``b`` (n,), rad,
-    ``fr`` fresh (n,) bool), its floats step for step: echo points (k, 2), ranges (k,),
-    lateral uncertainties (k,), guesses (k,) bool, and the face hypotheses' points (h, 2),
-    ranges (h,) and uncertainties (h,), m. The ring's fixed geometry comes from
-    :func:`.echomap._overlapping_neighbours` as arrays (n, 2): neighbour ``nb_j`` (-1: no
-    more), its edge ``nb_edge`` (rad) and side ``nb_pos``; ``noise_k`` is the caller's
+    ``fr`` fresh (n,) bool), its floats step for step: writes the echo points into ``out``
+    (n, 2), their ranges and lateral uncertainties into ``rs`` (2, n) and whether they are
+    guesses into ``gss`` (n,), and the face hypotheses' points into ``hyp`` (h, 2), their
+    ranges and uncertainties into ``hrs`` (2, h), m. Returns how many echoes and how many
+    hypotheses, or minus the hypotheses' count when there are more than ``hyp`` holds
+    (then call again with room for them). ``noise_k`` is the caller's
     ``3 sqrt(2) range_sigma`` (Python's float)."""
     n = r.size
     no_echo = max_range - 1e-6
     half = 0.5 * fov
-    out = np.empty((n, 2))
-    rng = np.empty(n)
-    sig = np.empty(n)
-    gss = np.empty(n, np.bool_)
-    cap = 4 * n + 16
-    hyp = np.empty((cap, 2))
-    hyp_r = np.empty(cap)
-    hyp_s = np.empty(cap)
+    nb_j = np.full((n, 2), -1, np.int64)
+    nb_edge = np.zeros((n, 2))
+    nb_pos = np.zeros((n, 2), np.bool_)
+    if n >= 3:
+        neighbours(b, fov, nb_j, nb_edge, nb_pos)
+    cap = hyp.shape[0]
     hedges = np.empty((2, 3))
     k = 0
     h = 0
@@ -642,8 +676,8 @@ def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, nb_j: np.ndarray,
         ox, oy = x + turret * math.cos(a), y + turret * math.sin(a)
         out[k, 0] = ox + ri * math.cos(a + off)
         out[k, 1] = oy + ri * math.sin(a + off)
-        rng[k] = ri
-        sig[k] = ri * math.tan(w)
+        rs[0, k] = ri
+        rs[1, k] = ri * math.tan(w)
         gss[k] = w == half
         k += 1
         for t in range(nh):  # _hedge_angles
@@ -654,19 +688,36 @@ def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, nb_j: np.ndarray,
             m = max(1, math.ceil(ri * (a1 - a0) / hedge_step))
             start = a0 if foot <= edge else a1
             d = (a1 - a0) / m if foot <= edge else -(a1 - a0) / m
-            if h + m > cap:
-                cap = 2 * (h + m)
-                hyp2, hyp_r2, hyp_s2 = np.empty((cap, 2)), np.empty(cap), np.empty(cap)
-                hyp2[:h] = hyp[:h]
-                hyp_r2[:h] = hyp_r[:h]
-                hyp_s2[:h] = hyp_s[:h]
-                hyp, hyp_r, hyp_s = hyp2, hyp_r2, hyp_s2
+            if h + m > cap:  # no room: count only
+                h += m
+                continue
             hs = ri * math.tan(hedges[t, 2])
             for q in range(m):
                 psi = start + q * d
                 hyp[h, 0] = ox + ri * math.cos(a + psi)
                 hyp[h, 1] = oy + ri * math.sin(a + psi)
-                hyp_r[h] = ri
-                hyp_s[h] = hs
+                hrs[0, h] = ri
+                hrs[1, h] = hs
                 h += 1
-    return out[:k], rng[:k], sig[:k], gss[:k], hyp[:h], hyp_r[:h], hyp_s[:h]
+    return k, (h if h <= cap else -h)
+
+
+@_jit
+def nearest_ahead(new: np.ndarray, samples: np.ndarray, sample_s: np.ndarray,
+                  s_from: float) -> float:
+    """:meth:`.planner.Planner.update`'s distance from the new echoes ``new`` (k, 2) to the
+    path samples ``samples`` (n, 2) whose parameter ``sample_s`` (n,) is at least
+    ``s_from``, m: the least ``np.hypot`` of the differences (the C library's hypot, as
+    numba's), nan if any is nan (as numpy's ``min``), inf when no sample is that far on."""
+    best = np.inf
+    for i in range(sample_s.size):
+        if not sample_s[i] >= s_from:
+            continue
+        ax, ay = samples[i, 0], samples[i, 1]
+        for j in range(new.shape[0]):
+            d = math.hypot(new[j, 0] - ax, new[j, 1] - ay)
+            if d < best:
+                best = d
+            elif np.isnan(d):
+                return d
+    return best

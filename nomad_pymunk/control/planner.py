@@ -415,7 +415,7 @@ class Planner:
     pending: str | None = None
     plans: int = 0
     _samples: np.ndarray = field(init=False)
-    _hyp: tuple[np.ndarray, ...] | None = field(init=False, default=None)
+    _hyp: list[tuple[float, tuple[np.ndarray, ...]]] | None = field(init=False, default=None)
     _hyp_scans: list[tuple[float, tuple[np.ndarray, ...]]] = field(init=False,
                                                                    default_factory=list)
     _sample_s: np.ndarray = field(init=False)
@@ -443,7 +443,7 @@ class Planner:
                               face_margin=self.prm.echo_face_margin, hedge_step=step,
                               guesses=True)
         pts, rng, sig, guess = placed[:4]
-        self._hyp = self._recent_hypotheses(obs.t, placed[4:]) if step > 0.0 else None
+        self._hyp = self._remember_hypotheses(obs.t, placed[4:]) if step > 0.0 else None
         if len(pts) == 0:
             new = pts
         else:
@@ -454,13 +454,7 @@ class Planner:
         if math.hypot(self.goal[0] - x, self.goal[1] - y) < 2.0 * self.prm.skip:
             return None, events
         if len(new):
-            ahead = self._samples[self._sample_s >= s_ref - 0.3]
-            if len(ahead):
-                dd = np.hypot(new[:, None, 0] - ahead[None, :, 0],
-                              new[:, None, 1] - ahead[None, :, 1])
-                dmin = float(dd.min())
-            else:
-                dmin = math.inf
+            dmin = self._nearest_ahead(new, s_ref - 0.3)
             if self.side is None and dmin < self.prm.c_s + self.prm.margin:
                 events.append({"type": "obstacle_detected", "t": round(obs.t, 4),
                                "reason": f"echo {dmin:.2f} m from the path "
@@ -501,32 +495,53 @@ class Planner:
                                    events)
         return None, events
 
-    def _recent_hypotheses(self, t: float, hyp: tuple[np.ndarray, ...]
-                           ) -> tuple[np.ndarray, ...]:
+    def _nearest_ahead(self, new: np.ndarray, s_from: float) -> float:
+        """The least distance from the echoes ``new`` (k, 2) to the path samples from
+        ``s_from`` on (m; inf if none): numpy's, or :func:`.kernels.nearest_ahead`'s (the
+        same float)."""
+        compiled = jit.kernels()
+        if compiled is not None:
+            return compiled.nearest_ahead(new, self._samples, self._sample_s, s_from)
+        ahead = self._samples[self._sample_s >= s_from]
+        if not len(ahead):
+            return math.inf
+        dd = np.hypot(new[:, None, 0] - ahead[None, :, 0], new[:, None, 1] - ahead[None, :, 1])
+        return float(dd.min())
+
+    def _remember_hypotheses(self, t: float, hyp: tuple[np.ndarray, ...]
+                             ) -> list[tuple[float, tuple[np.ndarray, ...]]]:
         """The face hypotheses (points (h, 2), ranges, uncertainties (h,); odometry frame,
         m) of this scan and of the scans less than ``echo_hedge_memory`` s older (a
         departure): a pair of beams reads "the same" in one scan and not in the next, as
         the noise goes, and the face that scan suggested is no less possible for that.
         Measured on fig6 with noise on: seeds 18 and 23 ran their first plan through the
-        face with this scan's hypotheses alone, neither with 0.5 s of them."""
+        face with this scan's hypotheses alone, neither with 0.5 s of them. Returns the
+        scans kept; :meth:`_plan` joins them (:meth:`_joined`) only when it plans, not at
+        every tick on the way to the first plan."""
         mem = self.prm.echo_hedge_memory
         self._hyp_scans = [(t0, h) for t0, h in self._hyp_scans if t - t0 < mem - 1e-9]
         self._hyp_scans.append((t, hyp))
-        if len(self._hyp_scans) == 1:
-            return hyp
-        return tuple(np.concatenate([h[q] for _, h in self._hyp_scans]) for q in range(3))
+        return self._hyp_scans
+
+    @staticmethod
+    def _joined(scans: list[tuple[float, tuple[np.ndarray, ...]]]) -> tuple[np.ndarray, ...]:
+        """The hypotheses of the kept ``scans`` as one (points, ranges, uncertainties)."""
+        if len(scans) == 1:
+            return scans[0][1]
+        return tuple(np.concatenate([h[q] for _, h in scans]) for q in range(3))
 
     def _plan(self, x: float, y: float) -> Plan | None:
         pts, sig = self.echo_map.points(), self.echo_map.sigmas()
         # The first plan also goes round the face hypotheses of the recent scans
-        # (place_echoes, _recent_hypotheses): it is made from the first scans of the
+        # (place_echoes, _remember_hypotheses): it is made from the first scans of the
         # obstacle, when a head-on face and a pole read alike. Later plans use echoes only:
         # with the hypotheses in every plan fig6's noisy fused run came within d_OA and the
         # paper's switching claim there fell to 1.17x; with those of readings beyond 2.5 m
         # in replans too, 1.17x again, and fig3's fell below its pin (measured, issue 11;
         # tests/test_plans_respect_echoes.py has the counts).
-        if self.side is None and self._hyp is not None and len(self._hyp[1]):
-            pts, sig = np.vstack([pts, self._hyp[0]]), np.concatenate([sig, self._hyp[2]])
+        hyp = self._joined(self._hyp) if self.side is None and self._hyp else None
+        if hyp is not None and len(hyp[1]):
+            pts, sig = np.vstack([pts, hyp[0]]), np.concatenate([sig, hyp[2]])
         return plan(pts, (x, y), self.goal, self.prm, sig, self.side,
                     self._samples if self.side is not None else None)
 
