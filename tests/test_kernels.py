@@ -294,6 +294,65 @@ def test_compiled_face_foot_is_pythons() -> None:
     assert found > 500
 
 
+def test_compiled_components_are_numpys(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Connected components of random graphs (KD-tree pairs of random clouds, and random
+    edge lists with repeats, self-loops and any order): the same labels and dtype."""
+    from scipy.spatial import cKDTree
+
+    k = _compiled()
+    rng = np.random.default_rng(9)
+    for t in range(300):
+        n = int(rng.integers(1, 200))
+        if t % 2:
+            pts = rng.uniform(0.0, rng.uniform(1.0, 12.0), size=(n, 2))
+            pairs = cKDTree(pts).query_pairs(1.0, output_type="ndarray")
+        else:
+            pairs = rng.integers(0, n, size=(int(rng.integers(0, 2 * n)), 2))
+        ours = _with(k, monkeypatch, viapoints.component_labels, n, pairs)
+        ref = _with(None, monkeypatch, viapoints.component_labels, n, pairs)
+        assert ours.dtype == ref.dtype and ours.tolist() == ref.tolist()
+
+
+def test_compiled_tracking_is_pythons(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The reference point and eq. (15) (:meth:`Tracker.step`) on random spline and
+    straight paths, from poses near and far (inside the blend, at the path's end), with and
+    without the heading floor and braking: the same commands, reference points and s, bit
+    for bit, step after step."""
+    from nomad_pymunk.control.spline import natural_spline, spline_path
+    from nomad_pymunk.control.tracking import Path, Tracker
+
+    k = _compiled()
+    rng = np.random.default_rng(12)
+    seen_blend = 0
+    for trial in range(60):
+        length = float(rng.uniform(1.0, 8.0))
+        if trial % 3:
+            xs = np.concatenate([[0.0], np.sort(rng.uniform(0.2, length - 0.2, 3)), [length]])
+            ys = np.concatenate([[0.0], rng.normal(0.0, 0.5, 3), [0.0]])
+            path = spline_path(natural_spline(xs, ys), (float(rng.normal()),
+                               float(rng.normal())), float(rng.uniform(-3.0, 3.0)), length)
+        else:
+            path = Path.straight((0.0, 0.0), (length * math.cos(trial), length * math.sin(trial)))
+        args = (path, 1.0, 2.0, 0.3, 1.5, 2.0, 0.4, float(rng.choice([0.0, 0.2, 0.5])), 0.0,
+                float(rng.choice([1.0, 0.2])), float(rng.choice([0.0, 0.5])))
+        a, b = Tracker(*args), Tracker(*args)
+        x = path.ox + float(rng.normal(0.0, 0.1))  # near the reference point: the blend
+        y = path.oy + float(rng.normal(0.0, 0.1))
+        phi = path.theta + float(rng.normal(0.0, 0.5))
+        blended = 0
+        for step in range(80):
+            t = 0.1 * step + (0.7 if step == 40 else 0.0)  # one long gap (dt capped)
+            ta = _with(k, monkeypatch, a.step, t, x, y, phi)
+            tb = _with(None, monkeypatch, b.step, t, x, y, phi)
+            assert repr(ta) == repr(tb) and a.s == b.s and a._sd == b._sd
+            blended += ta.rho < a.blend
+            x += 0.1 * ta.v * math.cos(phi) + float(rng.normal(0.0, 0.01))
+            y += 0.1 * ta.v * math.sin(phi) + float(rng.normal(0.0, 0.01))
+            phi += 0.1 * ta.omega
+        seen_blend += blended > 0
+    assert seen_blend > 10
+
+
 def _plan_digest(p: object) -> str:
     if p is None:
         return "None"

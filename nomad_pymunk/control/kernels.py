@@ -721,3 +721,119 @@ def nearest_ahead(new: np.ndarray, samples: np.ndarray, sample_s: np.ndarray,
             elif np.isnan(d):
                 return d
     return best
+
+
+@_jit
+def components(n: int, pairs: np.ndarray) -> np.ndarray:
+    """:func:`.viapoints.component_labels`: the connected components of the graph on ``n``
+    nodes with edges ``pairs`` (k, 2), labels (n,) numbered 0, 1, ... by each component's
+    lowest node. The labels are a function of the graph alone, so union-find (roots kept
+    at the lowest node) gives the numpy rounds' integers."""
+    parent = np.arange(n)
+    for e in range(pairs.shape[0]):
+        a, b = pairs[e, 0], pairs[e, 1]
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        while parent[b] != b:
+            parent[b] = parent[parent[b]]
+            b = parent[b]
+        if a < b:
+            parent[b] = a
+        elif b < a:
+            parent[a] = b
+    lab = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):  # a root is its component's lowest node: numbered in order
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        if r == i:
+            lab[i] = k
+            k += 1
+        else:
+            lab[i] = lab[r]
+    return lab
+
+
+# --------------------------------------------------------------------------- path following
+
+
+@_jit
+def _wrap(a: float) -> float:
+    """:func:`..geometry.wrap_angle`: Python's float ``%`` (numba's is CPython's)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_jit
+def track(s: float, sd: float, dt: float, advance: bool, length: float, ox: float,
+          oy: float, theta: float, breaks: np.ndarray, coeffs: np.ndarray, x: float,
+          y: float, phi: float, c: float, alpha: float, v0: float, gamma: float, k: float,
+          max_speed: float, blend: float, heading_floor: float, brake_accel: float
+          ) -> tuple[float, float, float, float, float, float, float, bool]:
+    """:meth:`.tracking.Tracker.step` (eq. (13) and (15)) in its floats: s advanced by the
+    last ``sd`` over ``dt`` (s) if ``advance``, :meth:`.tracking.Path.eval` on the path
+    (origin (ox, oy) m, axis ``theta`` rad, ``length`` m, pieces ``breaks`` (k,) and
+    ``coeffs`` (k, 4), none for a straight one), :func:`.tracking.s_dot` and
+    :func:`.tracking.steer` with Python's ``math.hypot`` (:func:`..sim.raycast.py_hypot`)
+    and the C library's ``exp``, ``atan2``, ``cos``, ``sin`` and ``sqrt``, as Python's.
+    Returns (s m, s_dot m/s, the reference point p, q m, rho m, v m/s, omega rad/s,
+    whether s is at the path's end)."""
+    if advance:
+        s = _pmin(s + sd * dt, length)
+    f = f1 = f2 = 0.0
+    n = coeffs.shape[0]
+    if n:
+        xx = _pmin(_pmax(s, 0.0), length)
+        lo, hi = 0, breaks.size  # bisect.bisect_right(breaks, xx)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if xx < breaks[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        i = max(0, min(n - 1, lo - 1))
+        a, b, cc, d = coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], coeffs[i, 3]
+        t = xx - breaks[i]
+        f = ((a * t + b) * t + cc) * t + d
+        f1 = (3.0 * a * t + 2.0 * b) * t + cc
+        f2 = 6.0 * a * t + 2.0 * b
+    ct, st = math.cos(theta), math.sin(theta)
+    p, q = ox + ct * s - st * f, oy + st * s + ct * f
+    dp, dq, ddp, ddq = ct - st * f1, st + ct * f1, -st * f2, ct * f2
+    rho = py_hypot(p - x, q - y)
+    at_end = s >= length - 1e-9
+    sd = 0.0 if at_end else c * math.exp(-alpha * rho) * v0 / py_hypot(dp, dq)  # eq. (13)
+    # steer, eq. (15)
+    dx, dy = p - x, q - y
+    v = _pmin(gamma * rho, max_speed)
+    if heading_floor < 1.0 and rho > 0.0:
+        v *= _pmax(heading_floor, math.cos(_wrap(math.atan2(dy, dx) - phi)))
+    dx_dot = dp * sd - v * math.cos(phi)
+    dy_dot = dq * sd - v * math.sin(phi)
+    ex, ey, ex_dot, ey_dot = dx, dy, dx_dot, dy_dot
+    if blend > 0.0 and rho < blend:
+        g = py_hypot(dp, dq)
+        tx, ty = dp / g, dq / g
+        g_s = (dp * ddp + dq * ddq) / g
+        tx_dot = (ddp * g - dp * g_s) / (g * g) * sd
+        ty_dot = (ddq * g - dq * g_s) / (g * g) * sd
+        u = 1.0 - rho / blend
+        lam = blend * u * u
+        rho_dot = (dx * dx_dot + dy * dy_dot) / rho if rho > 1e-12 else 0.0
+        lam_dot = -2.0 * u * rho_dot
+        ex, ey = dx + lam * tx, dy + lam * ty
+        ex_dot = dx_dot + lam_dot * tx + lam * tx_dot
+        ey_dot = dy_dot + lam_dot * ty + lam * ty_dot
+    e2 = ex * ex + ey * ey
+    if e2 < 1e-18:
+        phi_d, phi_d_dot = math.atan2(dq, dp), 0.0
+    else:
+        phi_d = math.atan2(ey, ex)
+        phi_d_dot = (ex * ey_dot - ey * ex_dot) / e2
+    e_phi = _wrap(phi_d - phi)
+    fb = k * e_phi
+    if brake_accel > 0.0:  # brake_shape
+        cap = math.sqrt(2.0 * brake_accel * abs(e_phi))
+        fb = _pmax(-cap, _pmin(cap, fb))
+    return s, sd, p, q, rho, v, fb + phi_d_dot, at_end

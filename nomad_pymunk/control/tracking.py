@@ -13,10 +13,12 @@ import functools
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from ..geometry import wrap_angle
+from . import jit
 
 
 @dataclass(frozen=True)
@@ -234,7 +236,11 @@ class Tracker:
         self._sd = 0.0
 
     def step(self, t: float, x: float, y: float, phi: float) -> Track:
-        """Advance s to time t (s) with the last s_dot, then command eq. (15)."""
+        """Advance s to time t (s) with the last s_dot, then command eq. (15); with the
+        compiled kernels (:mod:`.jit`) by :func:`.kernels.track`, the same floats."""
+        compiled = jit.kernels()
+        if compiled is not None:
+            return self._step_jit(compiled, t, x, y, phi)
         if self._t is not None:
             dt = min(max(t - self._t, 0.0), 0.5)
             self.s = min(self.s + self._sd * dt, self.path.length)
@@ -247,3 +253,20 @@ class Tracker:
         st = steer(x, y, phi, p, q, dp, dq, ddp, ddq, sd, self.gamma, self.k,
                    self.max_speed, self.blend, self.heading_floor, self.brake_accel)
         return Track(st.v, st.omega, (p, q), rho, self.s, at_end)
+
+    def _step_jit(self, compiled: Any, t: float, x: float, y: float, phi: float) -> Track:
+        """:meth:`step` by :func:`.kernels.track` (the path's pieces as arrays)."""
+        path = self.path
+        advance = self._t is not None
+        dt = min(max(t - self._t, 0.0), 0.5) if self._t is not None else 0.0
+        breaks, coeffs = path._pieces if path.coeffs else _NO_PIECES
+        self.s, self._sd, p, q, rho, v, omega, at_end = compiled.track(
+            self.s, self._sd, dt, advance, path.length, path.ox, path.oy, path.theta, breaks,
+            coeffs, float(x), float(y), float(phi), self.c, self.alpha, self.v0, self.gamma,
+            self.k, self.max_speed, self.blend, self.heading_floor, self.brake_accel)
+        self._t = t
+        return Track(v, omega, (p, q), rho, self.s, at_end)
+
+
+#: The pieces of a straight path for :func:`.kernels.track`: none.
+_NO_PIECES = (np.zeros(0), np.zeros((0, 4)))

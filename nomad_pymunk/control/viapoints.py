@@ -128,6 +128,9 @@ def component_labels(n: int, pairs: np.ndarray) -> np.ndarray:
     lab = np.arange(n)
     if len(pairs) == 0:
         return lab
+    compiled = jit.kernels()
+    if compiled is not None:  # union-find compiled (numba): the same labels
+        return compiled.components(n, np.ascontiguousarray(pairs, dtype=np.int64))
     a, b = pairs[:, 0], pairs[:, 1]
     while True:
         la, lb = lab[a], lab[b]
