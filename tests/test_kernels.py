@@ -294,6 +294,28 @@ def test_compiled_face_foot_is_pythons() -> None:
     assert found > 500
 
 
+def test_compiled_chain_simplification_is_pythons(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Random polylines (smooth, jagged, with repeated and collinear vertices) and
+    tolerances: the same vertices dropped in the same order, bit for bit."""
+    k = _compiled()
+    rng = np.random.default_rng(13)
+    dropped = 0
+    for t in range(400):
+        n = int(rng.integers(0, 30))
+        x = np.sort(rng.uniform(0.0, 5.0, n))
+        y = (np.round(rng.normal(0.0, 0.3, n), 1) if t % 3 == 0
+             else 0.5 * np.sin(x) + rng.normal(0.0, 0.02, n))
+        chain = np.column_stack([x, y]).reshape(-1, 2)
+        if n > 3 and t % 5 == 0:
+            chain[2] = chain[1]  # a repeated vertex: a zero-length chord
+        tol = float(rng.choice([0.0, 0.01, 0.04, 0.2]))
+        ours = k.simplify_chain(np.ascontiguousarray(chain), tol)
+        ref = viapoints.simplify_chain(chain, tol)
+        assert ours.shape == ref.shape and ours.tobytes() == ref.tobytes()
+        dropped += n - len(ref)
+    assert dropped > 200
+
+
 def test_compiled_components_are_numpys(monkeypatch: pytest.MonkeyPatch) -> None:
     """Connected components of random graphs (KD-tree pairs of random clouds, and random
     edge lists with repeats, self-loops and any order): the same labels and dtype."""

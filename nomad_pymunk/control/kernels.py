@@ -339,6 +339,53 @@ def via_hull(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
     return _hull_of(ax[:m], ay[:m])
 
 
+@_jit
+def simplify_chain(chain: np.ndarray, tol: float) -> np.ndarray:
+    """:func:`.viapoints.simplify_chain`: drop the interior vertex of the polyline
+    ``chain`` (n, 2; m) nearest the chord of its neighbours while one lies within ``tol``
+    (m), the same distances (Python's ``math.hypot``: :func:`..sim.raycast.py_hypot`) and
+    the same choices (the first of equal distances)."""
+    m = chain.shape[0]
+    xs = chain[:, 0].copy()
+    ys = chain[:, 1].copy()
+    while m > 2:
+        best, k = tol, -1
+        for i in range(1, m - 1):
+            ax, ay, bx, by, cx, cy = xs[i - 1], ys[i - 1], xs[i], ys[i], xs[i + 1], ys[i + 1]
+            den = py_hypot(cx - ax, cy - ay)
+            if den <= 0.0:
+                continue
+            dist = abs((cx - ax) * (by - ay) - (cy - ay) * (bx - ax)) / den
+            if dist < best:
+                best, k = dist, i
+        if k < 0:
+            break
+        for i in range(k, m - 1):
+            xs[i], ys[i] = xs[i + 1], ys[i + 1]
+        m -= 1
+    out = np.empty((m, 2))
+    for i in range(m):
+        out[i, 0], out[i, 1] = xs[i], ys[i]
+    return out
+
+
+@_jit
+def via_points(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
+               x_min: float, simplify: float) -> np.ndarray:
+    """:func:`.viapoints.via_points` after its ``sign``: :func:`via_hull`, then
+    :func:`simplify_chain` (if ``simplify`` > 0, m), the interior vertices, their y times
+    ``sign`` (and x times 1.0, as numpy's ``inner * [1, sign]``), m."""
+    hull = via_hull(cluster, sign, ring, length, x_min)
+    if simplify > 0.0:
+        hull = simplify_chain(hull, simplify)
+    k = max(hull.shape[0] - 2, 0)
+    out = np.empty((k, 2))
+    for i in range(k):
+        out[i, 0] = hull[i + 1, 0] * 1.0
+        out[i, 1] = hull[i + 1, 1] * sign
+    return out
+
+
 #: Above this many echoes :func:`spline_clearance` (all pairs) gives way to the KD tree.
 CLEARANCE_MAX_ECHOES = 512
 

@@ -100,17 +100,16 @@ def via_points(cluster: np.ndarray, length: float, c_s: float, side: str,
     """
     sign = 1.0 if side == "above" else -1.0
     compiled = jit.kernels()
-    if compiled is not None:  # the same hulls compiled (numba): the same points
-        hull = compiled.via_hull(np.ascontiguousarray(cluster, dtype=float), sign,
-                                 _ring(n_arc, c_s), length, x_min)
-    else:
-        c = cluster * np.array([1.0, sign])
-        core = upper_hull(c)
-        ring = _ring(n_arc, c_s)
-        dil = (core[:, None, :] + ring[None, :, :]).reshape(-1, 2)
-        dil = dil[(dil[:, 0] > x_min) & (dil[:, 0] < length - x_min)]
-        allp = np.vstack([[[0.0, 0.0], [length, 0.0]], dil])
-        hull = upper_hull(allp)
+    if compiled is not None:  # the same hulls and chain compiled (numba): the same points
+        return compiled.via_points(np.ascontiguousarray(cluster, dtype=float), sign,
+                                   _ring(n_arc, c_s), length, x_min, simplify)
+    c = cluster * np.array([1.0, sign])
+    core = upper_hull(c)
+    ring = _ring(n_arc, c_s)
+    dil = (core[:, None, :] + ring[None, :, :]).reshape(-1, 2)
+    dil = dil[(dil[:, 0] > x_min) & (dil[:, 0] < length - x_min)]
+    allp = np.vstack([[[0.0, 0.0], [length, 0.0]], dil])
+    hull = upper_hull(allp)
     if simplify > 0.0:
         hull = simplify_chain(hull, simplify)
     inner = hull[1:-1]
