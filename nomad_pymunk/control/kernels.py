@@ -154,8 +154,8 @@ def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, th: float,
 @_jit
 def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
                sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
-               reach: np.ndarray, dr: np.ndarray, n: int, pts: np.ndarray, rng: np.ndarray,
-               sg: np.ndarray, order: np.ndarray, judged: int, slot: np.ndarray,
+               reach: np.ndarray, dr: np.ndarray, firm: np.ndarray, n: int, pts: np.ndarray,
+               rng: np.ndarray, sg: np.ndarray, order: np.ndarray, judged: int, slot: np.ndarray,
                group: np.ndarray, rx: float, ry: float, vague_ratio: float, tan_half: float,
                cell: float, reach_max: float, new: np.ndarray, opened: np.ndarray
                ) -> tuple[int, float, int, int]:
@@ -164,7 +164,8 @@ def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
     :meth:`_add_scan` adds them (the pair tests of :func:`scan_pairs` against the cells as
     they were before the scan, each echo in turn skipped if explained, else stored into
     its cell (:meth:`_insert` and :meth:`_store`'s arithmetic), then replacing), then the
-    firm ones ``order[judged:]`` as :meth:`_add_firm` does (stored, no tests). Each
+    firm ones ``order[judged:]`` as :meth:`_add_firm` does (stored, no tests; their
+    cells marked ``firm``, whose replacement reach is then ``2 cell``). Each
     echo's distance from the robot (rx, ry), m, is Python's ``math.hypot``
     (:func:`..sim.raycast.py_hypot`). The dictionary from cell keys to slots stays in
     Python: ``slot`` (k,) is the slot of the cell of the echo ``order[p]``, -1 for a key
@@ -229,16 +230,19 @@ def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
                 opened[i - n0] = p
         if not alive[i]:  # a key not in the map, or a cell deleted since
             alive[i] = True
+            firm[i] = p >= judged
             new[q, 0], new[q, 1] = px, py
             q += 1
             tw, twx, twy, tb, ts = wj, wj * px, wj * py, r, s
         else:
+            if p >= judged:
+                firm[i] = True
             tw, twx, twy = w[i] + wj, wx[i] + wj * px, wy[i] + wj * py
             tb, ts = min(best[i], r), min(sig[i], s)
         # _store
         ccx, ccy = twx / tw, twy / tw
         w[i], wx[i], wy[i], best[i], sig[i], cx[i], cy[i] = tw, twx, twy, tb, ts, ccx, ccy
-        rch = max(ts, tb * tan_half) + 2.0 * cell
+        rch = 2.0 * cell if firm[i] else max(ts, tb * tan_half) + 2.0 * cell
         reach[i] = rch
         if rch > reach_max:
             reach_max = rch
@@ -638,9 +642,10 @@ def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, x: float, y: float, th: 
           hrs: np.ndarray) -> tuple[int, int]:
     """:func:`.echomap.place_echoes` of one ring (ranges ``r``, bearings ``b`` (n,), rad,
     ``fr`` fresh (n,) bool), its floats step for step: writes the echo points into ``out``
-    (n, 2), their ranges and lateral uncertainties into ``rs`` (2, n) and whether they are
-    guesses into ``gss`` (n,), and the face hypotheses' points into ``hyp`` (h, 2), their
-    ranges and uncertainties into ``hrs`` (2, h), m. Returns how many echoes and how many
+    (2n, 2: a beam whose neighbours both read shorter gives two), their ranges and lateral
+    uncertainties into ``rs`` (2, 2n) and whether they are guesses into ``gss`` (2n,), and
+    the face hypotheses' points into ``hyp`` (h, 2), their ranges and uncertainties into
+    ``hrs`` (2, h), m. Returns how many echoes and how many
     hypotheses, or minus the hypotheses' count when there are more than ``hyp`` holds
     (then call again with room for them). ``noise_k`` is the caller's
     ``3 sqrt(2) range_sigma`` (Python's float)."""
@@ -721,12 +726,17 @@ def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, x: float, y: float, th: 
             w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
         a = th + b[i]
         ox, oy = x + turret * math.cos(a), y + turret * math.sin(a)
-        out[k, 0] = ox + ri * math.cos(a + off)
-        out[k, 1] = oy + ri * math.sin(a + off)
-        rs[0, k] = ri
-        rs[1, k] = ri * math.tan(w)
-        gss[k] = w == half
-        k += 1
+        sw = ri * math.tan(w)
+        # both neighbours read shorter: a guess at each edge of the cone, not on its axis
+        two = guess and lo == half and hi == -half and same == 0
+        for e in range(2 if two else 1):
+            o = (-half if e == 0 else half) if two else off
+            out[k, 0] = ox + ri * math.cos(a + o)
+            out[k, 1] = oy + ri * math.sin(a + o)
+            rs[0, k] = ri
+            rs[1, k] = sw
+            gss[k] = w == half
+            k += 1
         for t in range(nh):  # _hedge_angles
             foot, edge = hedges[t, 0], hedges[t, 1]
             a0, a1 = _pmax(_pmin(foot, edge), xlo), _pmin(_pmax(foot, edge), xhi)
