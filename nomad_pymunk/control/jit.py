@@ -2,8 +2,9 @@
 
 :func:`kernels` is the one switch: the kernels module when numba is installed (the
 ``fast`` extra) and ``NOMAD_PYMUNK_JIT`` is not ``0``, else None, and the callers
-(:mod:`.echomap`, :mod:`.viapoints`) then run their numpy / Python code. The results are
-the same bit for bit either way; only the speed differs (tests/test_kernels.py).
+(:mod:`.echomap`, :mod:`.viapoints`, :mod:`.planner`, :mod:`.tracking`) then run
+their numpy / Python code. The results are the same bit for bit either way; only the
+speed differs (tests/test_kernels.py).
 """
 
 from __future__ import annotations

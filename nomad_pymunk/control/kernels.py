@@ -1,18 +1,25 @@
-"""Optional compiled kernels for the controller's hot loops, with numba: the echo map's
-per-scan insertion and carving (:mod:`.echomap`) and the convex-hull chain of the via
-points (:mod:`.viapoints`), and the planner's clearance of a candidate (:mod:`.planner`).
+"""Optional compiled kernels for the controller's hot loops, with numba: the echo
+placement and the echo map's per-scan insertion and carving (:mod:`.echomap`), the via
+points' hulls and chain and the clusters' components (:mod:`.viapoints`), the planner's
+clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), and
+the path follower's step, eq. (13) and (15) (:mod:`.tracking`).
 
 These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
-numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost.
+numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost
+(and numba's: a boxed array it returns costs about 0.7 us, so the per-tick kernels write
+into arrays their callers pass and return counts).
 When `numba <https://numba.pydata.org>`_ is installed (``pip install '.[fast]'``) and
 ``NOMAD_PYMUNK_JIT`` is not ``0``, :func:`.jit.kernels` hands this module to the callers,
 which then run these kernels in place of their numpy / Python code (the code CI runs).
 The two give the same floats bit for bit: the kernels do the same IEEE operations in the
-same order (``+ - * /``, ``abs``, ``min`` / ``max``, comparisons and the C library's
-``hypot``, which numpy's ``np.hypot`` and Python's complex ``abs`` call too). Python's
-``math.hypot`` (another algorithm) and numpy's ``arctan2`` (its own SIMD version) are not
-the C library's, so the values they give are computed by the callers and passed in.
-tests/test_kernels.py compares both paths when numba is present.
+same order (``+ - * /``, ``abs``, ``min`` / ``max`` with Python's choice on ties,
+comparisons, Python's float ``%``, and the C library's ``hypot``, ``cos``, ``sin``,
+``tan``, ``exp``, ``atan2`` and ``sqrt``, which numpy's ``np.hypot``, Python's ``math``
+trigonometry and ``exp`` and Python's complex ``abs`` call too). Python's ``math.hypot``
+is another algorithm: the kernels use :func:`..pyhypot.py_hypot`, its exact copy.
+numpy's ``arctan2`` (its own SIMD version) is not the C library's, so the values it gives
+are computed by the callers and passed in. tests/test_kernels.py compares both paths when
+numba is present.
 
 This module imports numba; :func:`.jit.kernels` imports it on first use only. numba
 compiles each kernel on its first call and caches it beside this file (or in its user
@@ -27,7 +34,7 @@ import math
 import numba
 import numpy as np
 
-from ..sim.raycast import py_hypot
+from ..pyhypot import py_hypot
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -167,7 +174,7 @@ def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
     firm ones ``order[judged:]`` as :meth:`_add_firm` does (stored, no tests; their
     cells marked ``firm``, whose replacement reach is then ``2 cell``). Each
     echo's distance from the robot (rx, ry), m, is Python's ``math.hypot``
-    (:func:`..sim.raycast.py_hypot`). The dictionary from cell keys to slots stays in
+    (:func:`..pyhypot.py_hypot`). The dictionary from cell keys to slots stays in
     Python: ``slot`` (k,) is the slot of the cell of the echo ``order[p]``, -1 for a key
     not in the map, and ``group`` (k,) the first position with the same new key.
     Writes the echoes that opened an empty cell into ``new`` (k, 2) and, per cell opened
@@ -347,7 +354,7 @@ def via_hull(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
 def simplify_chain(chain: np.ndarray, tol: float) -> np.ndarray:
     """:func:`.viapoints.simplify_chain`: drop the interior vertex of the polyline
     ``chain`` (n, 2; m) nearest the chord of its neighbours while one lies within ``tol``
-    (m), the same distances (Python's ``math.hypot``: :func:`..sim.raycast.py_hypot`) and
+    (m), the same distances (Python's ``math.hypot``: :func:`..pyhypot.py_hypot`) and
     the same choices (the first of equal distances)."""
     m = chain.shape[0]
     xs = chain[:, 0].copy()
@@ -832,7 +839,7 @@ def track(s: float, sd: float, dt: float, advance: bool, length: float, ox: floa
     last ``sd`` over ``dt`` (s) if ``advance``, :meth:`.tracking.Path.eval` on the path
     (origin (ox, oy) m, axis ``theta`` rad, ``length`` m, pieces ``breaks`` (k,) and
     ``coeffs`` (k, 4), none for a straight one), :func:`.tracking.s_dot` and
-    :func:`.tracking.steer` with Python's ``math.hypot`` (:func:`..sim.raycast.py_hypot`)
+    :func:`.tracking.steer` with Python's ``math.hypot`` (:func:`..pyhypot.py_hypot`)
     and the C library's ``exp``, ``atan2``, ``cos``, ``sin`` and ``sqrt``, as Python's.
     Returns (s m, s_dot m/s, the reference point p, q m, rho m, v m/s, omega rad/s,
     whether s is at the path's end)."""
