@@ -1,20 +1,26 @@
-"""Optional compiled kernels for the controller's hot loops, with numba: the echo map's
-per-scan insertion and carving (:mod:`.echomap`) and the convex-hull chain of the via
-points (:mod:`.viapoints`), and the planner's clearance of a candidate (:mod:`.planner`).
+"""Optional compiled kernels for the controller's hot loops, with numba: the echo
+placement and the echo map's per-scan insertion and carving (:mod:`.echomap`), the via
+points' hulls and chain and the clusters' components (:mod:`.viapoints`), the planner's
+clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), and
+the path follower's step, eq. (13) and (15) (:mod:`.tracking`).
 
 These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
-numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost.
+numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost
+(and numba's: a boxed array it returns costs about 0.7 us, so the per-tick kernels write
+into arrays their callers pass and return counts).
 When `numba <https://numba.pydata.org>`_ is installed (``pip install '.[fast]'``) and
 ``NOMAD_PYMUNK_JIT`` is not ``0``, :func:`.jit.kernels` hands this module to the callers,
 which then run these kernels in place of their numpy / Python code (the code CI runs).
 The two give the same floats bit for bit: the kernels do the same IEEE operations in the
-same order (``+ - * /``, ``abs``, ``min`` / ``max``, comparisons and the C library's
-``hypot``, which numpy's ``np.hypot`` and Python's complex ``abs`` call too; the C
-library's float64 ``sin`` and ``cos``, which numpy's ``np.sin`` / ``np.cos`` call: MCL's
-motion, tests/test_mcl_fastpaths.py). Python's
-``math.hypot`` (another algorithm) and numpy's ``arctan2`` (its own SIMD version) are not
-the C library's, so the values they give are computed by the callers and passed in.
-tests/test_kernels.py compares both paths when numba is present.
+same order (``+ - * /``, ``abs``, ``min`` / ``max`` with Python's choice on ties,
+comparisons, Python's float ``%``, and the C library's ``hypot``, ``cos``, ``sin``,
+``tan``, ``exp``, ``atan2`` and ``sqrt``, which numpy's ``np.hypot``, ``np.sin`` and
+``np.cos`` (float64: MCL's motion, tests/test_mcl_fastpaths.py), Python's ``math``
+trigonometry and ``exp`` and Python's complex ``abs`` call too). Python's ``math.hypot``
+is another algorithm: the kernels use :func:`..pyhypot.py_hypot`, its exact copy.
+numpy's ``arctan2`` (its own SIMD version) is not the C library's, so the values it gives
+are computed by the callers and passed in. tests/test_kernels.py compares both paths when
+numba is present.
 
 This module imports numba; :func:`.jit.kernels` imports it on first use only. numba
 compiles each kernel on its first call and caches it beside this file (or in its user
@@ -28,6 +34,8 @@ import math
 
 import numba
 import numpy as np
+
+from ..pyhypot import py_hypot
 
 _jit = numba.njit(cache=True, nogil=True)
 
@@ -91,17 +99,16 @@ def scan_pairs(dr: np.ndarray, alive: np.ndarray, sig: np.ndarray, reach: np.nda
 def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: float,
                tol_abs: float, tol_rel: float, map_range: float, cxa: np.ndarray,
                cya: np.ndarray, alive: np.ndarray, best: np.ndarray, x: float, y: float,
-               dr: np.ndarray) -> tuple[bool, np.ndarray, np.ndarray, np.ndarray,
-                                        np.ndarray, np.ndarray]:
+               dr: np.ndarray, near: np.ndarray, ox: np.ndarray, oy: np.ndarray,
+               beams: np.ndarray, short: np.ndarray) -> tuple[int, int]:
     """The first half of :meth:`.echomap.EchoMap.carve` over ``n`` cells (the map's arrays
-    sliced to its ``n``): the beams that carve (fresh, an echo) and their ``short`` (m);
-    if there are any (else False and nothing written), every cell's distance from (x, y)
-    written into ``dr`` (m), and the cells alive, nearer than the largest ``short`` and the
-    map range, and seen only from farther than they are now, with their offsets from
-    (x, y), m. Returns (any beam, cells, offsets x, offsets y, beams, short)."""
+    sliced to its ``n``): the beams that carve (fresh, an echo) into ``beams`` and their
+    ``short`` (m) into ``short`` (both (nb,)); if there are any (else nothing more
+    written), every cell's distance from (x, y) written into ``dr`` (m), and the cells
+    alive, nearer than the largest ``short`` and the map range, and seen only from farther
+    than they are now into ``near``, with their offsets from (x, y) into ``ox``, ``oy``
+    (m; all (n,)). Returns how many beams and how many cells."""
     nb = ranges.size
-    beams = np.empty(nb, np.int64)
-    short = np.empty(nb)
     no_echo = max_range - 1e-6
     b = 0
     for i in range(nb):
@@ -110,12 +117,9 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
             beams[b] = i
             short[b] = reach - tol_abs - tol_rel * reach
             b += 1
-    n = cxa.size
-    near = np.empty(n, np.int64)
-    ox = np.empty(n)
-    oy = np.empty(n)
     if b == 0:
-        return False, near[:0], ox[:0], oy[:0], beams[:0], short[:0]
+        return 0, 0
+    n = cxa.size
     limit = map_range + turret
     smax = short[0]
     for i in range(1, b):
@@ -130,7 +134,7 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
         if alive[i] and d < limit and best[i] + turret > d:
             near[m], ox[m], oy[m] = i, dx, dy
             m += 1
-    return True, near[:m], ox[:m], oy[:m], beams[:b], short[:b]
+    return b, m
 
 
 @_jit
@@ -159,25 +163,39 @@ def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, sig: np.nda
 
 
 @_jit
-def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
-             sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
-             reach: np.ndarray, dr: np.ndarray, firm: np.ndarray, n: int, pts: np.ndarray,
-             rng: np.ndarray, sg: np.ndarray, dist: np.ndarray, slot: np.ndarray,
-             group: np.ndarray,
-             rx: float, ry: float, vague_ratio: float, tan_half: float, cell: float,
-             reach_max: float) -> tuple[int, float, int, np.ndarray, np.ndarray]:
-    """:meth:`.echomap.EchoMap._add_scan` on the map's arrays (whole capacity, written in
-    place; ``n`` cells in use): the scan's pair tests (:func:`scan_pairs`), then its echoes
-    in order, each skipped if explained, else stored into its cell (:meth:`_insert` and
-    :meth:`_store`'s arithmetic), then replacing. The dictionary from cell keys to slots
-    stays in Python: ``slot`` (k,) is echo j's cell's slot, -1 for a key not in the map,
-    and ``group`` (k,) the first echo of the scan with the same new key. ``rx, ry``: the
-    robot, m. Returns the new ``n``, the new reach bound, the cells replaced, the echoes
-    that opened an empty cell (q, 2) and, per cell opened at ``n`` and beyond, the echo
-    whose key it has."""
-    ec, ep, rc, rp = scan_pairs(dr[:n], alive[:n], sig[:n], reach[:n], cx[:n], cy[:n], pts,
-                                rng, sg, dist, vague_ratio, tan_half, cell, reach_max)
-    k = rng.size
+def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
+               sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+               reach: np.ndarray, dr: np.ndarray, firm: np.ndarray, n: int, pts: np.ndarray,
+               rng: np.ndarray, sg: np.ndarray, order: np.ndarray, judged: int, slot: np.ndarray,
+               group: np.ndarray, rx: float, ry: float, vague_ratio: float, tan_half: float,
+               cell: float, reach_max: float, new: np.ndarray, opened: np.ndarray
+               ) -> tuple[int, float, int, int]:
+    """:meth:`.echomap.EchoMap.add` on the map's arrays (whole capacity, written in place;
+    ``n`` cells in use), when no eviction can happen: the echoes ``order[:judged]`` as
+    :meth:`_add_scan` adds them (the pair tests of :func:`scan_pairs` against the cells as
+    they were before the scan, each echo in turn skipped if explained, else stored into
+    its cell (:meth:`_insert` and :meth:`_store`'s arithmetic), then replacing), then the
+    firm ones ``order[judged:]`` as :meth:`_add_firm` does (stored, no tests; their
+    cells marked ``firm``, whose replacement reach is then ``2 cell``). Each
+    echo's distance from the robot (rx, ry), m, is Python's ``math.hypot``
+    (:func:`..pyhypot.py_hypot`). The dictionary from cell keys to slots stays in
+    Python: ``slot`` (k,) is the slot of the cell of the echo ``order[p]``, -1 for a key
+    not in the map, and ``group`` (k,) the first position with the same new key.
+    Writes the echoes that opened an empty cell into ``new`` (k, 2) and, per cell opened
+    at ``n`` and beyond, the position whose key it has into ``opened`` (k,). Returns the
+    new ``n``, the new reach bound, the cells replaced and how many echoes went into
+    ``new``."""
+    k = order.size
+    jp = np.empty((judged, 2))
+    jr = np.empty(judged)
+    js = np.empty(judged)
+    dist = np.empty(judged)
+    for p in range(judged):
+        j = order[p]
+        jp[p, 0], jp[p, 1], jr[p], js[p] = pts[j, 0], pts[j, 1], rng[j], sg[j]
+        dist[p] = py_hypot(pts[j, 0] - rx, pts[j, 1] - ry)
+    ec, ep, rc, rp = scan_pairs(dr[:n], alive[:n], sig[:n], reach[:n], cx[:n], cy[:n], jp,
+                                jr, js, dist, vague_ratio, tan_half, cell, reach_max)
     cap = w.size
     stored = np.zeros(cap, np.bool_)  # in the scan's ``now``: stored into by this scan
     dead = np.zeros(cap, np.bool_)  # deleted by this scan and not stored since
@@ -185,48 +203,51 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
     now = np.empty(k, np.int64)  # the cells stored into, in order
     n_now = 0
     alloc = np.full(k, -1, np.int64)  # per group leader: the slot it opened
-    opened = np.empty(k, np.int64)
-    new = np.empty((k, 2))
     q = 0
     n0 = n
     replaced = 0
-    for j in range(k):
-        px, py, r, s, dj = pts[j, 0], pts[j, 1], rng[j], sg[j], dist[j]
-        skip = False
-        for e in range(ep[j], ep[j + 1]):
-            if not changed[ec[e]]:
-                skip = True  # explained by a cell the scan has not changed
-                break
-        if skip:
-            continue
-        if n_now:
-            vs, tol, arc = vague_ratio * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
-            for t in range(n_now):
-                c = now[t]
-                if (sig[c] <= vs and abs(dr[c] - dj) <= tol
-                        and math.hypot(cx[c] - px, cy[c] - py) <= arc and not dead[c]):
-                    skip = True  # explained by a cell this scan stored into
+    for p in range(k):
+        j = order[p]
+        px, py, r, s = pts[j, 0], pts[j, 1], rng[j], sg[j]
+        if p < judged:
+            dj = dist[p]
+            skip = False
+            for e in range(ep[p], ep[p + 1]):
+                if not changed[ec[e]]:
+                    skip = True  # explained by a cell the scan has not changed
                     break
             if skip:
                 continue
+            if n_now:
+                vs, tol, arc = vague_ratio * s, 0.05 + 0.03 * r, max(s, r * tan_half) + cell
+                for t in range(n_now):
+                    c = now[t]
+                    if (sig[c] <= vs and abs(dr[c] - dj) <= tol
+                            and math.hypot(cx[c] - px, cy[c] - py) <= arc and not dead[c]):
+                        skip = True  # explained by a cell this scan stored into
+                        break
+                if skip:
+                    continue
         # _insert
         wj = 1.0 / (r * r + 0.01)
-        i = slot[j]
+        i = slot[p]
         if i < 0:
-            g = group[j]
+            g = group[p]
             i = alloc[g]
             if i < 0:
                 i = n
                 n += 1
                 alloc[g] = i
-                opened[i - n0] = j
+                opened[i - n0] = p
         if not alive[i]:  # a key not in the map, or a cell deleted since
             alive[i] = True
-            firm[i] = False
+            firm[i] = p >= judged
             new[q, 0], new[q, 1] = px, py
             q += 1
             tw, twx, twy, tb, ts = wj, wj * px, wj * py, r, s
         else:
+            if p >= judged:
+                firm[i] = True
             tw, twx, twy = w[i] + wj, wx[i] + wj * px, wy[i] + wj * py
             tb, ts = min(best[i], r), min(sig[i], s)
         # _store
@@ -237,6 +258,8 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
         if rch > reach_max:
             reach_max = rch
         dr[i] = math.hypot(ccx - rx, ccy - ry)
+        if p >= judged:
+            continue  # a firm echo: it replaces nothing
         if not stored[i]:
             stored[i] = True
             now[n_now] = i
@@ -244,7 +267,7 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
         dead[i] = False
         changed[i] = True
         # replacing: the cells the scan has not changed, then those it stored into
-        for e in range(rp[j], rp[j + 1]):
+        for e in range(rp[p], rp[p + 1]):
             c = rc[e]
             if not changed[c]:
                 alive[c] = False
@@ -258,7 +281,7 @@ def add_scan(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
                 alive[c] = False
                 dead[c] = True
                 replaced += 1
-    return n, reach_max, replaced, new[:q], opened[:n - n0]
+    return n, reach_max, replaced, q
 
 
 @_jit
@@ -329,6 +352,53 @@ def via_hull(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
                 ay[m] = core[i, 1] + ring[j, 1]
                 m += 1
     return _hull_of(ax[:m], ay[:m])
+
+
+@_jit
+def simplify_chain(chain: np.ndarray, tol: float) -> np.ndarray:
+    """:func:`.viapoints.simplify_chain`: drop the interior vertex of the polyline
+    ``chain`` (n, 2; m) nearest the chord of its neighbours while one lies within ``tol``
+    (m), the same distances (Python's ``math.hypot``: :func:`..pyhypot.py_hypot`) and
+    the same choices (the first of equal distances)."""
+    m = chain.shape[0]
+    xs = chain[:, 0].copy()
+    ys = chain[:, 1].copy()
+    while m > 2:
+        best, k = tol, -1
+        for i in range(1, m - 1):
+            ax, ay, bx, by, cx, cy = xs[i - 1], ys[i - 1], xs[i], ys[i], xs[i + 1], ys[i + 1]
+            den = py_hypot(cx - ax, cy - ay)
+            if den <= 0.0:
+                continue
+            dist = abs((cx - ax) * (by - ay) - (cy - ay) * (bx - ax)) / den
+            if dist < best:
+                best, k = dist, i
+        if k < 0:
+            break
+        for i in range(k, m - 1):
+            xs[i], ys[i] = xs[i + 1], ys[i + 1]
+        m -= 1
+    out = np.empty((m, 2))
+    for i in range(m):
+        out[i, 0], out[i, 1] = xs[i], ys[i]
+    return out
+
+
+@_jit
+def via_points(cluster: np.ndarray, sign: float, ring: np.ndarray, length: float,
+               x_min: float, simplify: float) -> np.ndarray:
+    """:func:`.viapoints.via_points` after its ``sign``: :func:`via_hull`, then
+    :func:`simplify_chain` (if ``simplify`` > 0, m), the interior vertices, their y times
+    ``sign`` (and x times 1.0, as numpy's ``inner * [1, sign]``), m."""
+    hull = via_hull(cluster, sign, ring, length, x_min)
+    if simplify > 0.0:
+        hull = simplify_chain(hull, simplify)
+    k = max(hull.shape[0] - 2, 0)
+    out = np.empty((k, 2))
+    for i in range(k):
+        out[i, 0] = hull[i + 1, 0] * 1.0
+        out[i, 1] = hull[i + 1, 1] * sign
+    return out
 
 
 #: Above this many echoes :func:`spline_clearance` (all pairs) gives way to the KD tree.
@@ -556,3 +626,336 @@ def motion(x: np.ndarray, y: np.ndarray, th: np.ndarray, g0: np.ndarray, g1: np.
         th[i] = v
         c_out[i] = math.cos(v)
         s_out[i] = math.sin(v)
+
+
+# --------------------------------------------------------------------------- echo placement
+
+
+@_jit
+def _pmin(a: float, b: float) -> float:
+    """Python's ``min(a, b)`` of two floats: ``a`` unless ``b < a`` (so the same float on
+    ties and signed zeros, where the C ``fmin`` may choose the other)."""
+    return b if b < a else a
+
+
+@_jit
+def _pmax(a: float, b: float) -> float:
+    """Python's ``max(a, b)`` of two floats: ``a`` unless ``b > a``."""
+    return b if b > a else a
+
+
+@_jit
+def _face_far(psi: float, r_near: float, c1: float, s1: float, e: float) -> float:
+    """``far(psi)`` of :func:`.echomap._face_foot`, m: its operations in its order."""
+    return (r_near + c1 * math.cos(psi) - s1 * math.sin(psi)) / math.cos(e - psi)
+
+
+@_jit
+def face_foot(r_near: float, r_far: float, edge: float, half: float, turret: float,
+              margin: float) -> float:
+    """:func:`.echomap._face_foot`, rad, with nan for its None (its answer is never nan:
+    a nan reading fails both its tests and ends its bisection on a finite angle)."""
+    e = abs(edge)
+    g = e + half
+    c1, s1 = turret * (1.0 - math.cos(g)), turret * math.sin(g)
+    if r_far <= _face_far(e, r_near, c1, s1, e) + margin:
+        return np.nan
+    lo, hi = -half, e
+    if r_far >= _face_far(lo, r_near, c1, s1, e):
+        return lo
+    for _ in range(30):
+        mid = 0.5 * (lo + hi)
+        if _face_far(mid, r_near, c1, s1, e) > r_far:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
+
+
+@_jit
+def neighbours(b: np.ndarray, fov: float, nb_j: np.ndarray, nb_edge: np.ndarray,
+               nb_pos: np.ndarray) -> None:
+    """:func:`.echomap._overlapping_neighbours` of the bearings ``b`` (n >= 3, rad) into
+    (n, 2) arrays: each beam's neighbours whose cones overlap it (-1 where there are fewer
+    than two), their cone edge nearest its axis (rad) and side; Python's float ``%``
+    (numba's is CPython's ``float_rem``) and ``copysign``, the same floats."""
+    n = b.size
+    half = 0.5 * fov
+    for i in range(n):
+        q = 0
+        for j in ((i - 1) % n, (i + 1) % n):
+            gap = (b[j] - b[i] + math.pi) % (2.0 * math.pi) - math.pi
+            if abs(gap) < fov:
+                nb_j[i, q] = j
+                nb_edge[i, q] = gap - math.copysign(half, gap)
+                nb_pos[i, q] = gap > 0.0
+                q += 1
+        for t in range(q, 2):
+            nb_j[i, t] = -1
+
+
+@_jit
+def place(r: np.ndarray, b: np.ndarray, fr: np.ndarray, x: float, y: float, th: float,
+          turret: float, max_range: float, fov: float, map_range: float, same_abs: float,
+          same_rel: float, range_quantum: float, face_margin: float, hedge_step: float,
+          noise_k: float, edge_ratio: float, out: np.ndarray, rs: np.ndarray, gss: np.ndarray,
+          hyp: np.ndarray, hrs: np.ndarray) -> tuple[int, int]:
+    """:func:`.echomap.place_echoes` of one ring (ranges ``r``, bearings ``b`` (n,), rad,
+    ``fr`` fresh (n,) bool), its floats step for step: writes the echo points into ``out``
+    (2n, 2: a beam whose neighbours both read shorter gives two), their ranges and lateral
+    uncertainties into ``rs`` (2, 2n) and whether they are guesses into ``gss`` (2n,), and
+    the face hypotheses' points into ``hyp`` (h, 2), their ranges and uncertainties into
+    ``hrs`` (2, h), m. Returns how many echoes and how many
+    hypotheses, or minus the hypotheses' count when there are more than ``hyp`` holds
+    (then call again with room for them). ``noise_k`` is the caller's
+    ``3 sqrt(2) range_sigma`` (Python's float); ``edge_ratio`` as there."""
+    n = r.size
+    no_echo = max_range - 1e-6
+    half = 0.5 * fov
+    nb_j = np.full((n, 2), -1, np.int64)
+    nb_edge = np.zeros((n, 2))
+    nb_pos = np.zeros((n, 2), np.bool_)
+    if n >= 3:
+        neighbours(b, fov, nb_j, nb_edge, nb_pos)
+    cap = hyp.shape[0]
+    hedges = np.empty((2, 3))
+    edges = np.empty(2)  # the edges toward shorter neighbours near our range (rad)
+    k = 0
+    h = 0
+    for i in range(n):
+        ri = r[i]
+        if not (ri < no_echo and fr[i] and ri <= map_range):
+            continue
+        lo, hi = -half, half
+        guess = False
+        same = 0
+        w_face = 0.0
+        xlo, xhi = -half, half
+        nh = 0
+        ne = 0
+        if n >= 3:
+            tol = same_abs + same_rel * ri
+            for q in range(2):
+                j = nb_j[i, q]
+                if j < 0:
+                    break
+                edge, pos = nb_edge[i, q], nb_pos[i, q]
+                rj = r[j]
+                diff = rj - ri if rj < no_echo else np.inf
+                face = np.nan
+                if abs(diff) <= tol:
+                    face = face_foot(_pmin(ri, rj), _pmax(ri, rj), edge, half, turret,
+                                     face_margin + noise_k * _pmax(ri, rj) + range_quantum)
+                if not np.isnan(face):
+                    at = (face if diff > 0.0 else half) * (1.0 if pos else -1.0)
+                    lo, hi = _pmax(lo, at), _pmin(hi, at)
+                    w_face = 0.5 * (half - abs(edge))
+                elif abs(diff) <= tol:
+                    if pos:
+                        lo = _pmax(lo, edge)
+                    else:
+                        hi = _pmin(hi, edge)
+                    same += 1
+                    if hedge_step > 0.0 and (diff >= 0.0 or -diff <= noise_k * ri
+                                             + range_quantum):
+                        far = rj if diff > 0.0 else ri + 0.5 * range_quantum
+                        foot = face_foot(ri, far, edge, half, turret, 0.0)
+                        if not np.isnan(foot):
+                            sgn = 1.0 if pos else -1.0
+                            hedges[nh, 0] = foot * sgn
+                            hedges[nh, 1] = abs(edge) * sgn
+                            hedges[nh, 2] = 0.5 * (half - abs(edge))
+                            nh += 1
+                elif diff > tol:
+                    if pos:
+                        hi = _pmin(hi, edge)
+                        xhi = _pmin(xhi, edge)
+                    else:
+                        lo = _pmax(lo, edge)
+                        xlo = _pmax(xlo, edge)
+                else:
+                    if pos:
+                        lo = _pmax(lo, half)
+                    else:
+                        hi = _pmin(hi, -half)
+                    guess = True
+                    if -diff <= edge_ratio * ri:
+                        edges[ne] = half if pos else -half
+                        ne += 1
+        off = 0.5 * (lo + hi) if lo <= hi else 0.0
+        if w_face != 0.0 and lo <= hi:
+            w = w_face
+        elif same == 2 and not guess:
+            w = 0.5 * (half - abs(nb_edge[i, 0]))
+        else:
+            w = 0.5 * (hi - lo) if (lo <= hi and not guess) else half
+        a = th + b[i]
+        ox, oy = x + turret * math.cos(a), y + turret * math.sin(a)
+        sw = ri * math.tan(w)
+        # both neighbours shorter: a guess at the edge toward each that reads near our range
+        two = ne > 0 and guess and lo == half and hi == -half and same == 0
+        for e in range(ne if two else 1):
+            o = edges[e] if two else off
+            out[k, 0] = ox + ri * math.cos(a + o)
+            out[k, 1] = oy + ri * math.sin(a + o)
+            rs[0, k] = ri
+            rs[1, k] = sw
+            gss[k] = w == half
+            k += 1
+        for t in range(nh):  # _hedge_angles
+            foot, edge = hedges[t, 0], hedges[t, 1]
+            a0, a1 = _pmax(_pmin(foot, edge), xlo), _pmin(_pmax(foot, edge), xhi)
+            if a1 <= a0:
+                continue
+            m = max(1, math.ceil(ri * (a1 - a0) / hedge_step))
+            start = a0 if foot <= edge else a1
+            d = (a1 - a0) / m if foot <= edge else -(a1 - a0) / m
+            if h + m > cap:  # no room: count only
+                h += m
+                continue
+            hs = ri * math.tan(hedges[t, 2])
+            for q in range(m):
+                psi = start + q * d
+                hyp[h, 0] = ox + ri * math.cos(a + psi)
+                hyp[h, 1] = oy + ri * math.sin(a + psi)
+                hrs[0, h] = ri
+                hrs[1, h] = hs
+                h += 1
+    return k, (h if h <= cap else -h)
+
+
+@_jit
+def nearest_ahead(new: np.ndarray, samples: np.ndarray, sample_s: np.ndarray,
+                  s_from: float) -> float:
+    """:meth:`.planner.Planner.update`'s distance from the new echoes ``new`` (k, 2) to the
+    path samples ``samples`` (n, 2) whose parameter ``sample_s`` (n,) is at least
+    ``s_from``, m: the least ``np.hypot`` of the differences (the C library's hypot, as
+    numba's), nan if any is nan (as numpy's ``min``), inf when no sample is that far on."""
+    best = np.inf
+    for i in range(sample_s.size):
+        if not sample_s[i] >= s_from:
+            continue
+        ax, ay = samples[i, 0], samples[i, 1]
+        for j in range(new.shape[0]):
+            d = math.hypot(new[j, 0] - ax, new[j, 1] - ay)
+            if d < best:
+                best = d
+            elif np.isnan(d):
+                return d
+    return best
+
+
+@_jit
+def components(n: int, pairs: np.ndarray) -> np.ndarray:
+    """:func:`.viapoints.component_labels`: the connected components of the graph on ``n``
+    nodes with edges ``pairs`` (k, 2), labels (n,) numbered 0, 1, ... by each component's
+    lowest node. The labels are a function of the graph alone, so union-find (roots kept
+    at the lowest node) gives the numpy rounds' integers."""
+    parent = np.arange(n)
+    for e in range(pairs.shape[0]):
+        a, b = pairs[e, 0], pairs[e, 1]
+        while parent[a] != a:
+            parent[a] = parent[parent[a]]
+            a = parent[a]
+        while parent[b] != b:
+            parent[b] = parent[parent[b]]
+            b = parent[b]
+        if a < b:
+            parent[b] = a
+        elif b < a:
+            parent[a] = b
+    lab = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):  # a root is its component's lowest node: numbered in order
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        if r == i:
+            lab[i] = k
+            k += 1
+        else:
+            lab[i] = lab[r]
+    return lab
+
+
+# --------------------------------------------------------------------------- path following
+
+
+@_jit
+def _wrap(a: float) -> float:
+    """:func:`..geometry.wrap_angle`: Python's float ``%`` (numba's is CPython's)."""
+    return (a + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@_jit
+def track(s: float, sd: float, dt: float, advance: bool, length: float, ox: float,
+          oy: float, theta: float, breaks: np.ndarray, coeffs: np.ndarray, x: float,
+          y: float, phi: float, c: float, alpha: float, v0: float, gamma: float, k: float,
+          max_speed: float, blend: float, heading_floor: float, brake_accel: float
+          ) -> tuple[float, float, float, float, float, float, float, bool]:
+    """:meth:`.tracking.Tracker.step` (eq. (13) and (15)) in its floats: s advanced by the
+    last ``sd`` over ``dt`` (s) if ``advance``, :meth:`.tracking.Path.eval` on the path
+    (origin (ox, oy) m, axis ``theta`` rad, ``length`` m, pieces ``breaks`` (k,) and
+    ``coeffs`` (k, 4), none for a straight one), :func:`.tracking.s_dot` and
+    :func:`.tracking.steer` with Python's ``math.hypot`` (:func:`..pyhypot.py_hypot`)
+    and the C library's ``exp``, ``atan2``, ``cos``, ``sin`` and ``sqrt``, as Python's.
+    Returns (s m, s_dot m/s, the reference point p, q m, rho m, v m/s, omega rad/s,
+    whether s is at the path's end)."""
+    if advance:
+        s = _pmin(s + sd * dt, length)
+    f = f1 = f2 = 0.0
+    n = coeffs.shape[0]
+    if n:
+        xx = _pmin(_pmax(s, 0.0), length)
+        lo, hi = 0, breaks.size  # bisect.bisect_right(breaks, xx)
+        while lo < hi:
+            mid = (lo + hi) // 2
+            if xx < breaks[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        i = max(0, min(n - 1, lo - 1))
+        a, b, cc, d = coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], coeffs[i, 3]
+        t = xx - breaks[i]
+        f = ((a * t + b) * t + cc) * t + d
+        f1 = (3.0 * a * t + 2.0 * b) * t + cc
+        f2 = 6.0 * a * t + 2.0 * b
+    ct, st = math.cos(theta), math.sin(theta)
+    p, q = ox + ct * s - st * f, oy + st * s + ct * f
+    dp, dq, ddp, ddq = ct - st * f1, st + ct * f1, -st * f2, ct * f2
+    rho = py_hypot(p - x, q - y)
+    at_end = s >= length - 1e-9
+    sd = 0.0 if at_end else c * math.exp(-alpha * rho) * v0 / py_hypot(dp, dq)  # eq. (13)
+    # steer, eq. (15)
+    dx, dy = p - x, q - y
+    v = _pmin(gamma * rho, max_speed)
+    if heading_floor < 1.0 and rho > 0.0:
+        v *= _pmax(heading_floor, math.cos(_wrap(math.atan2(dy, dx) - phi)))
+    dx_dot = dp * sd - v * math.cos(phi)
+    dy_dot = dq * sd - v * math.sin(phi)
+    ex, ey, ex_dot, ey_dot = dx, dy, dx_dot, dy_dot
+    if blend > 0.0 and rho < blend:
+        g = py_hypot(dp, dq)
+        tx, ty = dp / g, dq / g
+        g_s = (dp * ddp + dq * ddq) / g
+        tx_dot = (ddp * g - dp * g_s) / (g * g) * sd
+        ty_dot = (ddq * g - dq * g_s) / (g * g) * sd
+        u = 1.0 - rho / blend
+        lam = blend * u * u
+        rho_dot = (dx * dx_dot + dy * dy_dot) / rho if rho > 1e-12 else 0.0
+        lam_dot = -2.0 * u * rho_dot
+        ex, ey = dx + lam * tx, dy + lam * ty
+        ex_dot = dx_dot + lam_dot * tx + lam * tx_dot
+        ey_dot = dy_dot + lam_dot * ty + lam * ty_dot
+    e2 = ex * ex + ey * ey
+    if e2 < 1e-18:
+        phi_d, phi_d_dot = math.atan2(dq, dp), 0.0
+    else:
+        phi_d = math.atan2(ey, ex)
+        phi_d_dot = (ex * ey_dot - ey * ex_dot) / e2
+    e_phi = _wrap(phi_d - phi)
+    fb = k * e_phi
+    if brake_accel > 0.0:  # brake_shape
+        cap = math.sqrt(2.0 * brake_accel * abs(e_phi))
+        fb = _pmax(-cap, _pmin(cap, fb))
+    return s, sd, p, q, rho, v, fb + phi_d_dot, at_end
