@@ -301,3 +301,61 @@ def test_a_leg_that_ends_this_tick_reports_the_c_s_its_speed_cap_used():
     assert nav.leg == 1  # the passage leg ended this tick
     assert used == [pytest.approx(0.4)]
     assert a.safety_distance == pytest.approx(0.4)
+
+
+def _gap_row(gap: float) -> list[dict]:
+    """A row of two unmapped 0.6 m deep boxes across a 10 x 6 m room at x = 5.0-5.6 with a
+    ``gap`` (m) between them centred on y = 3, the row's ends mapped (the only way is the
+    gap)."""
+    h = 0.5 * gap
+    return [box(5.0, 3.0 + h, 5.6, 5.2), box(5.0, 0.8, 5.6, 3.0 - h),
+            dict(box(5.0, 5.2, 5.6, 6.0), mapped=True), dict(box(5.0, 0.0, 5.6, 0.8), mapped=True)]
+
+
+def test_a_gap_between_furniture_wider_than_2_c_s_is_driven_through():
+    """A 1.5 m gap between two unmapped boxes (C_s 0.5 m: 0.25 m to spare each side) is
+    crossed without a re-route: the legs' planner maps readings up to 1.5 m only
+    (``LEG_MAP_RANGE``). With the world's 3 m the gap, heard from 2-3 m where a 30 deg cone
+    is 1.1-1.6 m wide, filled with echoes placed across it; the planner went round the row
+    into the mapped ends, re-routed six times and the run ended looping (scattered 12, 18:
+    robots circling in front of gaps between furniture)."""
+    spec = world(_gap_row(1.5), robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    sim = Simulation(spec, 0)
+    events = []
+    while sim.end_reason is None:
+        sim.tick()
+        events += sim.events
+        sim.events.clear()
+    s = sim.summary(0.0)
+    assert s["arrived"] and s["collisions"] == 0, s["end_reason"]
+    assert s["min_safety_margin_m"] >= 0.0
+    assert sim.t < 40.0  # 8 m at about 0.3 m/s
+    assert not [e for e in events if e["type"] in ("reroute", "recovery")]
+
+
+def test_reroute_through_a_gap_the_legs_pass_rather_than_round_the_room():
+    """Among the re-route's three widths (C_s + 0.05 m from the furniture, C_s - 0.02 m
+    from its echoes, the inflation alone) the widest that is no long detour is taken: a
+    1.05 m gap in a row of echoes across a 10 x 10 m room is driven through (the legs'
+    planner, its clusters linked at 2 C_s = 1 m, sees two obstacles there), not the 15 m
+    way round the row's end that the widest route takes (it took that whenever it
+    existed: robots went round a room of furniture and ran out of time, scattered 2 and
+    12)."""
+    spec = world([], robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 10.0], "mapped": True})
+    nav, _ = _first_route(spec)
+    ys = np.r_[np.arange(0.4, 2.475, 0.1), np.arange(3.525, 9.0, 0.1)]
+    row = np.column_stack([np.full(len(ys), 5.0), ys])
+    em = nav.inner.echo_map
+    assert em is not None
+    em.add(row, np.full(len(row), 1.0), (4.0, 3.0))
+    pose = (1.0, 3.0)
+    echoes = nav._unmapped(pose, math.inf)  # the echo map's cells (0.1 m) merge a few
+    assert len(echoes) > 0.9 * len(row)
+    events = nav._reroute(pose, echoes[np.abs(echoes[:, 1] - 3.0) < 1.5], "test", 1.0)
+    route = next(e for e in events if e["type"] == "reroute")
+    assert route["length"] < 9.0, route  # through the gap (8 m straight), not round (15 m)
+    line = shapely.LineString(route["waypoints"])
+    # the echoes are kept C_s - 0.02 m (less half a grid cell) at least
+    assert line.distance(shapely.MultiPoint(echoes)) >= nav.c_s - 0.02 - 0.025, route

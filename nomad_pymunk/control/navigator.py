@@ -43,9 +43,15 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   echo map holds, however far (the furniture seen so far, :meth:`Navigator._furniture`;
   blocking only the echoes near the robot, scattered arrived 41 and 42 of 50 runs on two
   sets, blocking all of them 42 and 44). Routes keep ``C_s + BLOCK_WIDEN`` from
-  blocked regions where they can, else the inflation alone. Blocked regions are kept; when
-  they leave no route they are dropped once (the echoes may have been wrong) before giving
-  up.
+  blocked regions, else ``C_s - BLOCK_NARROW`` from their echoes (a gap the legs' planner
+  passes), else the inflation alone: the widest that is no long detour
+  (:meth:`Navigator._plan_wide`). Blocked regions are kept; when they leave no route they
+  are dropped once (the echoes may have been wrong) before giving up.
+* **Near echoes only**: the legs' planner maps readings up to ``LEG_MAP_RANGE`` (1.5 m):
+  a gap between two pieces of furniture heard from farther is filled with echoes placed
+  across the cone, and the planner went round the whole row instead of coming near
+  enough to hear the gap (scattered arrived 43 and 42 of 50 runs on two sets before this
+  and the route widths above, 44 and 46 after).
 * **Leg speed**: eqs. (13) and (15) agree at ``gamma rho = c v0 exp(-alpha rho)``, so with the
   paper's gains a robot drives 0.19 m/s at v0 = 0.3 (1.58 x the route's time at v0). Each leg's
   controller gets the v0 at which the steady speed is the world's v0 (a passage's speed on
@@ -142,6 +148,19 @@ PLAN_MAP_SLACK = 0.05
 HEADING_SLACK = 0.1
 #: Routes keep C_s + this from blocked regions (unmapped echoes) where they can, m.
 BLOCK_WIDEN = 0.05
+#: ... else C_s less this (a gap the legs' planner sees as two obstacles: its cluster link is
+#: 2 C_s), else the inflation alone (:meth:`Navigator._plan_wide`), m.
+BLOCK_NARROW = 0.02
+#: A wider route around blocked regions is taken only if it is at most this times the
+#: narrowest route's length plus ``DETOUR_SLACK`` (:meth:`Navigator._plan_wide`).
+DETOUR_RATIO = 1.25
+DETOUR_SLACK = 1.0  # m
+#: The legs' planner maps sonar readings up to this range only (the world's ``map_range``
+#: if that is shorter), m: a 30 deg cone is 0.8 m wide at 1.5 m, so a gap between two pieces
+#: of furniture heard from farther is filled with echoes placed across it, which only a
+#: nearer reading carves (:meth:`.echomap.EchoMap.carve`); the planner then went round the
+#: whole row (:meth:`Navigator._leg_controller`).
+LEG_MAP_RANGE = 1.5
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
 
@@ -383,6 +402,7 @@ class Navigator:
         self.c_s = float(getattr(ctx.paper, "safety_distance", None) or 0.5)
         self.d_oa = float(getattr(ctx.paper, "activation_distance", None) or 1.0)
         self.v0 = float(getattr(ctx.paper, "v0", None) or 0.3)
+        self._map_range = float(getattr(ctx.paper, "map_range", None) or 3.0)
         self.map: RouteMap | None = None
         if ctx.known_map:
             self.map = RouteMap(ctx.known_map, None, self.radius, self.p.route_margin,
@@ -484,17 +504,33 @@ class Navigator:
         return events
 
     def _plan_wide(self, a: Point, b: Point) -> Any:
-        """A route a -> b (m) keeping C_s + ``BLOCK_WIDEN`` from the blocked regions where
-        one exists, else the inflation alone (:meth:`.route.RouteMap.plan` raises)."""
+        """A route a -> b (m) around the blocked regions (the echoes, grown by 0.05 m): the
+        widest of three that is not a long detour. Keeping C_s + ``BLOCK_WIDEN`` from them,
+        else C_s - ``BLOCK_NARROW`` from the echoes (a gap the legs' planner passes: its
+        obstacles are the echo clusters linked at 2 C_s), each only if at most
+        ``DETOUR_RATIO`` x the length of the third, the inflation alone, plus
+        ``DETOUR_SLACK``; else that one (:meth:`.route.RouteMap.plan` raises). Taking the
+        widest route whenever one existed sent robots the long way round the furniture past
+        gaps the legs pass (seen: scattered 2 seed 0 went round a room corner, a 1.15 m gap
+        between the echoes ahead, and ran out of time)."""
         assert self.map is not None
-        extra = self.c_s + BLOCK_WIDEN - self.map.inflation
         regions = self._regions()
-        if regions and extra > 0.0:
+        narrow = self.map.plan(a, b, regions)
+        if not regions:
+            return narrow
+        limit = DETOUR_RATIO * narrow.length + DETOUR_SLACK
+        # from the regions, and from the echoes less the regions' own 0.05 m buffer
+        for keep in (self.c_s + BLOCK_WIDEN, self.c_s - BLOCK_NARROW - 0.05):
+            extra = keep - self.map.inflation
+            if extra <= 0.0:
+                continue
             try:
-                return self.map.plan(a, b, [g.buffer(extra) for g in regions])
+                r = self.map.plan(a, b, [g.buffer(extra) for g in regions])
             except (NoRoute, RouteError):
-                pass
-        return self.map.plan(a, b, regions)
+                continue
+            if r.length <= limit:
+                return r
+        return narrow
 
     def _regions(self) -> list[shapely.Geometry]:
         """The blocked regions and the furniture seen (m, world)."""
@@ -601,6 +637,7 @@ class Navigator:
 
     def _leg_controller(self, leg: Leg) -> HybridController:
         change: dict[str, float] = dict(self._departures)
+        change["map_range"] = min(LEG_MAP_RANGE, self._map_range)
         speed = min(self.v0, self.p.passage_speed) if leg.slow else self.v0
         change["v0"] = leg_v0(speed, self._c, self._alpha, self._gamma, self.limits.max_speed)
         if not math.isnan(leg.c_s):  # a doorway: the planner and the guard keep this C_s
