@@ -216,7 +216,9 @@ def test_c_s_in_force_is_raised_back_after_a_passage_only_as_the_robot_gets_clea
     """A re-route out of a doorway whose first leg is not narrow raised the C_s in force
     from 0.4 to 0.5 m while a jamb was 0.34 m away: the clearance counted 0.16 m inside
     the C_s in force (scattered 12 seed 9). Lowering is at once; raising follows the
-    nearest echo up to the leg's own."""
+    nearest echo up to the leg's own, and no faster than the robot drives: a stopped robot
+    0.38 m from furniture whose nearest point no beam returned had its C_s raised to
+    0.48 m (scattered 2 seed 1)."""
     from nomad_pymunk.control.navigator import restore_c_s
 
     assert restore_c_s(0.4, 0.5, 0.3) == 0.4  # into a passage: at once
@@ -224,6 +226,8 @@ def test_c_s_in_force_is_raised_back_after_a_passage_only_as_the_robot_gets_clea
     assert restore_c_s(0.5, 0.4, 0.45) == 0.45  # getting clear: follows the echo
     assert restore_c_s(0.5, 0.45, 0.9) == 0.5  # clear: the leg's own
     assert restore_c_s(0.5, 0.5, 0.3) == 0.5  # never lowered by an echo alone
+    assert restore_c_s(0.5, 0.4, 0.9, 0.0) == 0.4  # not moved: no clearer
+    assert restore_c_s(0.5, 0.4, 0.9, 0.05) == pytest.approx(0.45)  # as far as it drove
 
     spec = world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
                  bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
@@ -235,9 +239,16 @@ def test_c_s_in_force_is_raised_back_after_a_passage_only_as_the_robot_gets_clea
                       6.5, 0.225, np.ones(n, bool), (3.0, 3.0, 0.0), (9.0, 3.0), 0.1)
     nav._c_s_prev = 0.4  # the last tick was in a doorway
     assert nav._commit_c_s(nav._c_s_force(obs)) == pytest.approx(0.4)
+    ranges[4] = 6.5
+    nav._v_prev = 0.0  # stopped: no echo near, and still no clearer
+    obs = dataclasses.replace(obs, t=5.5)
+    assert nav._commit_c_s(nav._c_s_force(obs)) == pytest.approx(0.4)
     ranges[4] = 0.47 - 0.225
+    nav._v_prev = 0.3  # 0.15 m driven in the next 0.5 s
+    obs = dataclasses.replace(obs, t=6.0)
     assert nav._commit_c_s(nav._c_s_force(obs)) == pytest.approx(0.47)
     ranges[4] = 6.5
+    obs = dataclasses.replace(obs, t=7.0)
     assert math.isnan(nav._commit_c_s(nav._c_s_force(obs)))  # the world's C_s again
 
 

@@ -227,16 +227,20 @@ def keep_speed(points: np.ndarray, pose: tuple[float, float, float], target: flo
     return best
 
 
-def restore_c_s(leg_c_s: float, prev: float, nearest: float) -> float:
+def restore_c_s(leg_c_s: float, prev: float, nearest: float, rise: float = math.inf
+                ) -> float:
     """The C_s in force (m) on a leg whose own is ``leg_c_s`` (m), the previous tick's in
-    force ``prev`` (m) and the nearest echo ``nearest`` (m from the centre): lowered at
-    once, raised back no faster than the robot gets clear, ``min(leg_c_s, max(prev,
-    nearest))``. A re-route out of a doorway (its first leg not narrow) raised C_s from
-    0.4 to 0.5 m while a jamb was 0.34 m away: the clearance then counted 0.16 m inside the
-    C_s in force (seen: scattered 12 seed 9)."""
+    force ``prev`` (m), the nearest echo ``nearest`` (m from the centre) and the distance
+    driven since ``rise`` (m): lowered at once, raised back no faster than the robot gets
+    clear, ``min(leg_c_s, max(prev, min(nearest, prev + rise)))``. A re-route out of a
+    doorway (its first leg not narrow) raised C_s from 0.4 to 0.5 m while a jamb was
+    0.34 m away: the clearance then counted 0.16 m inside the C_s in force (seen: scattered
+    12 seed 9). A robot that has not moved is no clearer, whatever the sonar hears: a
+    stopped robot's C_s went from 0.38 to 0.48 m, 0.38 m from furniture whose nearest
+    point no beam returned (scattered 2 seed 1)."""
     if leg_c_s <= prev:
         return leg_c_s
-    return min(leg_c_s, max(prev, nearest))
+    return min(leg_c_s, max(prev, min(nearest, prev + rise)))
 
 
 def leg_v0(speed: float, c: float, alpha: float, gamma: float, max_speed: float) -> float:
@@ -442,6 +446,7 @@ class Navigator:
         # the C_s guard's recent echoes: (t, arc points, m, world), :meth:`_keep_speed`
         self._keep_echoes: deque[tuple[float, np.ndarray]] = deque()
         self._c_s_prev = self.c_s  # the C_s in force on the last tick, m (:meth:`_c_s_force`)
+        self._c_s_t = 0.0  # ... and when it was computed, s
         self._blank = 0.0  # m from the centre: nearer echoes read min_range (first obs.)
 
     # ------------------------------------------------------------------ routes
@@ -1120,13 +1125,15 @@ class Navigator:
 
     def _c_s_force(self, obs: Observation) -> float:
         """The C_s in force this tick (m): the leg's (:meth:`_c_s_now`, nan: the world's),
-        raised back after a passage no faster than the scan's nearest echo allows
-        (:func:`restore_c_s`)."""
+        raised back after a passage no faster than the scan's nearest echo and the speed
+        sent on the last tick allow (:func:`restore_c_s`)."""
         leg = self._c_s_now()
         leg = self.c_s if math.isnan(leg) else leg
         echo = obs.ranges < obs.max_range - 1e-6
         nearest = float(obs.ranges[echo].min()) + obs.turret_radius if echo.any() else math.inf
-        return restore_c_s(leg, self._c_s_prev, nearest)
+        rise = abs(self._v_prev) * max(0.0, obs.t - self._c_s_t)
+        self._c_s_t = obs.t
+        return restore_c_s(leg, self._c_s_prev, nearest, rise)
 
     def _commit_c_s(self, c: float) -> float:
         """The C_s in force ``c`` (m, :meth:`_c_s_force`), kept for the next tick; as
