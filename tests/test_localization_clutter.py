@@ -46,11 +46,12 @@ def test_mcl_keeps_the_pose_among_unmapped_furniture(seed: int) -> None:
 
 def test_the_peaked_model_loses_the_pose_in_the_same_room() -> None:
     """The same run with the sensor and motion models as first written: metres wrong (so
-    the test above can fail, and it is the models that make the difference). Seed 2: since
-    the navigator's C_s guard and issue 11's echo placement the robot takes other lines
-    through the room; with guesses kept from explanation (issue 11) the peaked model holds
-    in seeds 0, 1, 3, 4 and 5 (p95 0.18-0.43 m) and loses the pose in seeds 2, 6 and 7
-    (p95 5.0-5.9 m, where the default model keeps 0.12-0.13 m and arrives)."""
-    s = _scattered_run(2, SensorParams(**PEAKED_SENSOR), per_particle_systematic=False)
+    the test above can fail, and it is the models that make the difference). Seed 1: since
+    the legs map near echoes only (issue 13, ``LEG_MAP_RANGE``) the robot takes other lines
+    through the room; the peaked model now holds in seeds 0, 2, 5 and 6 (p95 0.31-0.34 m)
+    and loses the pose in seeds 1 (p95 5.56 m, where the default model keeps the bounds of
+    the test above and arrives) and 7 (0.80 m). (Before: seed 2, with guesses kept from
+    explanation, issue 11.)"""
+    s = _scattered_run(1, SensorParams(**PEAKED_SENSOR), per_particle_systematic=False)
     assert s["localization_error_p95_m"] >= 2.0
     assert not s["arrived"]
