@@ -52,10 +52,10 @@ def test_the_peaked_model_does_worse_in_the_same_room() -> None:
     can fail, and it is the models that make the difference), seeds 0-7: the first models'
     p95 error is the larger in every run but at most one, and in the worst run beyond the
     issue's 0.4 m, where the default models' worst stays within it. Measured: first models
-    0.21-0.48 m, default 0.11-0.17 m; every run arrives. (With the echo placement and
-    carving of earlier trees the first models lost the pose outright in some seeds, p95
-    5.0-5.9 m, no arrival; the paths through the room move with the controller, so the
-    claim is over eight runs, not one.)"""
+    0.31-0.80 m and 5.53 m in seed 1 (lost, no arrival), default 0.13-0.16 m. (With issue
+    11's last echo rules alone the first models held in all eight, 0.21-0.48 m; with the
+    legs mapping near echoes only, issue 13, seed 1 loses the pose again: the paths through
+    the room move with the controller, so the claim is over eight runs, not one.)"""
     seeds = range(8)
     first = [_scattered_run(k, peaked=True)["localization_error_p95_m"] for k in seeds]
     default = [_scattered_run(k)["localization_error_p95_m"] for k in seeds]

@@ -43,9 +43,15 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   echo map holds, however far (the furniture seen so far, :meth:`Navigator._furniture`;
   blocking only the echoes near the robot, scattered arrived 41 and 42 of 50 runs on two
   sets, blocking all of them 42 and 44). Routes keep ``C_s + BLOCK_WIDEN`` from
-  blocked regions where they can, else the inflation alone. Blocked regions are kept; when
-  they leave no route they are dropped once (the echoes may have been wrong) before giving
-  up.
+  blocked regions, else ``C_s - BLOCK_NARROW`` from their echoes (a gap the legs' planner
+  passes), else the inflation alone: the widest that is no long detour
+  (:meth:`Navigator._plan_wide`). Blocked regions are kept; when they leave no route they
+  are dropped once (the echoes may have been wrong) before giving up.
+* **Near echoes only**: the legs' planner maps readings up to ``LEG_MAP_RANGE`` (1.5 m):
+  a gap between two pieces of furniture heard from farther is filled with echoes placed
+  across the cone, and the planner went round the whole row instead of coming near
+  enough to hear the gap (scattered arrived 43 and 42 of 50 runs on two sets before this
+  and the route widths above, 44 and 46 after).
 * **Leg speed**: eqs. (13) and (15) agree at ``gamma rho = c v0 exp(-alpha rho)``, so with the
   paper's gains a robot drives 0.19 m/s at v0 = 0.3 (1.58 x the route's time at v0). Each leg's
   controller gets the v0 at which the steady speed is the world's v0 (a passage's speed on
@@ -142,6 +148,19 @@ PLAN_MAP_SLACK = 0.05
 HEADING_SLACK = 0.1
 #: Routes keep C_s + this from blocked regions (unmapped echoes) where they can, m.
 BLOCK_WIDEN = 0.05
+#: ... else C_s less this (a gap the legs' planner sees as two obstacles: its cluster link is
+#: 2 C_s), else the inflation alone (:meth:`Navigator._plan_wide`), m.
+BLOCK_NARROW = 0.02
+#: A wider route around blocked regions is taken only if it is at most this times the
+#: narrowest route's length plus ``DETOUR_SLACK`` (:meth:`Navigator._plan_wide`).
+DETOUR_RATIO = 1.25
+DETOUR_SLACK = 1.0  # m
+#: The legs' planner maps sonar readings up to this range only (the world's ``map_range``
+#: if that is shorter), m: a 30 deg cone is 0.8 m wide at 1.5 m, so a gap between two pieces
+#: of furniture heard from farther is filled with echoes placed across it, which only a
+#: nearer reading carves (:meth:`.echomap.EchoMap.carve`); the planner then went round the
+#: whole row (:meth:`Navigator._leg_controller`).
+LEG_MAP_RANGE = 1.5
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
 
@@ -208,16 +227,20 @@ def keep_speed(points: np.ndarray, pose: tuple[float, float, float], target: flo
     return best
 
 
-def restore_c_s(leg_c_s: float, prev: float, nearest: float) -> float:
+def restore_c_s(leg_c_s: float, prev: float, nearest: float, rise: float = math.inf
+                ) -> float:
     """The C_s in force (m) on a leg whose own is ``leg_c_s`` (m), the previous tick's in
-    force ``prev`` (m) and the nearest echo ``nearest`` (m from the centre): lowered at
-    once, raised back no faster than the robot gets clear, ``min(leg_c_s, max(prev,
-    nearest))``. A re-route out of a doorway (its first leg not narrow) raised C_s from
-    0.4 to 0.5 m while a jamb was 0.34 m away: the clearance then counted 0.16 m inside the
-    C_s in force (seen: scattered 12 seed 9)."""
+    force ``prev`` (m), the nearest echo ``nearest`` (m from the centre) and the distance
+    driven since ``rise`` (m): lowered at once, raised back no faster than the robot gets
+    clear, ``min(leg_c_s, max(prev, min(nearest, prev + rise)))``. A re-route out of a
+    doorway (its first leg not narrow) raised C_s from 0.4 to 0.5 m while a jamb was
+    0.34 m away: the clearance then counted 0.16 m inside the C_s in force (seen: scattered
+    12 seed 9). A robot that has not moved is no clearer, whatever the sonar hears: a
+    stopped robot's C_s went from 0.38 to 0.48 m, 0.38 m from furniture whose nearest
+    point no beam returned (scattered 2 seed 1)."""
     if leg_c_s <= prev:
         return leg_c_s
-    return min(leg_c_s, max(prev, nearest))
+    return min(leg_c_s, max(prev, min(nearest, prev + rise)))
 
 
 def leg_v0(speed: float, c: float, alpha: float, gamma: float, max_speed: float) -> float:
@@ -383,6 +406,7 @@ class Navigator:
         self.c_s = float(getattr(ctx.paper, "safety_distance", None) or 0.5)
         self.d_oa = float(getattr(ctx.paper, "activation_distance", None) or 1.0)
         self.v0 = float(getattr(ctx.paper, "v0", None) or 0.3)
+        self._map_range = float(getattr(ctx.paper, "map_range", None) or 3.0)
         self.map: RouteMap | None = None
         if ctx.known_map:
             self.map = RouteMap(ctx.known_map, None, self.radius, self.p.route_margin,
@@ -422,6 +446,7 @@ class Navigator:
         # the C_s guard's recent echoes: (t, arc points, m, world), :meth:`_keep_speed`
         self._keep_echoes: deque[tuple[float, np.ndarray]] = deque()
         self._c_s_prev = self.c_s  # the C_s in force on the last tick, m (:meth:`_c_s_force`)
+        self._c_s_t = 0.0  # ... and when it was computed, s
         self._blank = 0.0  # m from the centre: nearer echoes read min_range (first obs.)
 
     # ------------------------------------------------------------------ routes
@@ -484,18 +509,34 @@ class Navigator:
         return events
 
     def _plan_wide(self, a: Point, b: Point, keep: bool = False) -> Any:
-        """A route a -> b (m) keeping C_s + ``BLOCK_WIDEN`` from the blocked regions where
-        one exists, else the inflation alone (:meth:`.route.RouteMap.plan` raises; ``keep``:
-        the run's first route, see there)."""
+        """A route a -> b (m) around the blocked regions (the echoes, grown by 0.05 m): the
+        widest of three that is not a long detour. Keeping C_s + ``BLOCK_WIDEN`` from them,
+        else C_s - ``BLOCK_NARROW`` from the echoes (a gap the legs' planner passes: its
+        obstacles are the echo clusters linked at 2 C_s), each only if at most
+        ``DETOUR_RATIO`` x the length of the third, the inflation alone, plus
+        ``DETOUR_SLACK``; else that one (:meth:`.route.RouteMap.plan` raises). Taking the
+        widest route whenever one existed sent robots the long way round the furniture past
+        gaps the legs pass (seen: scattered 2 seed 0 went round a room corner, a 1.15 m gap
+        between the echoes ahead, and ran out of time). ``keep``: the run's first route
+        (:meth:`.route.RouteMap.plan`)."""
         assert self.map is not None
-        extra = self.c_s + BLOCK_WIDEN - self.map.inflation
         regions = self._regions()
-        if regions and extra > 0.0:
+        narrow = self.map.plan(a, b, regions, keep=keep)
+        if not regions:
+            return narrow
+        limit = DETOUR_RATIO * narrow.length + DETOUR_SLACK
+        # from the regions, and from the echoes less the regions' own 0.05 m buffer
+        for clear in (self.c_s + BLOCK_WIDEN, self.c_s - BLOCK_NARROW - 0.05):
+            extra = clear - self.map.inflation
+            if extra <= 0.0:
+                continue
             try:
-                return self.map.plan(a, b, [g.buffer(extra) for g in regions])
+                r = self.map.plan(a, b, [g.buffer(extra) for g in regions])
             except (NoRoute, RouteError):
-                pass
-        return self.map.plan(a, b, regions, keep=keep)
+                continue
+            if r.length <= limit:
+                return r
+        return narrow
 
     def _regions(self) -> list[shapely.Geometry]:
         """The blocked regions and the furniture seen (m, world)."""
@@ -602,6 +643,7 @@ class Navigator:
 
     def _leg_controller(self, leg: Leg) -> HybridController:
         change: dict[str, float] = dict(self._departures)
+        change["map_range"] = min(LEG_MAP_RANGE, self._map_range)
         speed = min(self.v0, self.p.passage_speed) if leg.slow else self.v0
         change["v0"] = leg_v0(speed, self._c, self._alpha, self._gamma, self.limits.max_speed)
         if not math.isnan(leg.c_s):  # a doorway: the planner and the guard keep this C_s
@@ -1084,13 +1126,15 @@ class Navigator:
 
     def _c_s_force(self, obs: Observation) -> float:
         """The C_s in force this tick (m): the leg's (:meth:`_c_s_now`, nan: the world's),
-        raised back after a passage no faster than the scan's nearest echo allows
-        (:func:`restore_c_s`)."""
+        raised back after a passage no faster than the scan's nearest echo and the speed
+        sent on the last tick allow (:func:`restore_c_s`)."""
         leg = self._c_s_now()
         leg = self.c_s if math.isnan(leg) else leg
         echo = obs.ranges < obs.max_range - 1e-6
         nearest = float(obs.ranges[echo].min()) + obs.turret_radius if echo.any() else math.inf
-        return restore_c_s(leg, self._c_s_prev, nearest)
+        rise = abs(self._v_prev) * max(0.0, obs.t - self._c_s_t)
+        self._c_s_t = obs.t
+        return restore_c_s(leg, self._c_s_prev, nearest, rise)
 
     def _commit_c_s(self, c: float) -> float:
         """The C_s in force ``c`` (m, :meth:`_c_s_force`), kept for the next tick; as
