@@ -31,7 +31,9 @@ def string_pull(pts: np.ndarray, leg_costs: LegCosts, leg_clear: LegClear) -> li
         ii, jj = np.broadcast_arrays(np.atleast_1d(i), np.atleast_1d(j))
         return leg_costs(ii, jj)
 
-    cum = np.r_[0.0, np.cumsum(costs(np.arange(n - 1), np.arange(1, n)))]
+    # Python floats: a path through a cell outside the free ones has an inf leg, and inf -
+    # inf is nan (no shortcut across it) without numpy's RuntimeWarning; the same IEEE values
+    cum: list[float] = np.r_[0.0, np.cumsum(costs(np.arange(n - 1), np.arange(1, n)))].tolist()
 
     def shortcut(i: int, j: int) -> bool:
         c = float(costs(i, j)[0])
