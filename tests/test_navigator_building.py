@@ -326,7 +326,7 @@ def _gap_row(gap: float) -> list[dict]:
 def test_a_gap_between_furniture_wider_than_2_c_s_is_driven_through():
     """A 1.5 m gap between two unmapped boxes (C_s 0.5 m: 0.25 m to spare each side) is
     crossed without a re-route: the legs' planner maps readings up to 1.5 m only
-    (``LEG_MAP_RANGE``). With the world's 3 m the gap, heard from 2-3 m where a 30 deg cone
+    (``leg_map_range``). With the world's 3 m the gap, heard from 2-3 m where a 30 deg cone
     is 1.1-1.6 m wide, filled with echoes placed across it; the planner went round the row
     into the mapped ends, re-routed six times and the run ended looping (scattered 12, 18:
     robots circling in front of gaps between furniture)."""
@@ -370,3 +370,23 @@ def test_reroute_through_a_gap_the_legs_pass_rather_than_round_the_room():
     line = shapely.LineString(route["waypoints"])
     # the echoes are kept C_s - 0.02 m (less half a grid cell) at least
     assert line.distance(shapely.MultiPoint(echoes)) >= nav.c_s - 0.02 - 0.025, route
+
+
+def test_with_far_echoes_mapped_the_gap_is_not_driven_through():
+    """The same room with ``leg_map_range`` at the world's 3 m (the legs mapped what the
+    world's planner maps): the gap fills with echoes and the robot does not cross it
+    without re-routing or recovering (measured: looping, six re-routes)."""
+    spec = world(_gap_row(1.5), robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    nav = spec.controller.navigation.model_copy(update={"leg_map_range": 3.0})
+    spec = spec.model_copy(update={"controller": spec.controller.model_copy(
+        update={"navigation": nav})})
+    sim = Simulation(spec, 0)
+    events = []
+    while sim.end_reason is None:
+        sim.tick()
+        events += sim.events
+        sim.events.clear()
+    s = sim.summary(0.0)
+    rer = [e for e in events if e["type"] in ("reroute", "recovery")]
+    assert not s["arrived"] or rer or sim.t >= 40.0, (s["end_reason"], sim.t)

@@ -47,7 +47,7 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   passes), else the inflation alone: the widest that is no long detour
   (:meth:`Navigator._plan_wide`). Blocked regions are kept; when they leave no route they
   are dropped once (the echoes may have been wrong) before giving up.
-* **Near echoes only**: the legs' planner maps readings up to ``LEG_MAP_RANGE`` (1.5 m):
+* **Near echoes only**: the legs' planner maps readings up to ``leg_map_range`` (1.5 m):
   a gap between two pieces of furniture heard from farther is filled with echoes placed
   across the cone, and the planner went round the whole row instead of coming near
   enough to hear the gap (scattered arrived 43 and 42 of 50 runs on two sets before this
@@ -155,12 +155,6 @@ BLOCK_NARROW = 0.02
 #: narrowest route's length plus ``DETOUR_SLACK`` (:meth:`Navigator._plan_wide`).
 DETOUR_RATIO = 1.25
 DETOUR_SLACK = 1.0  # m
-#: The legs' planner maps sonar readings up to this range only (the world's ``map_range``
-#: if that is shorter), m: a 30 deg cone is 0.8 m wide at 1.5 m, so a gap between two pieces
-#: of furniture heard from farther is filled with echoes placed across it, which only a
-#: nearer reading carves (:meth:`.echomap.EchoMap.carve`); the planner then went round the
-#: whole row (:meth:`Navigator._leg_controller`).
-LEG_MAP_RANGE = 1.5
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
 
@@ -275,6 +269,11 @@ class NavParams:
     unmapped_tolerance: float = 0.2  # an echo this far from the map is unmapped, m
     block_interval: float = 1.0  # blocked-leg check period, s
     block_lookahead: float = 3.0  # route length checked ahead, m
+    # the legs' planner maps sonar readings up to this range only (the world's map_range if
+    # that is shorter), m: a 30 deg cone is 0.8 m wide at 1.5 m, so a gap between two pieces
+    # of furniture heard from farther is filled with echoes placed across it, which only a
+    # nearer reading carves (EchoMap.carve); the planner then went round the whole row
+    leg_map_range: float = 1.5
     stall_time: float = 6.0  # s
     stall_distance: float = 0.15  # m
     loop_time: float = 8.0  # s (the simulator ends a run circling for 15 s)
@@ -643,7 +642,7 @@ class Navigator:
 
     def _leg_controller(self, leg: Leg) -> HybridController:
         change: dict[str, float] = dict(self._departures)
-        change["map_range"] = min(LEG_MAP_RANGE, self._map_range)
+        change["map_range"] = min(self.p.leg_map_range, self._map_range)
         speed = min(self.v0, self.p.passage_speed) if leg.slow else self.v0
         change["v0"] = leg_v0(speed, self._c, self._alpha, self._gamma, self.limits.max_speed)
         if not math.isnan(leg.c_s):  # a doorway: the planner and the guard keep this C_s

@@ -85,6 +85,10 @@ class NavigationSpec(_Spec):
     block_interval: PositiveM = Field(1.0, description="Blocked-leg check period, s.")
     block_lookahead: PositiveM = Field(3.0, description="Route length checked ahead for "
                                        "blocking echoes, m.")
+    leg_map_range: PositiveM = Field(1.5, description="The legs' planner maps sonar readings "
+                                     "up to this range only (or controller.map_range if "
+                                     "shorter), m: a gap between furniture heard from farther "
+                                     "is filled by echoes across the cone.")
     stall_time: PositiveM = Field(6.0, description="No net progress this long: a stall "
                                   "(judged on the pose estimate), s.")
     stall_distance: PositiveM = Field(0.15, description="Stall: moved less than this, m.")
