@@ -67,17 +67,24 @@ def cache_dir() -> Path:
     return Path(base) / "nomad_pymunk" / "maps"
 
 
-@functools.cache
-def _libs() -> bytes:
+def hash_versions(h: hashlib._Hash, libs: Iterable[str]) -> None:
+    """Feed the installed versions of ``libs`` (``?`` for one not installed) and shapely's
+    GEOS into the hash ``h``: a cache key's library part (here and
+    :mod:`.worldfile.mapcache`)."""
     import shapely
 
-    h = hashlib.sha256()
-    for lib in _LIBS:
+    for lib in libs:
         try:
             h.update(f"{lib}={metadata.version(lib)}\0".encode())
         except metadata.PackageNotFoundError:
             h.update(f"{lib}=?\0".encode())
     h.update(f"geos={shapely.geos_version_string}\0".encode())
+
+
+@functools.cache
+def _libs() -> bytes:
+    h = hashlib.sha256()
+    hash_versions(h, _LIBS)
     return h.digest()
 
 

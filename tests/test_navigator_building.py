@@ -323,6 +323,29 @@ def _gap_row(gap: float) -> list[dict]:
             dict(box(5.0, 5.2, 5.6, 6.0), mapped=True), dict(box(5.0, 0.0, 5.6, 0.8), mapped=True)]
 
 
+def _gap_room(**nav: float):
+    """The 10 x 6 m mapped room of :func:`_gap_row` (1.5 m gap), from (1, 3) to (9, 3), with
+    ``[controller.navigation]`` values ``nav``."""
+    spec = world(_gap_row(1.5), robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    if not nav:
+        return spec
+    n = spec.controller.navigation.model_copy(update=nav)
+    return spec.model_copy(update={"controller": spec.controller.model_copy(
+        update={"navigation": n})})
+
+
+def _run_gap_room(spec) -> tuple[Simulation, dict, list[dict]]:
+    """Run ``spec`` with seed 0 to its end: the simulation, its summary and every event."""
+    sim = Simulation(spec, 0)
+    events: list[dict] = []
+    while sim.end_reason is None:
+        sim.tick()
+        events += sim.events
+        sim.events.clear()
+    return sim, sim.summary(0.0), events
+
+
 def test_a_gap_between_furniture_wider_than_2_c_s_is_driven_through():
     """A 1.5 m gap between two unmapped boxes (C_s 0.5 m: 0.25 m to spare each side) is
     crossed without a re-route: the legs' planner maps readings up to 1.5 m only
@@ -330,15 +353,7 @@ def test_a_gap_between_furniture_wider_than_2_c_s_is_driven_through():
     is 1.1-1.6 m wide, filled with echoes placed across it; the planner went round the row
     into the mapped ends, re-routed six times and the run ended looping (scattered 12, 18:
     robots circling in front of gaps between furniture)."""
-    spec = world(_gap_row(1.5), robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
-                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
-    sim = Simulation(spec, 0)
-    events = []
-    while sim.end_reason is None:
-        sim.tick()
-        events += sim.events
-        sim.events.clear()
-    s = sim.summary(0.0)
+    sim, s, events = _run_gap_room(_gap_room())
     assert s["arrived"] and s["collisions"] == 0, s["end_reason"]
     assert s["min_safety_margin_m"] >= 0.0
     assert sim.t < 40.0  # 8 m at about 0.3 m/s
@@ -375,18 +390,8 @@ def test_reroute_through_a_gap_the_legs_pass_rather_than_round_the_room():
 def test_with_far_echoes_mapped_the_gap_is_not_driven_through():
     """The same room with ``leg_map_range`` at the world's 3 m (the legs mapped what the
     world's planner maps): the gap fills with echoes and the robot does not cross it
-    without re-routing or recovering (measured: looping, six re-routes)."""
-    spec = world(_gap_row(1.5), robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
-                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
-    nav = spec.controller.navigation.model_copy(update={"leg_map_range": 3.0})
-    spec = spec.model_copy(update={"controller": spec.controller.model_copy(
-        update={"navigation": nav})})
-    sim = Simulation(spec, 0)
-    events = []
-    while sim.end_reason is None:
-        sim.tick()
-        events += sim.events
-        sim.events.clear()
-    s = sim.summary(0.0)
+    without re-routing or recovering (measured: it arrives only at 70.8 s, after five
+    re-routes and two recoveries; with 1.5 m in under 40 s and none)."""
+    sim, s, events = _run_gap_room(_gap_room(leg_map_range=3.0))
     rer = [e for e in events if e["type"] in ("reroute", "recovery")]
     assert not s["arrived"] or rer or sim.t >= 40.0, (s["end_reason"], sim.t)

@@ -31,10 +31,9 @@ import hashlib
 import json
 import os
 import tempfile
-from importlib import metadata
 from pathlib import Path
 
-from ..arraycache import cache_dir, enabled  # noqa: F401 (re-exported: one switch, one folder)
+from ..arraycache import cache_dir, enabled, hash_versions  # noqa: F401 (re-exported: one switch, one folder)
 
 Polygons = tuple[tuple[tuple[float, float], ...], ...]
 
@@ -47,18 +46,12 @@ _LIBS = ("numpy", "scipy", "shapely", "pillow", "pyyaml")
 
 @functools.cache
 def _code_and_libs() -> bytes:
-    import shapely
 
     h = hashlib.sha256()
     here = Path(__file__).resolve().parent
     for name in _SOURCES:
         h.update(name.encode() + b"\0" + (here / name).read_bytes() + b"\0")
-    for lib in _LIBS:
-        try:
-            h.update(f"{lib}={metadata.version(lib)}\0".encode())
-        except metadata.PackageNotFoundError:
-            h.update(f"{lib}=?\0".encode())
-    h.update(f"geos={shapely.geos_version_string}\0".encode())
+    hash_versions(h, _LIBS)
     return h.digest()
 
 
