@@ -148,32 +148,60 @@ class _PlanProblem:
     """The data of one :func:`plan` call, in its start-goal frame (origin at the start, x
     axis toward the goal, m): the echoes near the line grouped into clusters (obstacles),
     their KD tree, the abscissae at which a candidate is sampled, and the via points of
-    each cluster and side, computed when first asked for."""
+    each cluster and side, computed when first asked for.
 
-    __slots__ = ("prm", "length", "loc", "labels", "tree", "reach", "members", "sx", "scored",
-                 "_vias")
+    With ``kern`` (:mod:`.plankernels`, numba) a candidate's fit, samples, clearance, cost
+    and next blocking obstacle come from its kernels (:meth:`node`), the same floats; the
+    KD tree and the clusters' members are then made only if a kernel hands a decision back
+    (or a caller asks for them)."""
+
+    __slots__ = ("prm", "length", "loc", "labels", "_tree", "reach", "_members", "sx",
+                 "scored", "_vias", "kern", "minx")
 
     def __init__(self, loc: np.ndarray, labels: np.ndarray, tree: Any, length: float,
-                 prm: PlanParams):
+                 prm: PlanParams, kern: Any = None, minx: np.ndarray | None = None):
         """``loc`` (n, 2) echoes, start-goal frame, m; ``labels`` (n,) their clusters;
-        ``tree`` their KD tree; ``length`` the start-goal distance, m."""
+        ``tree`` their KD tree (None: built when first needed); ``length`` the start-goal
+        distance, m; ``kern`` the compiled kernels or None, ``minx`` (clusters,) each
+        cluster's least x, m (with ``kern``)."""
         self.prm = prm
         self.length = length
         self.loc = loc
         self.labels = labels
-        self.tree = tree
+        self._tree = tree
         self.reach = prm.c_s + prm.margin  # an obstacle this near the path blocks it, m
-        self.members = {int(lab): loc[labels == lab] for lab in np.unique(labels)}
+        self._members: dict[int, np.ndarray] | None = None
         self.sx = np.linspace(0.0, length, prm.n_samples)  # sample abscissae, m
         self.scored = self.sx >= min(prm.skip, 0.5 * length)  # the samples scored
         self._vias: dict[tuple[int, str], np.ndarray] = {}
+        self.kern = kern
+        self.minx = minx
+
+    @property
+    def tree(self) -> Any:
+        """The KD tree of the echoes (scipy's cKDTree)."""
+        if self._tree is None:
+            from scipy.spatial import cKDTree
+
+            self._tree = cKDTree(self.loc)
+        return self._tree
+
+    @property
+    def members(self) -> dict[int, np.ndarray]:
+        """Cluster label -> its echoes (k, 2), in the order of ``loc``, by increasing label."""
+        if self._members is None:
+            self._members = {int(lab): self.loc[self.labels == lab]
+                             for lab in np.unique(self.labels)}
+        return self._members
 
     def vias(self, lab: int, side: str) -> np.ndarray:
         """Via points (k, 2) passing cluster ``lab`` on ``side``, start-goal frame, m
         (:func:`.viapoints.via_points`, computed once per cluster and side)."""
         key = (lab, side)
         if key not in self._vias:
-            self._vias[key] = via_points(self.members[lab], self.length, self.prm.c_s, side)
+            m = (self.members[lab] if self._members is not None
+                 else self.loc[self.labels == lab])
+            self._vias[key] = via_points(m, self.length, self.prm.c_s, side)
         return self._vias[key]
 
     def fit(self, assign: list[tuple[int, str]]) -> tuple[NaturalSpline, np.ndarray]:
@@ -234,12 +262,14 @@ class _PlanProblem:
             over = b is not None and not b[0] and cost >= b[1]
             return over and (not keeps or (k is not None and not k[0] and cost >= k[1]))
 
-        def visit(a: list[tuple[int, str]], spl: NaturalSpline, knots: np.ndarray,
-                  samp: np.ndarray, clear: float, keeps: bool) -> None:
-            cost = bending_cost(spl)  # eq. (7): integral of f''^2, 1/m
+        def visit(a: list[tuple[int, str]], nd: tuple, keeps: bool) -> None:
+            spl, knots, samp, clear, cost, nxt = nd  # cost: eq. (7), integral of f''^2, 1/m
             if cut(cost, keeps):
                 return
-            nxt = self.next_blocker(samp, a) if len(a) < self.prm.max_obstacles else None
+            if len(a) >= self.prm.max_obstacles:
+                nxt = None
+            elif nxt is None or nxt < 0:  # not known yet (numpy), or left to the KD tree
+                nxt = None if nxt == -1 else self.next_blocker(samp, a)
             if nxt is None:
                 leaf = (clear < ok, cost, a, spl, knots, clear)
                 if best[0] is None or leaf[:2] < best[0][:2]:
@@ -250,18 +280,36 @@ class _PlanProblem:
             kids = []
             for s2 in SIDES:
                 a2 = a + [(nxt, s2)]
-                spl2, knots2 = self.fit(a2)
-                samp2, clear2 = self.score(spl2)
-                kids.append((bending_cost(spl2), a2, spl2, knots2, samp2, clear2,
-                             keeps and passed.get(nxt, s2) == s2))
-            for _, a2, spl2, knots2, samp2, clear2, k2 in sorted(kids, key=lambda t: t[0]):
-                visit(a2, spl2, knots2, samp2, clear2, k2)
+                nd2 = self.node(a2)
+                kids.append((nd2[4], a2, nd2, keeps and passed.get(nxt, s2) == s2))
+            for _, a2, nd2, k2 in sorted(kids, key=lambda t: t[0]):
+                visit(a2, nd2, k2)
 
-        spl, knots = self.fit(assign)
-        samp, clear = self.score(spl)
-        visit(assign, spl, knots, samp, clear, True)
+        visit(assign, self.node(assign), True)
         assert best[0] is not None
         return best[0], best[1]
+
+    def node(self, assign: list[tuple[int, str]]) -> tuple:
+        """The spline of ``assign`` (:meth:`fit`), its samples and clearance
+        (:meth:`score`), its cost (eq. (7), 1/m) and the next blocking cluster: None when
+        not computed yet (numpy: :meth:`next_blocker` asks the KD tree when the search
+        needs it), -1 none, -2 left to the KD tree, else the label (the kernels, which
+        find it with the clearance in one pass)."""
+        kern = self.kern
+        if kern is None:
+            spl, knots = self.fit(assign)
+            samp, clear = self.score(spl)
+            return spl, knots, samp, clear, bending_cost(spl), None
+        vp = [self.vias(lab, side) for lab, side in assign]
+        knots, c, h = kern.fit(vp[0] if len(vp) == 1 else np.concatenate(vp), self.length)
+        spl = NaturalSpline(np.ascontiguousarray(knots[:, 0]), c)
+        # numpy's h**3 (bending_cost's: SVML's pow where numpy has it, not the kernel's)
+        cost = (kern.bending(c, h, h**3) if h.size <= kern.PW_BLOCK
+                else bending_cost(spl))
+        taken = np.array([lab for lab, _ in assign], dtype=np.int64)
+        samp, clear, nxt = kern.score(self.sx, self.scored, spl.x, c, self.loc, self.labels,
+                                      self.minx, taken, self.reach)
+        return spl, knots, samp, clear, cost, nxt
 
     def candidate(self, first: int, side: str, start: tuple[float, float], theta: float,
                   passed: dict[int, str] | None = None) -> Candidate:
@@ -369,6 +417,12 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     length = math.hypot(goal[0] - start[0], goal[1] - start[1])
     if length < 2.0 * prm.skip or len(points) == 0:
         return None
+    kern = _plan_kernels()
+    if kern is not None:
+        done, p = _plan_compiled(kern, points, start, theta, length, prm, sigma, prefer,
+                                 driven)
+        if done:
+            return p
     loc, sig = _near_line(points, sigma, start, theta, length, prm)
     if len(loc) == 0:
         return None
@@ -381,11 +435,71 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
     problem = _PlanProblem(loc, labels, tree, length, prm)
     passed = (problem.passed_sides(to_local(driven, start, theta))
               if driven is not None else None)
+    return _finish(problem, first, blocking, sig, start, theta, passed, prefer)
+
+
+def _finish(problem: _PlanProblem, first: int, blocking: np.ndarray, sig: np.ndarray,
+            start: tuple[float, float], theta: float, passed: dict[int, str] | None,
+            prefer: str | None) -> Plan:
+    """The plan of ``problem`` once its first blocking cluster ``first``, the blocking
+    echoes (n,) bool, their lateral uncertainties (n,), m, and the sides ``passed`` are
+    known: both candidates, the choice and whether it is tentative (:func:`plan`)."""
+    labels, loc = problem.labels, problem.loc
     cands = [problem.candidate(first, s, start, theta, passed) for s in SIDES]
-    best, tie = _choose(cands, prm, prefer)
+    best, tie = _choose(cands, problem.prm, prefer)
     on_line = (labels == first) & blocking
     unknown = bool(np.all(np.abs(loc[on_line, 1]) <= sig[on_line]))
-    return Plan(cands, best.side, len(np.unique(labels)), tentative=tie or unknown)
+    n_obst = len(np.unique(labels)) if problem.minx is None else len(problem.minx)
+    return Plan(cands, best.side, n_obst, tentative=tie or unknown)
+
+
+_NO_SIGMA = np.zeros(0)
+
+
+def _plan_kernels() -> Any:
+    """:mod:`.plankernels` when the compiled kernels are on (:func:`.jit.kernels`), else
+    None."""
+    if jit.kernels() is None:
+        return None
+    from . import plankernels
+
+    return plankernels
+
+
+def _plan_compiled(kern: Any, points: np.ndarray, start: tuple[float, float], theta: float,
+                   length: float, prm: PlanParams, sigma: np.ndarray | None,
+                   prefer: str | None, driven: np.ndarray | None) -> tuple[bool, Plan | None]:
+    """:func:`plan` on the compiled kernels (:mod:`.plankernels`): (True, the plan or None)
+    with the same floats and decisions, or (False, None) where they hand the plan back to
+    numpy (a value that is not finite, more echoes than
+    :data:`.kernels.CLEARANCE_MAX_ECHOES` near the line)."""
+    ox, oy = float(start[0]), float(start[1])
+    c, s = math.cos(theta), math.sin(theta)  # to_local's
+    sg = _NO_SIGMA if sigma is None else np.ascontiguousarray(sigma, dtype=float)
+    loc, sig, blocking, finite = kern.near_line(
+        np.ascontiguousarray(points, dtype=float), sg, sigma is not None, ox, oy, c, s,
+        -prm.link, length + prm.link, prm.lateral, length, prm.c_s + prm.margin)
+    if not finite or len(loc) > jit.kernels().CLEARANCE_MAX_ECHOES:
+        return False, None
+    if len(loc) == 0 or not blocking.any():
+        return True, None
+    labels, minx, sure = kern.clusters(loc, prm.link)
+    tree = None
+    if not sure:  # a pair at the link distance, to rounding: the KD tree decides
+        labels, tree = cluster_labels(loc, prm.link)
+        minx = np.array([loc[labels == lab, 0].min() for lab in range(labels.max() + 1)])
+    idx = np.flatnonzero(blocking)
+    first = int(labels[idx[np.argmin(loc[idx, 0])]])  # the blocking cluster nearest the start
+    problem = _PlanProblem(loc, labels, tree, length, prm, kern, minx)
+    passed = None
+    if driven is not None:
+        codes = kern.passed_sides(np.ascontiguousarray(driven, dtype=float), ox, oy, c, s,
+                                  loc, labels, len(minx))
+        if len(codes) and codes[0] < 0:  # repeated abscissae: np.interp decides
+            passed = problem.passed_sides(to_local(driven, start, theta))
+        else:
+            passed = {lab: SIDES[k - 1] for lab, k in enumerate(codes.tolist()) if k}
+    return True, _finish(problem, first, blocking, sig, start, theta, passed, prefer)
 
 
 # --------------------------------------------------------------------------- the planner's state

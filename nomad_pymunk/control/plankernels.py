@@ -1,0 +1,402 @@
+"""Optional compiled kernels for one plan of :func:`.planner.plan` (numba): the echoes near
+the line and those that block it, their clusters, each candidate spline's fit, samples,
+clearance, bending cost and next blocking obstacle, and the sides the driven path passes
+the clusters on. All in the plan's start-goal frame (origin at the start, x axis toward the
+goal, m) unless noted.
+
+A plan costs 0.3-2 ms in numpy and scipy, most of it the per-call overhead of a few dozen
+small array operations and KD-tree queries per candidate; these kernels do the same
+arithmetic in a handful of calls. :mod:`.planner` uses them when :func:`.jit.kernels` is
+on (numba installed, ``NOMAD_PYMUNK_JIT`` not ``0``); the plans are the same bit for bit
+(tests/test_plankernels.py), by the rules of :mod:`.kernels`: the same IEEE operations in
+the same order, the C library's ``hypot``. Three things are not re-derived here but
+decided exactly or handed back:
+
+* **numpy's ``h**3``** (an SVML ``pow`` on AVX-512 machines, not the C library's, nor
+  ``h*h*h``) is computed by the caller and passed in; ``h**2`` is numpy's ``square``,
+  ``h*h``. numpy's ``sum`` is its pairwise sum (:func:`_np_sum`).
+* **The KD tree's ball queries** (cluster links, the next blocking obstacle) prune with
+  rectangle distances kept up to rounding; a kernel compares each squared distance with the
+  squared radius directly, and hands the decision back (a flag) when one lies within
+  :data:`MARGIN` m^2 of it, far more than that rounding, so that whatever it returns is
+  what the tree returns.
+* **Ties** that Python breaks by an iteration order (two obstacles whose echoes reach
+  equally near the start) and driven paths with repeated abscissae (where ``np.interp``
+  picks among equal knots) are handed back too.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numba
+import numpy as np
+
+_jit = numba.njit(cache=True, nogil=True)
+
+#: Squared distances (m^2) this near a squared radius are left to the KD tree.
+MARGIN = 1e-9
+#: numpy's pairwise summation block (``PW_BLOCKSIZE``); longer sums are left to numpy.
+PW_BLOCK = 128
+
+
+@_jit
+def near_line(pts: np.ndarray, sigma: np.ndarray, has_sigma: bool, ox: float, oy: float,
+              c: float, s: float, lo: float, hi: float, lateral: float, length: float,
+              reach: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, bool]:
+    """:func:`.planner._near_line` and :func:`.planner._blocking` in one pass: the echoes
+    ``pts`` (n, 2; odometry frame, m) in the frame of origin (``ox``, ``oy``) and axis
+    (``c``, ``s``) = (cos, sin) of its angle (:func:`.viapoints.to_local`'s floats), those
+    with ``lo < x < hi`` and ``|y| < lateral``, as (k, 2); their ``sigma`` (k,) (zeros
+    without); which lie within ``reach`` of the segment from (0, 0) to (``length``, 0)
+    (``np.hypot`` of the offset from ``np.clip``'s foot); and whether every kept value is
+    finite (else the caller plans in numpy)."""
+    n = pts.shape[0]
+    lx = np.empty(n)
+    ly = np.empty(n)
+    keep = np.zeros(n, np.bool_)
+    k = 0
+    for i in range(n):
+        d0 = pts[i, 0] - ox
+        d1 = pts[i, 1] - oy
+        x = c * d0 + s * d1
+        y = -s * d0 + c * d1
+        lx[i] = x
+        ly[i] = y
+        if x > lo and x < hi and abs(y) < lateral:
+            keep[i] = True
+            k += 1
+    loc = np.empty((k, 2))
+    sig = np.zeros(k)
+    block = np.zeros(k, np.bool_)
+    finite = True
+    j = 0
+    for i in range(n):
+        if not keep[i]:
+            continue
+        x, y = lx[i], ly[i]
+        loc[j, 0] = x
+        loc[j, 1] = y
+        if has_sigma:
+            sig[j] = sigma[i]
+            if not np.isfinite(sigma[i]):
+                finite = False
+        if not (np.isfinite(x) and np.isfinite(y)):
+            finite = False
+        xs = min(max(x, 0.0), length)  # np.clip(x, 0, length)
+        block[j] = math.hypot(x - xs, y) < reach
+        j += 1
+    return loc, sig, block, finite
+
+
+@_jit
+def clusters(loc: np.ndarray, link: float) -> tuple[np.ndarray, np.ndarray, bool]:
+    """:func:`.viapoints.cluster_labels`' labels (n,) of the single-linkage clusters of
+    ``loc`` (n, 2) with link distance ``link`` (m): every pair ``(0 + dx^2) + dy^2 <=
+    link^2`` (the tree's squared distance) joined by union-find, roots at the lowest node,
+    numbered in order (:func:`.kernels.components`' numbering, a function of the graph
+    alone); each cluster's least x (nlab,), m; and False if a pair's squared distance lies
+    within :data:`MARGIN` of ``link^2`` (the KD tree decides it: the caller falls back)."""
+    n = loc.shape[0]
+    r2 = link * link
+    parent = np.arange(n)
+    for i in range(n):
+        xi, yi = loc[i, 0], loc[i, 1]
+        for j in range(i + 1, n):
+            dx = xi - loc[j, 0]
+            dy = yi - loc[j, 1]
+            d2 = (0.0 + dx * dx) + dy * dy
+            if abs(d2 - r2) <= MARGIN:
+                return parent, np.empty(0), False
+            if d2 <= r2:
+                a, b = i, j
+                while parent[a] != a:
+                    parent[a] = parent[parent[a]]
+                    a = parent[a]
+                while parent[b] != b:
+                    parent[b] = parent[parent[b]]
+                    b = parent[b]
+                if a < b:
+                    parent[b] = a
+                elif b < a:
+                    parent[a] = b
+    lab = np.empty(n, np.int64)
+    k = 0
+    for i in range(n):
+        r = i
+        while parent[r] != r:
+            r = parent[r]
+        if r == i:
+            lab[i] = k
+            k += 1
+        else:
+            lab[i] = lab[r]
+    minx = np.full(k, np.inf)
+    for i in range(n):
+        if loc[i, 0] < minx[lab[i]]:
+            minx[lab[i]] = loc[i, 0]
+    return lab, minx, True
+
+
+@_jit
+def fit(vias: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:meth:`.planner._PlanProblem.fit` and :func:`.spline.natural_spline`: the via
+    points ``vias`` (m, 2) sorted by x (stably), those at least 0.1 m in x after the
+    previous knot and before the goal kept, between the start (0, 0) and the goal
+    (``length``, 0): the knots (k, 2), the natural spline's coefficients (4, k - 1) (the
+    tridiagonal solve of :func:`.spline._tridiagonal_solve`, operation for operation) and
+    the knot spacings (k - 1,) (``np.diff`` of the knots' x), m."""
+    m = vias.shape[0]
+    order = np.arange(m)
+    for i in range(1, m):  # a stable insertion sort by x (np.argsort(kind="stable"))
+        o = order[i]
+        j = i - 1
+        while j >= 0 and vias[order[j], 0] > vias[o, 0]:
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = o
+    kx = np.empty(m + 2)
+    ky = np.empty(m + 2)
+    kx[0] = 0.0
+    ky[0] = 0.0
+    n = 1
+    for q in range(m):
+        vx, vy = vias[order[q], 0], vias[order[q], 1]
+        if vx - kx[n - 1] >= 0.1 and length - vx >= 0.1:
+            kx[n] = vx
+            ky[n] = vy
+            n += 1
+    kx[n] = length
+    ky[n] = 0.0
+    n += 1
+    knots = np.empty((n, 2))
+    for i in range(n):
+        knots[i, 0] = kx[i]
+        knots[i, 1] = ky[i]
+    dx = np.empty(n - 1)
+    dyv = np.empty(n - 1)
+    sl = np.empty(n - 1)
+    for i in range(n - 1):
+        dx[i] = kx[i + 1] - kx[i]
+        dyv[i] = ky[i + 1] - ky[i]
+        sl[i] = dyv[i] / dx[i]
+    d = np.empty(n)
+    du = np.empty(n - 1)
+    dl = np.empty(n - 1)
+    b = np.empty(n)
+    d[0] = 2.0 * dx[0]
+    du[0] = dx[0]
+    b[0] = 3.0 * dyv[0]
+    for i in range(1, n - 1):
+        d[i] = 2.0 * (dx[i - 1] + dx[i])
+        du[i] = dx[i - 1]
+        dl[i - 1] = dx[i]
+        b[i] = 3.0 * (dx[i] * sl[i - 1] + dx[i - 1] * sl[i])
+    d[n - 1] = 2.0 * dx[n - 2]
+    dl[n - 2] = dx[n - 2]
+    b[n - 1] = 3.0 * dyv[n - 2]
+    # _tridiagonal_solve (LAPACK dgtsv's elimination with partial pivoting)
+    for i in range(n - 1):
+        if abs(d[i]) >= abs(dl[i]):
+            fact = dl[i] / d[i]
+            d[i + 1] -= fact * du[i]
+            b[i + 1] -= fact * b[i]
+            dl[i] = 0.0
+        else:
+            fact = d[i] / dl[i]
+            d[i] = dl[i]
+            temp = d[i + 1]
+            d[i + 1] = du[i] - fact * temp
+            if i < n - 2:
+                dl[i] = du[i + 1]
+                du[i + 1] = -fact * dl[i]
+            du[i] = temp
+            temp = b[i]
+            b[i] = b[i + 1]
+            b[i + 1] = temp - fact * b[i + 1]
+    b[n - 1] /= d[n - 1]
+    b[n - 2] = (b[n - 2] - du[n - 2] * b[n - 1]) / d[n - 2]
+    for i in range(n - 3, -1, -1):
+        b[i] = (b[i] - du[i] * b[i + 1] - dl[i] * b[i + 2]) / d[i]
+    c = np.empty((4, n - 1))
+    for i in range(n - 1):
+        t = (b[i] + b[i + 1] - 2.0 * sl[i]) / dx[i]
+        c[0, i] = t / dx[i]
+        c[1, i] = (sl[i] - b[i]) / dx[i] - t
+        c[2, i] = b[i]
+        c[3, i] = ky[i]
+    return knots, c, dx
+
+
+@_jit
+def _np_sum(t: np.ndarray) -> float:
+    """``np.sum`` of a float64 array of at most :data:`PW_BLOCK` values: ``0.0 +`` numpy's
+    pairwise sum (a plain loop under 8 values, else 8 accumulators, combined pairwise,
+    then the rest)."""
+    n = t.size
+    if n < 8:
+        res = 0.0
+        for i in range(n):
+            res += t[i]
+        return 0.0 + res
+    r0, r1, r2, r3 = t[0], t[1], t[2], t[3]
+    r4, r5, r6, r7 = t[4], t[5], t[6], t[7]
+    i = 8
+    while i < n - (n % 8):
+        r0 += t[i]
+        r1 += t[i + 1]
+        r2 += t[i + 2]
+        r3 += t[i + 3]
+        r4 += t[i + 4]
+        r5 += t[i + 5]
+        r6 += t[i + 6]
+        r7 += t[i + 7]
+        i += 8
+    res = ((r0 + r1) + (r2 + r3)) + ((r4 + r5) + (r6 + r7))
+    while i < n:
+        res += t[i]
+        i += 1
+    return 0.0 + res
+
+
+@_jit
+def bending(c: np.ndarray, h: np.ndarray, h3: np.ndarray) -> float:
+    """:func:`.spline.bending_cost`, eq. (7): ``sum(12 a a h^3 + 12 a b h^2 + 4 b b h)``
+    over the pieces, numpy's operations in numpy's order, ``h3`` numpy's ``h**3``; 1/m."""
+    n = h.size
+    t = np.empty(n)
+    for i in range(n):
+        a, b, hi = c[0, i], c[1, i], h[i]
+        t[i] = ((12.0 * a) * a) * h3[i] + ((12.0 * a) * b) * (hi * hi) + ((4.0 * b) * b) * hi
+    return _np_sum(t)
+
+
+@_jit
+def score(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.ndarray,
+          loc: np.ndarray, labels: np.ndarray, minx: np.ndarray, taken: np.ndarray,
+          reach: float) -> tuple[np.ndarray, float, int]:
+    """:meth:`.planner._PlanProblem.score` and :meth:`~.planner._PlanProblem.next_blocker`
+    in one pass: the spline (knots' x ``kx``, coefficients ``c``) sampled at ``sx``
+    (:func:`.kernels.spline_clearance`'s floats), the least distance from a ``scored``
+    sample to the echoes ``loc`` (inf if none is scored), m, and the cluster (``labels``)
+    not in ``taken`` (labels, int64) that a scored sample comes within ``reach`` of (the
+    tree's ``<=`` on the squared distance), the one of least ``minx``: -1 if none, -2 if
+    the kernel leaves it to the KD tree (a squared distance within :data:`MARGIN` of
+    ``reach^2``, or a tie in ``minx``)."""
+    n, pieces = sx.size, c.shape[1]
+    samp = np.empty((n, 2))
+    best = np.inf
+    r2 = reach * reach
+    hit = np.zeros(minx.size, np.bool_)
+    unsure = False
+    for q in range(n):
+        x = sx[q]
+        i = 0
+        while i < kx.size and kx[i] <= x:
+            i += 1
+        i = min(max(i - 1, 0), pieces - 1)
+        t = x - kx[i]
+        t2 = t * t
+        y = ((0.0 + c[3, i]) + c[2, i] * t) + c[1, i] * t2 + c[0, i] * (t2 * t)
+        samp[q, 0] = x
+        samp[q, 1] = y
+        if scored[q]:
+            for j in range(loc.shape[0]):
+                dx, dy = x - loc[j, 0], y - loc[j, 1]
+                d2 = (0.0 + dx * dx) + dy * dy
+                if d2 < best:
+                    best = d2
+                if d2 <= r2:
+                    hit[labels[j]] = True
+                if abs(d2 - r2) <= MARGIN:
+                    unsure = True
+    for q in range(taken.size):
+        hit[taken[q]] = False
+    nxt = -1
+    tie = False
+    for lab in range(minx.size):
+        if hit[lab]:
+            if nxt < 0 or minx[lab] < minx[nxt]:
+                nxt = lab
+                tie = False
+            elif minx[lab] == minx[nxt]:
+                tie = True
+    if unsure or tie:
+        nxt = -2
+    return samp, math.sqrt(best) if best < np.inf else np.inf, nxt
+
+
+@_jit
+def passed_sides(prev: np.ndarray, ox: float, oy: float, c: float, s: float,
+                 loc: np.ndarray, labels: np.ndarray, nlab: int) -> np.ndarray:
+    """:meth:`.planner._PlanProblem.passed_sides` of the driven path ``prev`` (n, 2;
+    odometry frame, m; put in the plan's frame as :func:`.viapoints.to_local` does): per
+    cluster (nlab,) 1 "above" (the path, ``np.interp`` at each of its echoes within the
+    path's x extent, runs above all of them), 2 "below", 0 neither; [-1] when the path's
+    abscissae, sorted, repeat (``np.interp``'s choice among equal knots is left to numpy)."""
+    n = prev.shape[0]
+    out = np.zeros(nlab, np.int64)
+    if n < 2:
+        return out
+    px = np.empty(n)
+    py = np.empty(n)
+    for i in range(n):
+        d0 = prev[i, 0] - ox
+        d1 = prev[i, 1] - oy
+        px[i] = c * d0 + s * d1
+        py[i] = -s * d0 + c * d1
+    order = np.arange(n)
+    for i in range(1, n):  # stable insertion sort by x (mostly sorted already)
+        o = order[i]
+        j = i - 1
+        while j >= 0 and px[order[j]] > px[o]:
+            order[j + 1] = order[j]
+            j -= 1
+        order[j + 1] = o
+    xs = np.empty(n)
+    ys = np.empty(n)
+    for i in range(n):
+        xs[i] = px[order[i]]
+        ys[i] = py[order[i]]
+    for i in range(n - 1):
+        if not xs[i] < xs[i + 1]:  # repeated (or nan) abscissae
+            out = np.full(1, -1)
+            return out
+    above = np.ones(nlab, np.bool_)
+    below = np.ones(nlab, np.bool_)
+    seen = np.zeros(nlab, np.bool_)
+    x0, x1 = xs[0], xs[n - 1]
+    for q in range(loc.shape[0]):
+        x = loc[q, 0]
+        if not (x >= x0 and x <= x1):
+            continue
+        lab = labels[q]
+        seen[lab] = True
+        # np.interp (compiled_base.c) at x, knots strictly increasing: the last j with
+        # xs[j] <= x
+        lo, hi = 0, n
+        while lo < hi:
+            mid = lo + ((hi - lo) >> 1)
+            if x >= xs[mid]:
+                lo = mid + 1
+            else:
+                hi = mid
+        j = lo - 1
+        if j == n - 1 or xs[j] == x:
+            f = ys[j]
+        else:
+            slope = (ys[j + 1] - ys[j]) / (xs[j + 1] - xs[j])
+            f = slope * (x - xs[j]) + ys[j]
+            if np.isnan(f):
+                f = slope * (x - xs[j + 1]) + ys[j + 1]
+                if np.isnan(f) and ys[j] == ys[j + 1]:
+                    f = ys[j]
+        dy = f - loc[q, 1]
+        if not dy > 0.0:
+            above[lab] = False
+        if not dy < 0.0:
+            below[lab] = False
+    for lab in range(nlab):
+        if seen[lab]:
+            out[lab] = 1 if above[lab] else (2 if below[lab] else 0)
+    return out
