@@ -138,11 +138,18 @@ def test_a_link_at_the_link_distance_is_left_to_the_tree(kern, monkeypatch: pyte
     """Echoes exactly ``link`` apart (1.0 m; the tree's squared distance is 1.0): the
     kernel hands the clusters back, and the plan is numpy's."""
     loc = np.array([[1.0, 0.2], [2.0, 0.2], [2.5, 0.1], [4.0, -0.3]])
-    _, _, sure = kern.clusters(loc, 1.0)
-    assert not sure
-    lab, minx, sure = kern.clusters(loc, 0.9)
-    assert sure and lab.tolist() == cluster_labels(loc, 0.9)[0].tolist() == [0, 1, 1, 2]
-    assert minx.tolist() == [1.0, 2.0, 4.0]
+    sig = np.array([0.1, 0.3, 0.0, 0.5])
+    block = np.array([False, True, True, True])
+    args = (np.zeros((0, 2)), 0.0, 0.0, 1.0, 0.0)
+    assert kern.problem(loc, sig, block, 1.0, *args)[0] == 1
+    status, lab, minx, grouped, off, first, unknown, codes = kern.problem(loc, sig, block,
+                                                                          0.9, *args)
+    assert status == 0 and lab.tolist() == cluster_labels(loc, 0.9)[0].tolist() == [0, 1, 1, 2]
+    assert minx.tolist() == [1.0, 2.0, 4.0] and off.tolist() == [0, 1, 3, 4]
+    assert grouped.tolist() == loc.tolist() and codes.tolist() == [0, 0, 0]
+    assert first == 1 and not unknown  # (2.5, 0.1) is 0.1 from the line, sigma 0
+    sig[2] = 0.1
+    assert kern.problem(loc, sig, block, 0.9, *args)[6]  # 0.2 <= 0.3, 0.1 <= 0.1
     compiled, plain = _both(monkeypatch, loc, (0.0, 0.0), (6.0, 0.0), PlanParams())
     assert compiled is not None and compiled == plain
 
@@ -218,3 +225,24 @@ def test_fit_and_cost_are_natural_spline_and_bending_cost(kern) -> None:
         assert h.tobytes() == np.diff(spl.x).tobytes()
         assert kern.bending(c, h, h**3) == bending_cost(spl)
         assert spl.c.tobytes() == natural_spline(ref[:, 0], ref[:, 1]).c.tobytes()
+
+
+def test_event_points_are_rounded_as_round_does(kern, monkeypatch: pytest.MonkeyPatch
+                                                ) -> None:
+    """:func:`planner.round4` on the kernel against ``round(v, 4)``: random values over
+    twelve decades, exact halves (k / 32: 0.03125 rounds to 0.0312), near halves, huge,
+    tiny and non-finite values, -0.0. (``np.round`` differs: checked below.)"""
+    rng = np.random.default_rng(3)
+    vals = [rng.normal(0.0, 10.0 ** e, 2000) for e in range(-6, 7)]
+    vals += [np.arange(-400, 400) / 32.0, (np.arange(-400, 400) + 0.5) / 1e4,
+             np.nextafter((np.arange(-400, 400) + 0.5) / 1e4, 1.0),
+             np.array([math.nan, math.inf, -math.inf, -0.0, 0.0, 1e300, -1e-300, 2.0**40])]
+    v = np.concatenate(vals)
+    pts = np.column_stack([v, v[::-1]])
+    want = [[round(x, 4), round(y, 4)] for x, y in pts.tolist()]
+    got = planner.round4(pts)
+    assert repr(got) == repr(want)
+    with monkeypatch.context() as m:
+        m.setattr(planner, "_plan_kernels", lambda: None)
+        assert repr(planner.round4(pts)) == repr(want)
+    assert np.round(pts, 4).tolist() != want

@@ -90,13 +90,13 @@ def near_line(pts: np.ndarray, sigma: np.ndarray, has_sigma: bool, ox: float, oy
 
 
 @_jit
-def clusters(loc: np.ndarray, link: float) -> tuple[np.ndarray, np.ndarray, bool]:
+def _components(loc: np.ndarray, link: float) -> tuple[np.ndarray, int, bool]:
     """:func:`.viapoints.cluster_labels`' labels (n,) of the single-linkage clusters of
     ``loc`` (n, 2) with link distance ``link`` (m): every pair ``(0 + dx^2) + dy^2 <=
     link^2`` (the tree's squared distance) joined by union-find, roots at the lowest node,
     numbered in order (:func:`.kernels.components`' numbering, a function of the graph
-    alone); each cluster's least x (nlab,), m; and False if a pair's squared distance lies
-    within :data:`MARGIN` of ``link^2`` (the KD tree decides it: the caller falls back)."""
+    alone); their number; and False if a pair's squared distance lies within
+    :data:`MARGIN` of ``link^2`` (the KD tree decides it: the caller falls back)."""
     n = loc.shape[0]
     r2 = link * link
     parent = np.arange(n)
@@ -107,7 +107,7 @@ def clusters(loc: np.ndarray, link: float) -> tuple[np.ndarray, np.ndarray, bool
             dy = yi - loc[j, 1]
             d2 = (0.0 + dx * dx) + dy * dy
             if abs(d2 - r2) <= MARGIN:
-                return parent, np.empty(0), False
+                return parent, 0, False
             if d2 <= r2:
                 a, b = i, j
                 while parent[a] != a:
@@ -131,11 +131,57 @@ def clusters(loc: np.ndarray, link: float) -> tuple[np.ndarray, np.ndarray, bool
             k += 1
         else:
             lab[i] = lab[r]
-    minx = np.full(k, np.inf)
+    return lab, k, True
+
+
+@_jit
+def problem(loc: np.ndarray, sig: np.ndarray, block: np.ndarray, link: float,
+            driven: np.ndarray, ox: float, oy: float, c: float, s: float
+            ) -> tuple[int, np.ndarray, np.ndarray, np.ndarray, np.ndarray, int, bool,
+                       np.ndarray]:
+    """What :func:`.planner.plan` needs of the echoes near the line ``loc`` (n, 2; their
+    uncertainties ``sig`` (n,), m, and which block the line ``block`` (n,)) before its
+    candidates: a status (1: a link at the link distance ``link`` to rounding, the caller
+    plans in numpy; else 0), the clusters' labels (n,) (:func:`_components`), each
+    cluster's least x (nlab,), m, the echoes grouped by cluster (n, 2; in the order of
+    ``loc`` within each, ``loc[labels == lab]``) and each group's start (nlab + 1,); the
+    first blocking cluster (that of the blocking echo of least x, the first of equals, as
+    ``np.argmin``); whether every blocking echo of it lies within its uncertainty of the
+    line (the side is not known yet); and :func:`passed_sides` of the driven path
+    ``driven`` (k, 2; odometry frame, m; none when k = 0) with the frame (``ox``, ``oy``,
+    ``c``, ``s``)."""
+    n = loc.shape[0]
+    lab, nlab, sure = _components(loc, link)
+    if not sure:
+        e = np.empty(0)
+        return 1, lab, e, np.empty((0, 2)), np.empty(0, np.int64), -1, False, \
+            np.empty(0, np.int64)
+    minx = np.full(nlab, np.inf)
+    off = np.zeros(nlab + 1, np.int64)
     for i in range(n):
         if loc[i, 0] < minx[lab[i]]:
             minx[lab[i]] = loc[i, 0]
-    return lab, minx, True
+        off[lab[i] + 1] += 1
+    for q in range(nlab):
+        off[q + 1] += off[q]
+    fill = off[:-1].copy()
+    grouped = np.empty((n, 2))
+    for i in range(n):
+        g = fill[lab[i]]
+        grouped[g, 0] = loc[i, 0]
+        grouped[g, 1] = loc[i, 1]
+        fill[lab[i]] = g + 1
+    best = -1
+    for i in range(n):
+        if block[i] and (best < 0 or loc[i, 0] < loc[best, 0]):
+            best = i
+    first = lab[best]
+    unknown = True
+    for i in range(n):
+        if block[i] and lab[i] == first and not abs(loc[i, 1]) <= sig[i]:
+            unknown = False
+    codes = passed_sides(driven, ox, oy, c, s, loc, lab, nlab)
+    return 0, lab, minx, grouped, off, first, unknown, codes
 
 
 @_jit
@@ -400,3 +446,31 @@ def passed_sides(prev: np.ndarray, ox: float, oy: float, c: float, s: float,
         if seen[lab]:
             out[lab] = 1 if above[lab] else (2 if below[lab] else 0)
     return out
+
+
+@_jit
+def round4(a: np.ndarray) -> tuple[np.ndarray, np.ndarray, int]:
+    """Python's ``round(v, 4)`` of each value of ``a`` (n, 2), and which values (n, 2) it
+    leaves to ``round`` itself. ``round`` gives the double nearest ``k / 10^4``, k the
+    integer nearest ``v * 10^4`` exactly (ties to even), and so does the division
+    ``k / 1e4`` (exact operands, rounded once). ``rint(v * 1e4)`` is that k wherever the
+    rounded product (below 2^31 within 2.4e-7 of the exact one) is more than 1e-6 from a
+    half-integer; the others, and values that are not finite, are flagged (and
+    counted)."""
+    out = np.empty_like(a)
+    unsure = np.zeros(a.shape, np.bool_)
+    n = 0
+    for i in range(a.shape[0]):
+        for j in range(a.shape[1]):
+            t = a[i, j] * 1e4
+            if abs(t) < 2147483648.0:
+                k = np.rint(t)
+                out[i, j] = k / 1e4
+                if not abs(abs(t - k) - 0.5) > 1e-6:
+                    unsure[i, j] = True
+                    n += 1
+            else:
+                out[i, j] = a[i, j]
+                unsure[i, j] = True
+                n += 1
+    return out, unsure, n

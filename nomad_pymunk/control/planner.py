@@ -45,6 +45,7 @@ the frame, the obstacle clusters and the via points in :mod:`.viapoints`.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -66,16 +67,25 @@ SIDES = ("above", "below")
 @dataclass
 class Candidate:
     """One side: its cost (integral of f''^2, 1/m), clearance (m, min distance from the
-    path beyond its first ``skip`` m to any echo), feasibility, knots (local) and the path."""
+    path beyond its first ``skip`` m to any echo), feasibility, knots (local) and the path
+    (odometry frame; made when first asked for when the planner passes a function that
+    makes it: a re-evaluation that keeps the side never needs it)."""
 
     side: str
     cost: float
     clearance: float
     feasible: bool
     knots: np.ndarray
-    path: Path
+    _path: Path | Callable[[], Path] | None
     sides: tuple[str, ...] = ()  # the side of each obstacle passed, in the order planned
     changes: int = 0  # obstacles after the first passed on another side than before
+
+    @property
+    def path(self) -> Path:
+        """The candidate's path, odometry frame."""
+        if callable(self._path):
+            self._path = self._path()
+        return self._path  # type: ignore[return-value]
 
     def as_event(self, n: int = 40) -> dict[str, Any]:
         pts = self.path.sample(n)
@@ -83,12 +93,24 @@ class Candidate:
               "clearance": (round(float(self.clearance), 4) if math.isfinite(self.clearance)
                             else None),
               "feasible": bool(self.feasible),
-              "points": [[round(px, 4), round(py, 4)] for px, py in pts.tolist()]}
+              "points": round4(pts)}
         if len(self.sides) > 1:  # one obstacle: the side says it all
             ev["sides"] = list(self.sides)
         if self.changes:
             ev["side_changes"] = self.changes
         return ev
+
+
+def round4(pts: np.ndarray) -> list[list[float]]:
+    """Points (n, 2) as ``[[round(x, 4), round(y, 4)], ...]``, Python's ``round``; with
+    the compiled kernels by :func:`.plankernels.round4`, the same floats."""
+    kern = _plan_kernels()
+    if kern is None:
+        return [[round(px, 4), round(py, 4)] for px, py in pts.tolist()]
+    out, unsure, n_unsure = kern.round4(np.ascontiguousarray(pts, dtype=float))
+    if n_unsure:
+        out[unsure] = [round(v, 4) for v in pts[unsure].tolist()]
+    return out.tolist()
 
 
 @dataclass
@@ -156,14 +178,16 @@ class _PlanProblem:
     (or a caller asks for them)."""
 
     __slots__ = ("prm", "length", "loc", "labels", "_tree", "reach", "_members", "sx",
-                 "scored", "_vias", "kern", "minx")
+                 "scored", "_vias", "kern", "minx", "groups")
 
     def __init__(self, loc: np.ndarray, labels: np.ndarray, tree: Any, length: float,
-                 prm: PlanParams, kern: Any = None, minx: np.ndarray | None = None):
+                 prm: PlanParams, kern: Any = None, minx: np.ndarray | None = None,
+                 groups: tuple[np.ndarray, np.ndarray] | None = None):
         """``loc`` (n, 2) echoes, start-goal frame, m; ``labels`` (n,) their clusters;
         ``tree`` their KD tree (None: built when first needed); ``length`` the start-goal
         distance, m; ``kern`` the compiled kernels or None, ``minx`` (clusters,) each
-        cluster's least x, m (with ``kern``)."""
+        cluster's least x, m, and ``groups`` the echoes grouped by cluster (n, 2) with each
+        group's start (clusters + 1,) (with ``kern``)."""
         self.prm = prm
         self.length = length
         self.loc = loc
@@ -176,6 +200,7 @@ class _PlanProblem:
         self._vias: dict[tuple[int, str], np.ndarray] = {}
         self.kern = kern
         self.minx = minx
+        self.groups = groups
 
     @property
     def tree(self) -> Any:
@@ -199,8 +224,10 @@ class _PlanProblem:
         (:func:`.viapoints.via_points`, computed once per cluster and side)."""
         key = (lab, side)
         if key not in self._vias:
-            m = (self.members[lab] if self._members is not None
-                 else self.loc[self.labels == lab])
+            if self.groups is not None:  # loc[labels == lab], grouped by the kernel
+                m = self.groups[0][self.groups[1][lab]:self.groups[1][lab + 1]]
+            else:
+                m = self.members[lab]
             self._vias[key] = via_points(m, self.length, self.prm.c_s, side)
         return self._vias[key]
 
@@ -326,8 +353,9 @@ class _PlanProblem:
             best = keep
         infeasible, cost, assign, spl, knots, clear = best
         changes = sum(passed.get(lab, s) != s for lab, s in assign[1:])
+        length = self.length
         return Candidate(side, cost, clear, not infeasible, knots,
-                         spline_path(spl, start, theta, length=self.length),
+                         lambda: spline_path(spl, start, theta, length=length),
                          tuple(s for _, s in assign), changes)
 
     def passed_sides(self, prev: np.ndarray) -> dict[int, str]:
@@ -440,20 +468,24 @@ def plan(points: np.ndarray, start: tuple[float, float], goal: tuple[float, floa
 
 def _finish(problem: _PlanProblem, first: int, blocking: np.ndarray, sig: np.ndarray,
             start: tuple[float, float], theta: float, passed: dict[int, str] | None,
-            prefer: str | None) -> Plan:
+            prefer: str | None, unknown: bool | None = None) -> Plan:
     """The plan of ``problem`` once its first blocking cluster ``first``, the blocking
     echoes (n,) bool, their lateral uncertainties (n,), m, and the sides ``passed`` are
-    known: both candidates, the choice and whether it is tentative (:func:`plan`)."""
+    known: both candidates, the choice and whether it is tentative (:func:`plan`);
+    ``unknown``: whether the first cluster's blocking echoes all lie within their
+    uncertainty of the line (None: computed here)."""
     labels, loc = problem.labels, problem.loc
     cands = [problem.candidate(first, s, start, theta, passed) for s in SIDES]
     best, tie = _choose(cands, problem.prm, prefer)
-    on_line = (labels == first) & blocking
-    unknown = bool(np.all(np.abs(loc[on_line, 1]) <= sig[on_line]))
+    if unknown is None:
+        on_line = (labels == first) & blocking
+        unknown = bool(np.all(np.abs(loc[on_line, 1]) <= sig[on_line]))
     n_obst = len(np.unique(labels)) if problem.minx is None else len(problem.minx)
     return Plan(cands, best.side, n_obst, tentative=tie or unknown)
 
 
 _NO_SIGMA = np.zeros(0)
+_NO_POINTS = np.zeros((0, 2))
 
 
 def _plan_kernels() -> Any:
@@ -483,23 +515,20 @@ def _plan_compiled(kern: Any, points: np.ndarray, start: tuple[float, float], th
         return False, None
     if len(loc) == 0 or not blocking.any():
         return True, None
-    labels, minx, sure = kern.clusters(loc, prm.link)
-    tree = None
-    if not sure:  # a pair at the link distance, to rounding: the KD tree decides
-        labels, tree = cluster_labels(loc, prm.link)
-        minx = np.array([loc[labels == lab, 0].min() for lab in range(labels.max() + 1)])
-    idx = np.flatnonzero(blocking)
-    first = int(labels[idx[np.argmin(loc[idx, 0])]])  # the blocking cluster nearest the start
-    problem = _PlanProblem(loc, labels, tree, length, prm, kern, minx)
+    drv = _NO_POINTS if driven is None else np.ascontiguousarray(driven, dtype=float)
+    status, labels, minx, grouped, off, first, unknown, codes = kern.problem(
+        loc, sig, blocking, prm.link, drv, ox, oy, c, s)
+    if status:  # a pair at the link distance, to rounding: the KD tree decides
+        return False, None
+    problem = _PlanProblem(loc, labels, None, length, prm, kern, minx, (grouped, off))
     passed = None
     if driven is not None:
-        codes = kern.passed_sides(np.ascontiguousarray(driven, dtype=float), ox, oy, c, s,
-                                  loc, labels, len(minx))
         if len(codes) and codes[0] < 0:  # repeated abscissae: np.interp decides
             passed = problem.passed_sides(to_local(driven, start, theta))
         else:
             passed = {lab: SIDES[k - 1] for lab, k in enumerate(codes.tolist()) if k}
-    return True, _finish(problem, first, blocking, sig, start, theta, passed, prefer)
+    return True, _finish(problem, first, blocking, sig, start, theta, passed, prefer,
+                         unknown)
 
 
 # --------------------------------------------------------------------------- the planner's state
