@@ -185,6 +185,18 @@ def problem(loc: np.ndarray, sig: np.ndarray, block: np.ndarray, link: float,
 
 
 @_jit
+def samples(length: float, n: int, skip: float) -> tuple[np.ndarray, np.ndarray]:
+    """``np.linspace(0, length, n)`` (n >= 2, length > 0: ``i * (length / (n - 1))``, the
+    last ``length``), m, and which are at least ``skip`` (m)."""
+    step = length / (n - 1)
+    sx = np.empty(n)
+    for i in range(n):
+        sx[i] = float(i) * step + 0.0
+    sx[n - 1] = length
+    return sx, sx >= skip
+
+
+@_jit
 def fit(vias: np.ndarray, length: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`.planner._PlanProblem.fit` and :func:`.spline.natural_spline`: the via
     points ``vias`` (m, 2) sorted by x (stably), those at least 0.1 m in x after the
@@ -323,7 +335,7 @@ def score(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.ndarray,
           reach: float) -> tuple[np.ndarray, float, int]:
     """:meth:`.planner._PlanProblem.score` and :meth:`~.planner._PlanProblem.next_blocker`
     in one pass: the spline (knots' x ``kx``, coefficients ``c``) sampled at ``sx``
-    (:func:`.kernels.spline_clearance`'s floats), the least distance from a ``scored``
+    (increasing; :func:`.kernels.spline_clearance`'s floats), the least distance from a ``scored``
     sample to the echoes ``loc`` (inf if none is scored), m, and the cluster (``labels``)
     not in ``taken`` (labels, int64) that a scored sample comes within ``reach`` of (the
     tree's ``<=`` on the squared distance), the one of least ``minx``: -1 if none, -2 if
@@ -335,27 +347,48 @@ def score(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.ndarray,
     r2 = reach * reach
     hit = np.zeros(minx.size, np.bool_)
     unsure = False
+    i = 0
     for q in range(n):
         x = sx[q]
-        i = 0
+        # np.searchsorted(kx, x, side="right") - 1, clipped to the pieces (sx increasing)
         while i < kx.size and kx[i] <= x:
             i += 1
-        i = min(max(i - 1, 0), pieces - 1)
-        t = x - kx[i]
+        p = min(max(i - 1, 0), pieces - 1)
+        t = x - kx[p]
         t2 = t * t
-        y = ((0.0 + c[3, i]) + c[2, i] * t) + c[1, i] * t2 + c[0, i] * (t2 * t)
         samp[q, 0] = x
-        samp[q, 1] = y
-        if scored[q]:
-            for j in range(loc.shape[0]):
-                dx, dy = x - loc[j, 0], y - loc[j, 1]
-                d2 = (0.0 + dx * dx) + dy * dy
-                if d2 < best:
-                    best = d2
-                if d2 <= r2:
-                    hit[labels[j]] = True
-                if abs(d2 - r2) <= MARGIN:
-                    unsure = True
+        samp[q, 1] = ((0.0 + c[3, p]) + c[2, p] * t) + c[1, p] * t2 + c[0, p] * (t2 * t)
+    # each echo against the scored samples outward from its abscissa, while dx^2 (a lower
+    # bound of the squared distance) can still beat the least so far or reach r2 (to
+    # MARGIN): the same least value and the same hits as all pairs
+    near = r2 + 2.0 * MARGIN
+    for j in range(loc.shape[0]):
+        ex, ey = loc[j, 0], loc[j, 1]
+        lo_, hi_ = 0, n  # k0: the first sample at or beyond ex
+        while lo_ < hi_:
+            mid = (lo_ + hi_) >> 1
+            if sx[mid] < ex:
+                lo_ = mid + 1
+            else:
+                hi_ = mid
+        k0 = lo_
+        for step in (1, -1):
+            k = k0 if step == 1 else k0 - 1
+            while 0 <= k < n:
+                dx = samp[k, 0] - ex
+                dx2 = dx * dx
+                if dx2 > best and dx2 > near:
+                    break
+                if scored[k]:
+                    dy = samp[k, 1] - ey
+                    d2 = (0.0 + dx2) + dy * dy
+                    if d2 < best:
+                        best = d2
+                    if d2 <= r2:
+                        hit[labels[j]] = True
+                    if abs(d2 - r2) <= MARGIN:
+                        unsure = True
+                k += step
     for q in range(taken.size):
         hit[taken[q]] = False
     nxt = -1

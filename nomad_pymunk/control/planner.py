@@ -195,8 +195,12 @@ class _PlanProblem:
         self._tree = tree
         self.reach = prm.c_s + prm.margin  # an obstacle this near the path blocks it, m
         self._members: dict[int, np.ndarray] | None = None
-        self.sx = np.linspace(0.0, length, prm.n_samples)  # sample abscissae, m
-        self.scored = self.sx >= min(prm.skip, 0.5 * length)  # the samples scored
+        skip = min(prm.skip, 0.5 * length)
+        if kern is not None and prm.n_samples >= 2:  # np.linspace's floats
+            self.sx, self.scored = kern.samples(length, prm.n_samples, skip)
+        else:
+            self.sx = np.linspace(0.0, length, prm.n_samples)  # sample abscissae, m
+            self.scored = self.sx >= skip  # the samples scored
         self._vias: dict[tuple[int, str], np.ndarray] = {}
         self.kern = kern
         self.minx = minx
