@@ -161,22 +161,23 @@ def test_the_next_blocker_at_the_reach_or_tied_is_left_to_the_tree(kern) -> None
     scored = sx >= 0.3
     kx = np.array([0.0, 4.0])
     c = np.zeros((4, 1))
+    h1 = np.array([4.0])
     reach = 0.55
     loc = np.array([[2.0, reach], [3.0, 2.0]])
     labels = np.array([0, 1])
     minx = np.array([2.0, 3.0])
     none = np.zeros(0, np.int64)
-    assert kern.score(sx, scored, kx, c, loc, labels, minx, none, reach)[2] == -2
+    assert kern.score(sx, scored, kx, c, h1, h1**3, loc, labels, minx, none, reach)[2] == -2
     loc2 = np.array([[2.0, 0.3], [1.0, -0.3], [3.0, 2.0]])
     lab2 = np.array([0, 1, 2])
-    samp, clear, nxt = kern.score(sx, scored, kx, c, loc2, lab2, np.array([2.0, 1.0, 3.0]),
-                                  none, reach)
-    assert nxt == 1 and clear == 0.3 and samp[:, 1].tolist() == [0.0] * 9
-    assert kern.score(sx, scored, kx, c, loc2, lab2, np.array([2.0, 1.0, 3.0]),
+    samp, clear, nxt, cost = kern.score(sx, scored, kx, c, h1, h1**3, loc2, lab2,
+                                        np.array([2.0, 1.0, 3.0]), none, reach)
+    assert nxt == 1 and clear == 0.3 and samp[:, 1].tolist() == [0.0] * 9 and cost == 0.0
+    assert kern.score(sx, scored, kx, c, h1, h1**3, loc2, lab2, np.array([2.0, 1.0, 3.0]),
                       np.array([1]), reach)[2] == 0
-    assert kern.score(sx, scored, kx, c, loc2, lab2, np.array([1.0, 1.0, 3.0]),
+    assert kern.score(sx, scored, kx, c, h1, h1**3, loc2, lab2, np.array([1.0, 1.0, 3.0]),
                       none, reach)[2] == -2  # tied
-    assert kern.score(sx, scored, kx, c, loc2[2:], lab2[:1], np.array([3.0]),
+    assert kern.score(sx, scored, kx, c, h1, h1**3, loc2[2:], lab2[:1], np.array([3.0]),
                       none, reach)[2] == -1
 
 

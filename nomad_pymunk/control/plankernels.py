@@ -93,19 +93,27 @@ def near_line(pts: np.ndarray, sigma: np.ndarray, has_sigma: bool, ox: float, oy
 def _components(loc: np.ndarray, link: float) -> tuple[np.ndarray, int, bool]:
     """:func:`.viapoints.cluster_labels`' labels (n,) of the single-linkage clusters of
     ``loc`` (n, 2) with link distance ``link`` (m): every pair ``(0 + dx^2) + dy^2 <=
-    link^2`` (the tree's squared distance) joined by union-find, roots at the lowest node,
+    link^2`` (the tree's squared distance; found by a sweep in x, which stops where
+    ``dx^2`` alone is beyond it) joined by union-find, roots at the lowest node,
     numbered in order (:func:`.kernels.components`' numbering, a function of the graph
     alone); their number; and False if a pair's squared distance lies within
     :data:`MARGIN` of ``link^2`` (the KD tree decides it: the caller falls back)."""
     n = loc.shape[0]
     r2 = link * link
+    near = r2 + 2.0 * MARGIN  # pairs with dx^2 beyond this are neither links nor unsure
+    order = np.argsort(loc[:, 0], kind="mergesort")  # a sweep in x (any order: a graph)
     parent = np.arange(n)
-    for i in range(n):
+    for oi in range(n):
+        i = order[oi]
         xi, yi = loc[i, 0], loc[i, 1]
-        for j in range(i + 1, n):
+        for oj in range(oi + 1, n):
+            j = order[oj]
             dx = xi - loc[j, 0]
+            dx2 = dx * dx
+            if dx2 > near:
+                break
             dy = yi - loc[j, 1]
-            d2 = (0.0 + dx * dx) + dy * dy
+            d2 = (0.0 + dx2) + dy * dy
             if abs(d2 - r2) <= MARGIN:
                 return parent, 0, False
             if d2 <= r2:
@@ -331,16 +339,18 @@ def bending(c: np.ndarray, h: np.ndarray, h3: np.ndarray) -> float:
 
 @_jit
 def score(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.ndarray,
-          loc: np.ndarray, labels: np.ndarray, minx: np.ndarray, taken: np.ndarray,
-          reach: float) -> tuple[np.ndarray, float, int]:
-    """:meth:`.planner._PlanProblem.score` and :meth:`~.planner._PlanProblem.next_blocker`
-    in one pass: the spline (knots' x ``kx``, coefficients ``c``) sampled at ``sx``
+          h: np.ndarray, h3: np.ndarray, loc: np.ndarray, labels: np.ndarray,
+          minx: np.ndarray, taken: np.ndarray, reach: float
+          ) -> tuple[np.ndarray, float, int, float]:
+    """:meth:`.planner._PlanProblem.score`, :meth:`~.planner._PlanProblem.next_blocker`
+    and :func:`bending` (knot spacings ``h``, numpy's ``h**3`` ``h3``) in one call: the
+    spline (knots' x ``kx``, coefficients ``c``) sampled at ``sx``
     (increasing; :func:`.kernels.spline_clearance`'s floats), the least distance from a ``scored``
     sample to the echoes ``loc`` (inf if none is scored), m, and the cluster (``labels``)
     not in ``taken`` (labels, int64) that a scored sample comes within ``reach`` of (the
     tree's ``<=`` on the squared distance), the one of least ``minx``: -1 if none, -2 if
     the kernel leaves it to the KD tree (a squared distance within :data:`MARGIN` of
-    ``reach^2``, or a tie in ``minx``)."""
+    ``reach^2``, or a tie in ``minx``); and the bending cost, 1/m."""
     n, pieces = sx.size, c.shape[1]
     samp = np.empty((n, 2))
     best = np.inf
@@ -402,7 +412,7 @@ def score(sx: np.ndarray, scored: np.ndarray, kx: np.ndarray, c: np.ndarray,
                 tie = True
     if unsure or tie:
         nxt = -2
-    return samp, math.sqrt(best) if best < np.inf else np.inf, nxt
+    return samp, math.sqrt(best) if best < np.inf else np.inf, nxt, bending(c, h, h3)
 
 
 @_jit

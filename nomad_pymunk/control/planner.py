@@ -334,12 +334,13 @@ class _PlanProblem:
         vp = [self.vias(lab, side) for lab, side in assign]
         knots, c, h = kern.fit(vp[0] if len(vp) == 1 else np.concatenate(vp), self.length)
         spl = NaturalSpline(np.ascontiguousarray(knots[:, 0]), c)
-        # numpy's h**3 (bending_cost's: SVML's pow where numpy has it, not the kernel's)
-        cost = (kern.bending(c, h, h**3) if h.size <= kern.PW_BLOCK
-                else bending_cost(spl))
         taken = np.array([lab for lab, _ in assign], dtype=np.int64)
-        samp, clear, nxt = kern.score(self.sx, self.scored, spl.x, c, self.loc, self.labels,
-                                      self.minx, taken, self.reach)
+        # numpy's h**3 (bending_cost's: SVML's pow where numpy has it, not the kernel's)
+        samp, clear, nxt, cost = kern.score(self.sx, self.scored, spl.x, c, h, h**3,
+                                            self.loc, self.labels, self.minx, taken,
+                                            self.reach)
+        if h.size > kern.PW_BLOCK:  # a longer sum than _np_sum's
+            cost = bending_cost(spl)
         return spl, knots, samp, clear, cost, nxt
 
     def candidate(self, first: int, side: str, start: tuple[float, float], theta: float,
