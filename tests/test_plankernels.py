@@ -247,3 +247,28 @@ def test_event_points_are_rounded_as_round_does(kern, monkeypatch: pytest.Monkey
         m.setattr(planner, "_plan_kernels", lambda: None)
         assert repr(planner.round4(pts)) == repr(want)
     assert np.round(pts, 4).tolist() != want
+
+
+def test_path_points_and_linspace_are_numpys(kern, monkeypatch: pytest.MonkeyPatch) -> None:
+    """:meth:`Path.points` and :meth:`Path.sample` on the kernels against numpy's, on random
+    splines, at parameters before, on and beyond the path (-0.0, the ends, nan); and
+    :func:`plankernels.linspace` against ``np.linspace``."""
+    from nomad_pymunk.control import jit
+    from nomad_pymunk.control.tracking import Path
+
+    rng = np.random.default_rng(11)
+    for _ in range(300):
+        k, length = int(rng.integers(1, 8)), float(rng.uniform(0.5, 12.0))
+        br = np.sort(rng.uniform(0.0, length, k))
+        br[0] = 0.0
+        path = Path(float(rng.normal()), float(rng.normal()), float(rng.uniform(-3, 3)), length,
+                    tuple(br.tolist()), tuple(map(tuple, rng.normal(0, 0.1, (k, 4)).tolist())))
+        ss = np.concatenate([np.linspace(0.0, length, int(rng.integers(2, 130))),
+                             rng.uniform(-1.0, length + 1.0, 20), [-0.0, 0.0, length, np.nan]])
+        s_from = float(rng.uniform(-1.0, length + 0.1))
+        got = path.points(ss).tobytes(), path.sample(40, s_from).tobytes()
+        with monkeypatch.context() as m:
+            m.setattr(jit, "kernels", lambda: None)
+            assert got == (path.points(ss).tobytes(), path.sample(40, s_from).tobytes())
+        lo, hi, n = float(rng.uniform(-5, 5)), float(rng.uniform(-5, 5)), int(rng.integers(2, 200))
+        assert kern.linspace(lo, hi, n).tobytes() == np.linspace(lo, hi, n).tobytes()

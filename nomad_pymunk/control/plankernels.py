@@ -193,15 +193,53 @@ def problem(loc: np.ndarray, sig: np.ndarray, block: np.ndarray, link: float,
 
 
 @_jit
-def samples(length: float, n: int, skip: float) -> tuple[np.ndarray, np.ndarray]:
-    """``np.linspace(0, length, n)`` (n >= 2, length > 0: ``i * (length / (n - 1))``, the
-    last ``length``), m, and which are at least ``skip`` (m)."""
-    step = length / (n - 1)
-    sx = np.empty(n)
+def linspace(start: float, stop: float, n: int) -> np.ndarray:
+    """``np.linspace(start, stop, n)`` for n >= 2 and ``stop - start`` whose n - 1-th part
+    is not 0: ``i * ((stop - start) / (n - 1)) + start``, the last ``stop``."""
+    step = (stop - start) / (n - 1)
+    out = np.empty(n)
     for i in range(n):
-        sx[i] = float(i) * step + 0.0
-    sx[n - 1] = length
+        out[i] = float(i) * step + start
+    out[n - 1] = stop
+    return out
+
+
+@_jit
+def samples(length: float, n: int, skip: float) -> tuple[np.ndarray, np.ndarray]:
+    """A plan's sample abscissae ``np.linspace(0, length, n)`` (:func:`linspace`), m, and
+    which are at least ``skip`` (m)."""
+    sx = linspace(0.0, length, n)
     return sx, sx >= skip
+
+
+@_jit
+def path_points(ss: np.ndarray, ox: float, oy: float, ct: float, st: float, length: float,
+                breaks: np.ndarray, coeffs: np.ndarray) -> np.ndarray:
+    """:meth:`.tracking.Path.points` of a path with pieces (``breaks`` (k,), ``coeffs``
+    (k, 4), k >= 1) at the parameters ``ss`` (n,), m: its floats (``np.maximum`` and
+    ``np.minimum``, ``np.searchsorted(side="right") - 1`` clipped, the same sums), with
+    ``ct``, ``st`` the cosine and sine of its axis. Returns (n, 2), odometry frame, m."""
+    n, k = ss.size, coeffs.shape[0]
+    out = np.empty((n, 2))
+    for q in range(n):
+        s = ss[q]
+        # np.maximum(s, 0.0), then np.minimum(x, length): the second on equality, nan kept
+        x = s if (s > 0.0 or s != s) else 0.0
+        x = x if (x < length or x != x) else length
+        lo, hi = 0, breaks.size
+        while lo < hi:
+            mid = (lo + hi) >> 1
+            if x < breaks[mid]:
+                hi = mid
+            else:
+                lo = mid + 1
+        i = min(max(lo - 1, 0), k - 1)
+        a, b, c, d = coeffs[i, 0], coeffs[i, 1], coeffs[i, 2], coeffs[i, 3]
+        t = x - breaks[i]
+        f = ((a * t + b) * t + c) * t + d
+        out[q, 0] = ox + ct * s - st * f
+        out[q, 1] = oy + st * s + ct * f
+    return out
 
 
 @_jit

@@ -577,7 +577,11 @@ class Planner:
     def _set_path(self, path: Path) -> None:
         self.path = path
         n = max(2, min(120, int(path.length / 0.05) + 2))
-        self._sample_s = np.linspace(0.0, path.length, n)
+        kern = _plan_kernels()
+        if kern is not None and path.length / (n - 1) != 0.0:  # np.linspace's floats
+            self._sample_s = kern.linspace(0.0, path.length, n)
+        else:
+            self._sample_s = np.linspace(0.0, path.length, n)
         self._samples = path.points(self._sample_s)
 
     def update(self, obs: Observation, s_ref: float) -> tuple[Path | None, list[dict[str, Any]]]:
