@@ -1,8 +1,9 @@
 """Optional compiled kernels for one plan of :func:`.planner.plan` (numba): the echoes near
 the line and those that block it, their clusters, each candidate spline's fit, samples,
 clearance, bending cost and next blocking obstacle, and the sides the driven path passes
-the clusters on. All in the plan's start-goal frame (origin at the start, x axis toward the
-goal, m) unless noted.
+the clusters on; and for what a plan hands on: a path's points and sample abscissae
+(:class:`.tracking.Path`) and the plan event's rounded points. All in the plan's
+start-goal frame (origin at the start, x axis toward the goal, m) unless noted.
 
 A plan costs 0.3-2 ms in numpy and scipy, most of it the per-call overhead of a few dozen
 small array operations and KD-tree queries per candidate; these kernels do the same

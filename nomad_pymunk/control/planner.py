@@ -40,6 +40,9 @@ the frame, the obstacle clusters and the via points in :mod:`.viapoints`.
   ``C_s - replan_tolerance`` of the path ahead, or when re-evaluation with new echoes finds
   the other side cheaper by ``switch_ratio``, the planner replans from the robot's current
   odometry position (never from the reference point, which may have stalled).
+
+With the compiled kernels on (:func:`.jit.kernels`) a plan runs on :mod:`.plankernels`:
+the same plans to the bit, 3-4x faster (tests/test_plankernels.py).
 """
 
 from __future__ import annotations
