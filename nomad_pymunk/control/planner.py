@@ -58,7 +58,7 @@ from . import jit
 from .base import Observation
 from .echomap import EchoMap, place_echoes
 from .spline import NaturalSpline, bending_cost, natural_spline, spline_path
-from .tracking import Path
+from .tracking import Path, plan_kernels
 from .viapoints import cluster_labels, to_local, via_points
 
 SIDES = ("above", "below")
@@ -498,12 +498,8 @@ _NO_POINTS = np.zeros((0, 2))
 
 def _plan_kernels() -> Any:
     """:mod:`.plankernels` when the compiled kernels are on (:func:`.jit.kernels`), else
-    None."""
-    if jit.kernels() is None:
-        return None
-    from . import plankernels
-
-    return plankernels
+    None (:func:`.tracking.plan_kernels`)."""
+    return plan_kernels()
 
 
 def _plan_compiled(kern: Any, points: np.ndarray, start: tuple[float, float], theta: float,

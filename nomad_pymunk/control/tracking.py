@@ -73,11 +73,9 @@ class Path:
         :meth:`point` at each, the same floats (the same operations, elementwise)."""
         ss = np.asarray(ss, dtype=float)
         ct, st = math.cos(self.theta), math.sin(self.theta)
-        if self.coeffs and ss.ndim == 1 and jit.kernels() is not None:
-            from . import plankernels  # the same floats compiled (numba)
-
-            br, co = self._pieces
-            return plankernels.path_points(np.ascontiguousarray(ss), self.ox, self.oy, ct, st,
+        if self.coeffs and ss.ndim == 1 and (kern := plan_kernels()) is not None:
+            br, co = self._pieces  # the same floats compiled (numba)
+            return kern.path_points(np.ascontiguousarray(ss), self.ox, self.oy, ct, st,
                                            self.length, br, co)
         if not self.coeffs:
             f = np.zeros_like(ss)
@@ -98,12 +96,25 @@ class Path:
     def sample(self, n: int = 50, s_from: float = 0.0) -> np.ndarray:
         """(n, 2) points of the path from ``s_from`` to the end, odometry frame, m."""
         lo = min(max(s_from, 0.0), self.length)
-        if n >= 2 and lo < self.length and jit.kernels() is not None:
-            from . import plankernels  # np.linspace's floats, compiled
-
-            if (self.length - lo) / (n - 1) != 0.0:
-                return self.points(plankernels.linspace(lo, self.length, n))
+        if n >= 2 and lo < self.length and (kern := plan_kernels()) is not None:
+            if (self.length - lo) / (n - 1) != 0.0:  # np.linspace's floats, compiled
+                return self.points(kern.linspace(lo, self.length, n))
         return self.points(np.linspace(lo, self.length, n))
+
+
+_PLANKERNELS: list[Any] = []  # the module, once imported
+
+
+def plan_kernels() -> Any:
+    """:mod:`.plankernels` (numba) when the compiled kernels are on (:func:`.jit.kernels`),
+    else None; imported on the first call (an import statement per call costs 1.7 us)."""
+    if jit.kernels() is None:
+        return None
+    if not _PLANKERNELS:
+        from . import plankernels
+
+        _PLANKERNELS.append(plankernels)
+    return _PLANKERNELS[0]
 
 
 def s_dot(c: float, alpha: float, v0: float, rho: float, dp: float, dq: float) -> float:
