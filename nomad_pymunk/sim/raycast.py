@@ -82,7 +82,9 @@ class ShapeTable:
     in ``rad``); ``rad`` (K,): shape radius; ``vptr`` (K + 1,): each polygon's vertices
     ``verts[vptr[k]:vptr[k + 1]]`` (V, 2) and its edge normals ``norms`` (V, 2), Chipmunk's
     planes (normal i on the edge from vertex i - 1 to vertex i); ``keys``: the C shape
-    pointers in table order, ``index`` the other way round.
+    pointers in table order, ``index`` the other way round. ``cells``, ``cell_ptr``,
+    ``cell_items``: the boxes binned on a uniform grid (:func:`shape_grid`), which the
+    thin line-of-sight queries read instead of every box (:func:`thin_first`).
     """
 
     kind: np.ndarray
@@ -94,6 +96,9 @@ class ShapeTable:
     norms: np.ndarray
     keys: list
     index: dict
+    cells: np.ndarray
+    cell_ptr: np.ndarray
+    cell_items: np.ndarray
 
 
 @_inl
@@ -143,11 +148,90 @@ def shape_table(space: pymunk.Space, filt: pymunk.ShapeFilter) -> ShapeTable | N
         geo.append(row)
         vptr.append(len(verts))
     keys = [s._shape for s in shapes]
+    boxes = np.array(bb, float).reshape(-1, 4)
     return ShapeTable(
-        np.array(kind, np.int64), np.array(bb, float).reshape(-1, 4),
+        np.array(kind, np.int64), boxes,
         np.array(geo, float).reshape(-1, 7), np.array(rad, float), np.array(vptr, np.int64),
         np.array(verts, float).reshape(-1, 2), np.array(norms, float).reshape(-1, 2),
-        keys, {k: i for i, k in enumerate(keys)})
+        keys, {k: i for i, k in enumerate(keys)}, *shape_grid(boxes))
+
+
+#: Side of a :func:`shape_grid` cell, m.
+CELL = 0.5
+#: How far (m) the grid's boxes and queries are grown: far more than any rounding of the
+#: box tests at world coordinates (1e-13 m), so no box a query could meet is left out.
+GRID_MARGIN = 1e-6
+
+
+def shape_grid(bb: np.ndarray, cell: float = CELL) -> tuple[np.ndarray, np.ndarray,
+                                                              np.ndarray]:
+    """The boxes ``bb`` (K, 4: l, b, r, t; m) binned on a uniform grid of ``cell`` m from
+    their lowest corner: (x0, y0, cell, columns, rows) as floats; per cell (row-major) the
+    start of its run in the items (cells + 1,); the items, table indices ascending within
+    each cell. A box is in every cell its box grown by :data:`GRID_MARGIN` overlaps, a
+    cell's column being ``floor((x - x0) / cell)`` (:func:`grid_candidates` computes the
+    same)."""
+    if len(bb) == 0:
+        return (np.array([0.0, 0.0, cell, 0.0, 0.0]), np.zeros(1, np.int64),
+                np.zeros(0, np.int64))
+    g = GRID_MARGIN
+    x0, y0 = float(bb[:, 0].min()) - g, float(bb[:, 1].min()) - g
+    nx = int(math.floor((float(bb[:, 2].max()) + g - x0) / cell)) + 1
+    ny = int(math.floor((float(bb[:, 3].max()) + g - y0) / cell)) + 1
+    i0 = np.clip(np.floor((bb[:, 0] - g - x0) / cell).astype(np.int64), 0, nx - 1)
+    i1 = np.clip(np.floor((bb[:, 2] + g - x0) / cell).astype(np.int64), 0, nx - 1)
+    j0 = np.clip(np.floor((bb[:, 1] - g - y0) / cell).astype(np.int64), 0, ny - 1)
+    j1 = np.clip(np.floor((bb[:, 3] + g - y0) / cell).astype(np.int64), 0, ny - 1)
+    cells, items = [], []
+    for k in range(len(bb)):
+        jj, ii = np.mgrid[j0[k]:j1[k] + 1, i0[k]:i1[k] + 1]
+        cells.append((jj * nx + ii).ravel())
+        items.append(np.full(jj.size, k, np.int64))
+    c, it = np.concatenate(cells), np.concatenate(items)
+    order = np.lexsort((it, c))  # by cell, then table index
+    ptr = np.zeros(nx * ny + 1, np.int64)
+    np.cumsum(np.bincount(c, minlength=nx * ny), out=ptr[1:])
+    return np.array([x0, y0, cell, float(nx), float(ny)]), ptr, it[order]
+
+
+@_jit
+def grid_candidates(ax: float, ay: float, bx: float, by: float, cells: np.ndarray,
+                    ptr: np.ndarray, items: np.ndarray, seen: np.ndarray, out: np.ndarray
+                    ) -> int:
+    """The table indices of the shapes binned (:func:`shape_grid`) in the cells near the
+    segment a -> b (m, world), ascending, each once, into ``out``; returns how many. A
+    cell counts when it overlaps the segment's box and its centre lies within half its
+    diagonal of the line (both grown by twice :data:`GRID_MARGIN`): every box the segment
+    (or its extension by :data:`SLACK`) enters is among them, as a point of the segment
+    in the box lies in a cell the box was binned in. ``seen`` (K,) bool: all False, as
+    it is left."""
+    x0, y0, cell = cells[0], cells[1], cells[2]
+    nx, ny = int(cells[3]), int(cells[4])
+    g = 2.0 * GRID_MARGIN
+    i0 = max(int(math.floor((_fmin(ax, bx) - g - x0) / cell)), 0)
+    i1 = min(int(math.floor((_fmax(ax, bx) + g - x0) / cell)), nx - 1)
+    j0 = max(int(math.floor((_fmin(ay, by) - g - y0) / cell)), 0)
+    j1 = min(int(math.floor((_fmax(ay, by) + g - y0) / cell)), ny - 1)
+    dx, dy = bx - ax, by - ay
+    reach = (0.5 * math.sqrt(2.0) * cell + g) * math.sqrt(dx * dx + dy * dy)
+    n = 0
+    for j in range(j0, j1 + 1):
+        cy = y0 + (j + 0.5) * cell - ay
+        for i in range(i0, i1 + 1):
+            cx = x0 + (i + 0.5) * cell - ax
+            if abs(dx * cy - dy * cx) > reach:
+                continue
+            c = j * nx + i
+            for p in range(ptr[c], ptr[c + 1]):
+                k = items[p]
+                if not seen[k]:
+                    seen[k] = True
+                    out[n] = k
+                    n += 1
+    for p in range(n):
+        seen[out[p]] = False
+    out[:n].sort()
+    return n
 
 
 def _rejects(a: pymunk.ShapeFilter, b: pymunk.ShapeFilter) -> bool:
@@ -564,7 +648,8 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
                    px: np.ndarray, py: np.ndarray, pr: np.ndarray, covered: np.ndarray,
                    reach: float, cos_half: float, pole_k: np.ndarray, kind: np.ndarray,
                    bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
-                   verts: np.ndarray, norms: np.ndarray
+                   verts: np.ndarray, norms: np.ndarray, cells: np.ndarray,
+                   cell_ptr: np.ndarray, cell_items: np.ndarray
                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """:meth:`.sonar.SonarRing._poles_in_cones` for the fired ``beams`` (their axes' cosines
     and sines, world frame): the same candidates compared in the same way (np.hypot is the
@@ -610,6 +695,7 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
         return ci[:0], cr[:0], cj[:0], hand
     n_all = kind.shape[0]
     every = np.arange(n_all)
+    grid = (cells, cell_ptr, cell_items, np.zeros(n_all, np.bool_), np.empty(n_all, np.int64))
     tmp = np.empty(15)
     res = np.empty((1, 5))
     entry = np.empty(n_all)
@@ -620,8 +706,8 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
         if i == done or hand[i]:
             continue
         b, k = beams[i], cj[p]
-        got = thin_first(mount[b, 0], mount[b, 1], px[k], py[k], every, kind, bb, geo, rad,
-                         vptr, verts, norms, res, tmp, entry, entry_k)
+        got = thin_first(mount[b, 0], mount[b, 1], px[k], py[k], every, grid, kind, bb, geo,
+                         rad, vptr, verts, norms, res, tmp, entry, entry_k)
         if got == -2:
             hand[i] = True
         elif got == pole_k[k]:
@@ -632,25 +718,33 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
 
 @_jit
 def thin_first(ax: float, ay: float, bx: float, by: float, every: np.ndarray,
+               grid: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
                kind: np.ndarray, bb: np.ndarray, geo: np.ndarray, rad: np.ndarray,
                vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray, res: np.ndarray,
                tmp: np.ndarray, entry: np.ndarray, entry_k: np.ndarray) -> int:
-    """:func:`first_hit` for a thin ray a -> b over ``every`` shape (its slots 0..K-1):
-    the one compiled copy the cone solvers call (inlining it there too would double the
-    compile time for a few queries a scan)."""
-    return first_hit(ax, ay, bx, by, 0.0, every, every.shape[0], every, bb, kind, bb, geo,
-                     rad, vptr, verts, norms, res, 0, tmp, entry, entry_k)
+    """:func:`first_hit` for a thin ray a -> b over every shape (``every``: the slots
+    0..K-1): the one compiled copy the cone solvers call (inlining it there too would
+    double the compile time for a few queries a scan). ``grid``: the table's cells,
+    cell_ptr and cell_items, then (K,) bool and int64 scratch; the shapes are those of
+    :func:`grid_candidates`, in table order, which first_hit's box tests reduce to the
+    same entries as from every shape (none it leaves out passes them)."""
+    cells, ptr, items, seen, cand = grid
+    n = grid_candidates(ax, ay, bx, by, cells, ptr, items, seen, cand)
+    return first_hit(ax, ay, bx, by, 0.0, cand, n, every, bb, kind, bb, geo, rad, vptr,
+                     verts, norms, res, 0, tmp, entry, entry_k)
 
 
 @_jit
-def _blocked(ax: float, ay: float, bx: float, by: float, every: np.ndarray, kind: np.ndarray,
-             bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
-             verts: np.ndarray, norms: np.ndarray, res: np.ndarray, tmp: np.ndarray,
+def _blocked(ax: float, ay: float, bx: float, by: float, every: np.ndarray,
+             grid: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray],
+             kind: np.ndarray, bb: np.ndarray, geo: np.ndarray, rad: np.ndarray,
+             vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray, res: np.ndarray,
+             tmp: np.ndarray,
              entry: np.ndarray, entry_k: np.ndarray) -> int:
     """A thin line-of-sight query a -> b over every shape: 1 when Chipmunk's would meet
     something, 0 when nothing, -2 when that could depend on the tree's order."""
-    got = thin_first(ax, ay, bx, by, every, kind, bb, geo, rad, vptr, verts, norms, res, tmp,
-                     entry, entry_k)
+    got = thin_first(ax, ay, bx, by, every, grid, kind, bb, geo, rad, vptr, verts, norms, res,
+                     tmp, entry, entry_k)
     return -2 if got == -2 else (0 if got == -1 else 1)
 
 
@@ -671,7 +765,8 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
                   piece_k: np.ndarray, ch: float, sh: float, noise: bool, cos_spec: float,
                   max_range: float, los_short: float, kind: np.ndarray, bb: np.ndarray,
                   geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray, verts: np.ndarray,
-                  norms: np.ndarray) -> np.ndarray:
+                  norms: np.ndarray, cells: np.ndarray, cell_ptr: np.ndarray,
+                  cell_items: np.ndarray) -> np.ndarray:
     """The candidate loop of :meth:`.sonar.SonarRing._thin_in_cones` over its ``order``
     (beam ``slots``, thin ``pieces``; by beam slot), Chipmunk's point, shape and
     line-of-sight queries re-done (:func:`nearest_point`, :func:`shape_hit`,
@@ -690,6 +785,7 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
     at = np.full(nb, -1, np.int64)
     n_all = kind.shape[0]
     every = np.arange(n_all)
+    grid = (cells, cell_ptr, cell_items, np.zeros(n_all, np.bool_), np.empty(n_all, np.int64))
     tmp = np.empty(15)
     res = np.empty((1, 5))
     entry = np.empty(n_all)
@@ -723,8 +819,8 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
         px, py = nx_ - ox, ny_ - oy
         if (px * ca + py * sa) * sh >= abs(py * ca - px * sa) * ch:
             f = _fmax(r - los_short, 0.0) / r
-            seen = _blocked(ox, oy, ox + px * f, oy + py * f, every, kind, bb, geo, rad, vptr,
-                            verts, norms, res, tmp, entry, entry_k)
+            seen = _blocked(ox, oy, ox + px * f, oy + py * f, every, grid, kind, bb, geo, rad,
+                            vptr, verts, norms, res, tmp, entry, entry_k)
             if seen == -2:
                 hand[i] = True
             elif seen == 0:
@@ -752,8 +848,8 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
                     found = _fmin(found, rr)
                     continue
                 f = (rr - los_short) / rr
-                seen = _blocked(ox, oy, ox + dx * rr * f, oy + dy * rr * f, every, kind, bb,
-                                geo, rad, vptr, verts, norms, res, tmp, entry, entry_k)
+                seen = _blocked(ox, oy, ox + dx * rr * f, oy + dy * rr * f, every, grid, kind,
+                                bb, geo, rad, vptr, verts, norms, res, tmp, entry, entry_k)
                 if seen == -2:
                     hand[i] = True
                     break
@@ -785,8 +881,8 @@ def thin_in_cones(hits: np.ndarray, slots: np.ndarray, pieces: np.ndarray,
                     found = rr
                     break
                 f = (rr - los_short) / rr
-                seen = _blocked(ox, oy, ox + qx * f, oy + qy * f, every, kind, bb, geo, rad,
-                                vptr, verts, norms, res, tmp, entry, entry_k)
+                seen = _blocked(ox, oy, ox + qx * f, oy + qy * f, every, grid, kind, bb, geo,
+                                rad, vptr, verts, norms, res, tmp, entry, entry_k)
                 if seen == -2:
                     hand[i] = True
                     break
@@ -844,7 +940,8 @@ def thin_solve(proj: np.ndarray, neg: np.ndarray, near: np.ndarray, hits: np.nda
                cy: np.ndarray, cr: np.ndarray, piece_k: np.ndarray, ch: float, sh: float,
                noise: bool, cos_spec: float, max_range: float, los_short: float,
                kind: np.ndarray, bb: np.ndarray, geo: np.ndarray, rad: np.ndarray,
-               vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray
+               vptr: np.ndarray, verts: np.ndarray, norms: np.ndarray, cells: np.ndarray,
+               cell_ptr: np.ndarray, cell_items: np.ndarray
                ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """:func:`thin_order` then :func:`thin_in_cones` (the beams' ``axes``, world frame rad:
     numba's cos and sin are the C library's, as Python's are): (slots, pieces, where the
@@ -857,7 +954,7 @@ def thin_solve(proj: np.ndarray, neg: np.ndarray, near: np.ndarray, hits: np.nda
         cos_ax[i], sin_ax[i] = math.cos(axes[i]), math.sin(axes[i])
     at = thin_in_cones(hits, slots, pieces, fired, mount, cos_ax, sin_ax, cx, cy, cr,
                        piece_k, ch, sh, noise, cos_spec, max_range, los_short, kind, bb, geo,
-                       rad, vptr, verts, norms)
+                       rad, vptr, verts, norms, cells, cell_ptr, cell_items)
     return slots, pieces, at
 
 

@@ -498,7 +498,8 @@ class SonarRing:
         ci, cr, cj, hand = self._poles_kernel(
             hits, mount, fired, np.cos(ax), np.sin(ax), x, y, self._px, self._py, self._pr,
             self._pole_covered, self.spec.max_range + self.turret_radius, self._cos_half,
-            self._pole_k, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts, t.norms)
+            self._pole_k, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts, t.norms, t.cells,
+            t.cell_ptr, t.cell_items)
         if np.count_nonzero(hand):  # hand.any() without its Python-level wrapper
             keep = hand[ci]
             order = list(zip(ci[keep].tolist(), cr[keep].tolist(), cj[keep].tolist(),
@@ -595,7 +596,7 @@ class SonarRing:
             self._mount_xy, self._thin_cx, self._thin_cy, self._thin_r, self._thin_k,
             self._cos_half, self._sin_half, self.spec.noise, self._cos_specular,
             self.spec.max_range, _LOS_SHORT, t.kind, t.bb, t.geo, t.rad, t.vptr, t.verts,
-            t.norms)
+            t.norms, t.cells, t.cell_ptr, t.cell_items)
         if len(slots) == 0 or at.max() < 0:
             return
         at_l = at.tolist()

@@ -1,0 +1,112 @@
+"""The likelihood's compiled per-update passes (nomad_pymunk/localization/compiled.py)
+against the numpy code they stand in for, bit for bit: the unexpected-obstacle gate's end
+points and clearances, the cloud in raster cells, and the mixture's arithmetic around
+numpy's exp and log with the sum over the beams. Without numba the passes run as plain
+Python and are compared all the same; the gate and the whole likelihood with the
+simulator's kernels on are compared where numba is installed."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from nomad_pymunk.localization import compiled
+from nomad_pymunk.localization.likelihood import LikelihoodField, SonarGeometry, SonarLikelihood
+
+
+def _model(seed: int, res: float) -> SonarLikelihood:
+    rng = np.random.default_rng(seed)
+    polys = []
+    for _ in range(30):
+        (x, y), (w, h) = rng.uniform(0.0, 10.0, 2), rng.uniform(0.05, 1.2, 2)
+        polys.append([(x, y), (x + w, y), (x + w, y + h), (x, y + h)])
+    return SonarLikelihood(LikelihoodField(polys, resolution=res), SonarGeometry.nomad200())
+
+
+def _pose(rng: np.random.Generator) -> tuple[float, float, float]:
+    """On the map, near its edge and off it (the clipped lookups)."""
+    return (float(rng.uniform(-1.5, 11.5)), float(rng.uniform(-1.5, 11.5)),
+            float(rng.uniform(-4.0, 4.0)))
+
+
+@pytest.mark.parametrize(("seed", "res"), [(0, 0.05), (1, 0.07)])
+def test_end_clearance_is_the_numpy_lookup(seed: int, res: float) -> None:
+    model = _model(seed, res)
+    rng = np.random.default_rng(seed)
+    for _ in range(200):
+        pose = _pose(rng)
+        beams = np.flatnonzero(rng.random(16) < 0.7)
+        z = rng.uniform(0.1, 6.6, beams.size)
+        ox, oy, ux, uy = model._cone_ends(pose, beams)
+        ref = model.field.lookup(ox + z[:, None] * ux, oy + z[:, None] * uy).min(axis=1)
+        ours = model._clearance_compiled(pose, beams, z)
+        for a, b in zip(ours, (ox, oy, ux, uy, ref), strict=True):
+            assert a.shape == b.shape and a.tobytes() == b.tobytes()
+
+
+def test_particle_cells_is_to_cells() -> None:
+    model = _model(2, 0.05)
+    f = model.field
+    rng = np.random.default_rng(2)
+    for spread in (0.05, 3.0, 30.0):
+        p = np.column_stack([rng.normal(5.0, spread, (1000, 2)), rng.uniform(-4, 4, 1000)])
+        cos_th, sin_th = np.cos(p[:, 2]), np.sin(p[:, 2])
+        gx, gy = f.to_cells(p[:, 0], p[:, 1])
+        out = [np.empty(1000, np.float32) for _ in range(4)]
+        ext = compiled.particle_cells(p[:, 0], p[:, 1], cos_th, sin_th, f.bounds[0],
+                                      f.bounds[1], f._inv, *out)
+        assert ext == (gx.min(), gx.max(), gy.min(), gy.max())
+        for a, b in zip(out, (gx, gy, cos_th, sin_th), strict=True):
+            assert a.tobytes() == b.astype(np.float32).tobytes()
+
+
+@pytest.mark.parametrize("m", [1, 5, 7, 8, 9, 13, 16, 17, 24, 40])
+def test_score_passes_are_numpys(m: int) -> None:
+    """The mixture and the tempered sum over ``m`` beams, from distances on surfaces, near
+    them and far off (and inf, off the map): the numpy path's floats."""
+    model = _model(3, 0.05)
+    rng = np.random.default_rng(m)
+    n = 1000
+    dmin = rng.choice([0.0, 0.01, 0.3, 2.0, math.inf], (m, n)).astype(np.float32)
+    dmin *= rng.uniform(0.5, 1.5, (m, n)).astype(np.float32)
+    z = rng.uniform(0.15, 6.5, m)
+    ref = model._score(dmin, np.empty((n, m)), z)
+    model.compiled = object()  # the switch only: _score calls nothing of it
+    try:
+        ours = model._score(dmin, np.empty((n, m)), z)
+    finally:
+        model.compiled = None
+    assert ours.tobytes() == ref.tobytes()
+
+
+def _kernels():  # noqa: ANN202 (the simulator's kernels module)
+    pytest.importorskip("numba")
+    from nomad_pymunk.control import kernels
+
+    return kernels
+
+
+@pytest.mark.parametrize(("seed", "res"), [(4, 0.05), (5, 0.07)])
+def test_the_gate_is_the_same_with_the_kernels_on(seed: int, res: float) -> None:
+    """unexpected_short with the simulator's kernels (march) and these passes against the
+    numpy code: the same beams left out, readings short, long and at the surface."""
+    k = _kernels()
+    model = _model(seed, res)
+    rng = np.random.default_rng(seed)
+    left_out = 0
+    for _ in range(300):
+        pose = _pose(rng)
+        beams = np.arange(16)
+        ranges = model.expected_ranges(pose, beams) * rng.choice([0.3, 1.0, 1.5], 16)
+        ranges = np.minimum(ranges + rng.normal(0.0, 0.02, 16), 6.4)
+        ref = model.unexpected_short(pose, ranges, beams)
+        model.compiled = k
+        try:
+            ours = model.unexpected_short(pose, ranges, beams)
+        finally:
+            model.compiled = None
+        assert ours.tobytes() == ref.tobytes()
+        left_out += int(ref.sum())
+    assert left_out > 50  # the gate did leave readings out
