@@ -13,7 +13,12 @@ import numpy as np
 import pytest
 
 from nomad_pymunk.localization import compiled
-from nomad_pymunk.localization.likelihood import LikelihoodField, SonarGeometry, SonarLikelihood
+from nomad_pymunk.localization.likelihood import (
+    LikelihoodField,
+    SensorParams,
+    SonarGeometry,
+    SonarLikelihood,
+)
 
 
 def _model(seed: int, res: float) -> SonarLikelihood:
@@ -110,3 +115,31 @@ def test_the_gate_is_the_same_with_the_kernels_on(seed: int, res: float) -> None
         assert ours.tobytes() == ref.tobytes()
         left_out += int(ref.sum())
     assert left_out > 50  # the gate did leave readings out
+
+
+def test_end_clearance_rounds_as_numpy_at_cell_edges() -> None:
+    """Readings that put the end point within an ulp or two of a cell edge (one cone
+    direction, so that the least distance is that cell's): the cell the numpy arithmetic
+    truncates to, not its neighbour, which the same arithmetic in another order reaches."""
+    polys = [[(x, 0.0), (x + 0.05, 0.0), (x + 0.05, 10.0), (x, 10.0)] for x in (2.0, 6.0)]
+    field = LikelihoodField(polys, resolution=0.05)
+    model = SonarLikelihood(field, SonarGeometry.nomad200(), SensorParams(cone_rays=1))
+    rng = np.random.default_rng(6)
+    x0, inv = field.bounds[0], field._inv
+    edges = 0
+    for _ in range(400):
+        pose = (float(rng.uniform(0.5, 9.5)), float(rng.uniform(0.5, 9.5)),
+                float(rng.uniform(-4.0, 4.0)))
+        beams = np.arange(16)
+        ox, oy, ux, uy = model._cone_ends(pose, beams)
+        z = rng.uniform(0.3, 6.0, 16)
+        for a in range(16):  # onto the nearest cell edge in x
+            if abs(ux[a, 0]) > 0.2:
+                gx = (ox[a, 0] + z[a] * ux[a, 0] - x0) * inv
+                z[a] = (x0 + round(gx) / inv - ox[a, 0]) / ux[a, 0]
+        ref = field.lookup(ox + z[:, None] * ux, oy + z[:, None] * uy).min(axis=1)
+        ours = model._clearance_compiled(pose, beams, z)[4]
+        assert ours.tobytes() == ref.tobytes()
+        gx = (ox[:, 0] + z * ux[:, 0] - x0) * inv
+        edges += int((np.abs(gx - np.round(gx)) < 1e-12).sum())
+    assert edges > 1000

@@ -213,3 +213,46 @@ def test_echo_noise_is_the_numpy_noise() -> None:
     half = b.spec.model_copy(update={"quantum": 0.5, "range_noise": 0.0, "dropout": 0.0})
     a.spec = half
     assert a._noisy(np.array([1.25, 1.75, mr])).tolist() == [1.0, 2.0, mr]
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_thin_queries_on_the_grid_are_over_every_shape(seed: int) -> None:
+    """The line-of-sight queries read the shapes of the grid cells near the ray
+    (:func:`raycast.grid_candidates`): every box the ray enters is among them, in table
+    order, once, so :func:`raycast.thin_first` answers as :func:`raycast.first_hit` over
+    every shape does (the shape, and its alpha, point and normal), rays along the grid
+    lines and of zero length included."""
+    table = raycast.shape_table(World(_random_world(seed)).space, SENSE_FILTER)
+    assert table is not None
+    t = table
+    k_all = len(t.kind)
+    every = np.arange(k_all)
+    seen, cand = np.zeros(k_all, bool), np.empty(k_all, np.int64)
+    grid = (t.cells, t.cell_ptr, t.cell_items, seen, cand)
+    starts, ends = _rays(seed + 7, N_RAYS // 3)
+    x0, y0, cell = t.cells[:3]
+    starts[:20, 0] = x0 + cell * np.arange(20)  # on grid lines, some vertical rays
+    ends[:20, 0] = starts[:20, 0]
+    ends[20:30] = starts[20:30]  # zero length
+    scratch = [np.empty(15), np.empty((1, 5)), np.empty(k_all), np.empty(k_all, np.int64)]
+    res2 = np.empty((1, 5))
+    hits = 0
+    for (ax, ay), (bx, by) in zip(starts.tolist(), ends.tolist(), strict=True):
+        n = raycast.grid_candidates(ax, ay, bx, by, t.cells, t.cell_ptr, t.cell_items, seen,
+                                    cand)
+        got = cand[:n]
+        assert (np.diff(got) > 0).all() and not seen.any()
+        entered = [k for k in range(k_all)
+                   if raycast.bb_entry(*t.bb[k], ax, ay, bx, by) < 1.0 + raycast.SLACK]
+        assert set(entered) <= set(got.tolist())
+        tmp, res, entry, entry_k = scratch
+        ours = raycast.thin_first(ax, ay, bx, by, every, grid, t.kind, t.bb, t.geo, t.rad,
+                                  t.vptr, t.verts, t.norms, res, tmp, entry, entry_k)
+        ref = raycast.first_hit(ax, ay, bx, by, 0.0, every, k_all, every, t.bb, t.kind, t.bb,
+                                t.geo, t.rad, t.vptr, t.verts, t.norms, res2, 0, tmp, entry,
+                                entry_k)
+        assert ours == ref
+        if ref >= 0:
+            hits += 1
+            assert res.tobytes() == res2.tobytes()
+    assert hits > 50
