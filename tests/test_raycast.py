@@ -256,3 +256,40 @@ def test_thin_queries_on_the_grid_are_over_every_shape(seed: int) -> None:
             hits += 1
             assert res.tobytes() == res2.tobytes()
     assert hits > 50
+
+
+def test_near_pieces_is_the_numpy_range_cut() -> None:
+    """The thin pieces within reach (:func:`raycast.near_pieces`): the indices and centre
+    offsets the numpy cut of ``SonarRing._thin_in_cones`` gives, pieces right at the reach
+    included."""
+    rng = np.random.default_rng(5)
+    cx, cy = rng.uniform(0.0, 30.0, 500), rng.uniform(0.0, 30.0, 500)
+    cr = rng.uniform(0.01, 0.5, 500)
+    rel, near = np.empty((500, 2)), np.empty(500, np.int64)
+    for _ in range(200):
+        x, y = rng.uniform(-2.0, 32.0, 2)
+        reach = 6.725
+        k = int(rng.integers(500))
+        cr[k] = math.hypot(cx[k] - x, cy[k] - y) - reach  # this one right at the reach
+        d = np.stack([cx, cy], 1) - np.array([x, y])
+        ref = np.flatnonzero(np.hypot(d[:, 0], d[:, 1]) - cr < reach)
+        n = raycast.near_pieces(cx, cy, cr, float(x), float(y), reach, rel, near)
+        assert near[:n].tolist() == ref.tolist()
+        assert rel[:n].tobytes() == d[ref].tobytes()
+
+
+def test_a_ring_among_many_thin_pieces_reads_what_chipmunk_reads() -> None:
+    """With more than 64 thin pieces the range cut runs compiled: the same readings."""
+    spec = _random_world(11, n=400, size=24.0)
+    sim = Simulation(spec, 0, "go-to-goal")
+    ring = sim.sonar
+    if not ring.use_raycast():
+        pytest.skip("the world holds a shape the raycast path does not model")
+    assert len(ring._thin_r) > 64
+    other = Simulation(spec, 0, "go-to-goal").sonar
+    other.use_raycast(False)
+    rng = np.random.default_rng(11)
+    for _ in range(40 if COMPILED else 4):
+        x, y, th = float(rng.uniform(1, 23)), float(rng.uniform(1, 23)), float(rng.uniform(-3, 3))
+        other.rng.bit_generator.state = ring.rng.bit_generator.state
+        assert ring.scan(x, y, th)[0].tobytes() == other.scan(x, y, th)[0].tobytes()

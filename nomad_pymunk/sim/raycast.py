@@ -7,8 +7,8 @@ shapes near the robot are culled once per scan (their boxes against the rays' bo
 per beam) and every ray is intersected with the survivors in compiled loops (numba, the
 optional ``fast`` extra; without it every function here runs as plain Python, which is how
 CI tests them): :func:`sonar_cast` (the sub-rays and each beam's reading),
-:func:`poles_in_cones` and :func:`thin_solve` (the exact cones), and :func:`echo_noise`
-(the readings' noise, on numpy's draws).
+:func:`poles_in_cones`, :func:`near_pieces` and :func:`thin_solve` (the exact cones), and
+:func:`echo_noise` (the readings' noise, on numpy's draws).
 
 Same result, bit for bit, by construction (checked against Chipmunk on random worlds in
 tests/test_raycast.py):
@@ -956,6 +956,25 @@ def thin_solve(proj: np.ndarray, neg: np.ndarray, near: np.ndarray, hits: np.nda
                        piece_k, ch, sh, noise, cos_spec, max_range, los_short, kind, bb, geo,
                        rad, vptr, verts, norms, cells, cell_ptr, cell_items)
     return slots, pieces, at
+
+
+@_jit
+def near_pieces(cx: np.ndarray, cy: np.ndarray, cr: np.ndarray, x: float, y: float,
+                reach: float, rel: np.ndarray, near: np.ndarray) -> int:
+    """The range cut of :meth:`.sonar.SonarRing._thin_in_cones`: the thin pieces whose
+    bounding circle (centres ``cx, cy``, radii ``cr``; m) comes nearer than ``reach`` m to
+    the robot centre (x, y), ``hypot(centre - robot) - radius < reach`` (np.hypot is the C
+    library's, as numba's is): their indices, ascending, into ``near`` and their centres
+    from the robot centre (``centre - (x, y)``, m) into the rows of ``rel``; returns how
+    many."""
+    n = 0
+    for k in range(cx.shape[0]):
+        dx, dy = cx[k] - x, cy[k] - y
+        if math.hypot(dx, dy) - cr[k] < reach:
+            near[n] = k
+            rel[n, 0], rel[n, 1] = dx, dy
+            n += 1
+    return n
 
 
 @_jit

@@ -223,6 +223,10 @@ class SonarRing:
         # Each pole's and thin piece's shape in the table.
         self._pole_k = np.array([table.index[p] for p in self._pole_shapes], np.int64)
         self._thin_k = np.array([table.index[p] for p in self._thin_shapes], np.int64)
+        self._near_kernel = raycast.near_pieces
+        # raycast.near_pieces' outputs: the pieces within reach, their centres from the robot
+        self._rel_rows = np.empty((len(self._thin_r), 2))
+        self._near_rows = np.empty(len(self._thin_r), np.int64)
         return True
 
     def _thin_pieces(self, gap: float) -> None:
@@ -545,9 +549,17 @@ class SonarRing:
         """
         xy = self._xy
         xy[0], xy[1] = x, y
-        rel = self._thin_c - xy  # piece centres from the robot centre, world, m
         near = None
-        if len(rel) > 64:  # a cheap range cut pays only when there are many pieces
+        if self._table is not None and len(self._thin_r) > 64:  # the cut below, compiled
+            n_near = self._near_kernel(self._thin_cx, self._thin_cy, self._thin_r, x, y,
+                                       self.spec.max_range + self.turret_radius,
+                                       self._rel_rows, self._near_rows)
+            if n_near == 0:
+                return
+            rel, near = self._rel_rows[:n_near], self._near_rows[:n_near]
+        else:
+            rel = self._thin_c - xy  # piece centres from the robot centre, world, m
+        if near is None and len(rel) > 64:  # a cheap range cut pays only with many pieces
             d0 = np.hypot(rel[:, 0], rel[:, 1]) - self._thin_r
             near = np.flatnonzero(d0 < self.spec.max_range + self.turret_radius)
             if len(near) == 0:
