@@ -966,10 +966,14 @@ def near_pieces(cx: np.ndarray, cy: np.ndarray, cr: np.ndarray, x: float, y: flo
     the robot centre (x, y), ``hypot(centre - robot) - radius < reach`` (np.hypot is the C
     library's, as numba's is): their indices, ascending, into ``near`` and their centres
     from the robot centre (``centre - (x, y)``, m) into the rows of ``rel``; returns how
-    many."""
+    many. A piece whose larger coordinate offset alone puts it a nanometre beyond reach is
+    out without its hypot (which is never below that offset by more than an ulp)."""
     n = 0
+    beyond = reach + 1e-9
     for k in range(cx.shape[0]):
         dx, dy = cx[k] - x, cy[k] - y
+        if _fmax(abs(dx), abs(dy)) - cr[k] >= beyond:
+            continue
         if math.hypot(dx, dy) - cr[k] < reach:
             near[n] = k
             rel[n, 0], rel[n, 1] = dx, dy
