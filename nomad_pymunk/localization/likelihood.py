@@ -37,7 +37,6 @@ Frames: the field is in the world (map) frame, m; beam geometry is in the robot 
 
 from __future__ import annotations
 
-import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
@@ -50,15 +49,6 @@ from ..control.base import Observation
 from ..raster import fill_like_skimage
 
 Polygon = Sequence[tuple[float, float]]
-
-
-@functools.cache
-def _passes() -> Any:
-    """The compiled per-update passes (:mod:`.compiled`), imported on first use: only
-    when a model's ``compiled`` switch is on (numba is then there)."""
-    from . import compiled
-
-    return compiled
 
 
 class LikelihoodField:
@@ -357,6 +347,11 @@ class SonarLikelihood:
         #: set by the simulator's localiser when numba is there), or None: the numpy code.
         #: The same floats either way (tests/test_mcl_kernels.py).
         self.compiled: Any = None
+        #: the per-update passes with ``end_clearance``, ``particle_cells``,
+        #: ``square_scale``, ``scale_shift`` and ``tempered_row_sum``
+        #: (``nomad_pymunk.sim.mcl_passes``, set with ``compiled``), or None: the numpy
+        #: code. The same floats either way (tests/test_mcl_passes.py).
+        self.passes: Any = None
 
     def used(self, ranges: np.ndarray, fresh: np.ndarray | None) -> np.ndarray:
         """Indices of the readings that carry evidence: fired this scan and not max range."""
@@ -474,7 +469,7 @@ class SonarLikelihood:
                                    and math.isfinite(p.short_clearance)):
             return out
         z = np.asarray(ranges, dtype=float)[beams]
-        if self.compiled is not None:  # the same end points and clearances, one pass
+        if self.passes is not None:  # the same end points and clearances, one pass
             ox, oy, ux, uy, clear = self._clearance_compiled(pose, beams, z)
         else:
             ox, oy, ux, uy = self._cone_ends(pose, beams)
@@ -499,14 +494,14 @@ class SonarLikelihood:
     def _clearance_compiled(self, pose: tuple[float, float, float], beams: np.ndarray,
                             z: np.ndarray) -> tuple[np.ndarray, ...]:
         """:meth:`_cone_ends` of ``beams`` at ``pose`` and the least field distance (m)
-        over each beam's cone end points at its reading ``z`` (m), by
-        :func:`.compiled.end_clearance`: ox, oy (M, 1), ux, uy (M, K), clearance (M,)."""
+        over each beam's cone end points at its reading ``z`` (m), by the passes'
+        ``end_clearance``: ox, oy (M, 1), ux, uy (M, K), clearance (M,)."""
         f = self.field
         m = beams.size
         c, s = math.cos(pose[2]), math.sin(pose[2])
         ox, oy, clear = np.empty((m, 1)), np.empty((m, 1)), np.empty(m)
         ux, uy = np.empty((m, self._k)), np.empty((m, self._k))
-        _passes().end_clearance(
+        self.passes.end_clearance(
             f._flat, f._pw, f.bounds[0], f.bounds[1], f._inv, f.width + 1.0, f.height + 1.0,
             float(pose[0]), float(pose[1]), c, s, self._mount[beams, 0], self._mount[beams, 1],
             z, self._ux[beams], self._uy[beams], ox[:, 0], oy[:, 0], ux, uy, clear)
@@ -536,26 +531,25 @@ class SonarLikelihood:
         # Laid out (K, M, N): every elementwise pass runs along the particles (a long
         # inner axis, one operand a scalar), the min over the cone reduces the outer axis.
         g, idx, tmp, dk, dmin, a = self._work.views(self._k, beams.size, n)
-        compiled = self.compiled
-        if compiled is not None:  # the same float32 end points and distances, one pass
+        if self.passes is not None:  # the same cells and float32 copies, one pass
             c, s, px, py = (np.empty(n, np.float32) for _ in range(4))
-            lo_x, hi_x, lo_y, hi_y = _passes().particle_cells(
+            lo_x, hi_x, lo_y, hi_y = self.passes.particle_cells(
                 particles[:, 0], particles[:, 1], cos_th, sin_th, f.bounds[0], f.bounds[1],
                 f._inv, px, py, c, s)
-            inside = bool(lo_x - reach >= 1.0 and hi_x + reach <= f.width
-                          and lo_y - reach >= 1.0 and hi_y + reach <= f.height)
+        else:
+            gx, gy = f.to_cells(particles[:, 0], particles[:, 1])
+            lo_x, hi_x, lo_y, hi_y = gx.min(), gx.max(), gy.min(), gy.max()
+            c, s = cos_th.astype(np.float32), sin_th.astype(np.float32)
+            px, py = gx.astype(np.float32), gy.astype(np.float32)
+        # Every end point on the padded raster (1 cell of slack for float32 rounding,
+        # which is 1e-4 cell here): then the clip of the lookup changes nothing, skip it.
+        inside = bool(lo_x - reach >= 1.0 and hi_x + reach <= f.width
+                      and lo_y - reach >= 1.0 and hi_y + reach <= f.height)
+        compiled = self.compiled
+        if compiled is not None:  # the same float32 end points and distances, one pass
             compiled.cone_min(f._flat, f._pw, f.width + 1.0, f.height + 1.0, inside, c, s,
                               px, py, ex.astype(np.float32), ey.astype(np.float32), dmin)
             return self._score(dmin, a, z)
-        px, py = f.to_cells(particles[:, 0], particles[:, 1])
-        # Every end point on the padded raster (1 cell of slack for float32 rounding,
-        # which is 1e-4 cell here): then the clip of the lookup changes nothing, skip it.
-        inside = bool(px.min() - reach >= 1.0 and px.max() + reach <= f.width
-                      and py.min() - reach >= 1.0 and py.max() + reach <= f.height)
-        c = cos_th.astype(np.float32)
-        s = sin_th.astype(np.float32)
-        px = px.astype(np.float32)
-        py = py.astype(np.float32)
         ex, ey = ex.astype(np.float32)[:, :, None], ey.astype(np.float32)[:, :, None]
         gx, gy = g[0], g[1]  # (K, M, N) world end points in cells
         np.multiply(c, ex, out=gx)  # c ex - s ey + px, as float32, in this order
@@ -583,8 +577,8 @@ class SonarLikelihood:
         sig = (p.sigma_hit + p.sigma_rel * z)[:, None]  # (M, 1) m
         # Table 6.3: q *= z_hit prob(dist, sigma_hit) + z_random / z_max
         amp = p.z_hit / (math.sqrt(2.0 * math.pi) * sig)
-        if self.compiled is not None and 1 <= m <= 128:  # the same floats, fewer passes
-            k = _passes()
+        k = self.passes
+        if k is not None and 1 <= m <= 128:  # the same floats, fewer passes
             k.square_scale(dmin, (-0.5 / (sig * sig))[:, 0], b)
             np.exp(b, out=b)
             k.scale_shift(b, amp[:, 0], self._floor)

@@ -118,7 +118,12 @@ class Localizer:
             self.mcl = MonteCarloLocalization(
                 field, sonar, MotionNoise.from_odometry(spec.odometry), loc.particles, start,
                 (loc.start_sigma_xy, math.radians(loc.start_sigma_theta_deg)), rng)
-            self.mcl.model.compiled = jit.kernels()  # the same numbers, compiled or not
+            k = jit.kernels()  # the same numbers, compiled or not
+            self.mcl.model.compiled = k
+            if k is not None:  # numba is there: the likelihood's own compiled passes too
+                from . import mcl_passes
+
+                self.mcl.model.passes = mcl_passes
 
     def update(self, odom_pose: tuple[float, float, float], ranges: np.ndarray,
                fresh: np.ndarray) -> tuple[tuple[float, float, float], float]:

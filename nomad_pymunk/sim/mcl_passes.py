@@ -1,7 +1,8 @@
 """The sonar likelihood's per-update arithmetic in a few compiled passes: the same floats.
 
-:class:`.likelihood.SonarLikelihood` runs these when its ``compiled`` switch is on (numba
-installed, the optional ``fast`` extra; set by the simulator's localiser), instead of the
+:class:`~nomad_pymunk.localization.SonarLikelihood` runs these when the simulator's
+localiser hands them in as its ``passes`` (with its kernels, when numba, the optional
+``fast`` extra, is installed; the localisation package imports neither), instead of the
 dozens of numpy calls on arrays of 16 to 16 000 elements whose per-call cost was most of
 an update outside the gather (:func:`end_clearance`: the unexpected-obstacle gate's end
 points; :func:`particle_cells`: the cloud in raster cells; :func:`square_scale`,
@@ -13,10 +14,10 @@ where numba is absent).
 The same floats by construction: every ``+ - * /`` of the numpy code in its order
 (numba does not contract to fused multiply-adds without ``fastmath``), float32 where the
 numpy code rounds to float32, truncation to int32 as ``astype`` truncates, and numpy's
-pairwise summation order for the sum over the beams (:func:`.likelihood.row_sum`).
-tests/test_mcl_compiled.py compares each with the numpy code, bit for bit.
+pairwise summation order for the sum over the beams (:func:`..localization.likelihood.row_sum`).
+tests/test_mcl_passes.py compares each with the numpy code, bit for bit.
 
-Frames and units as in :mod:`.likelihood`: world frame, m; raster cells of the padded
+Frames and units as in :mod:`..localization.likelihood`: world frame, m; raster cells of the padded
 field (cell ``i`` spans ``[i, i + 1)``).
 """
 
@@ -39,13 +40,13 @@ def end_clearance(flat: np.ndarray, pw: int, x0: float, y0: float, inv: float, h
                   my: np.ndarray, z: np.ndarray, ux: np.ndarray, uy: np.ndarray,
                   ox: np.ndarray, oy: np.ndarray, wx: np.ndarray, wy: np.ndarray,
                   clear: np.ndarray) -> None:
-    """:meth:`.likelihood.SonarLikelihood._cone_ends` at the pose (``px, py`` m; heading
-    cosine and sine ``c, s``) for beams with robot-frame mounts ``mx, my`` (M,) and cone
-    directions ``ux, uy`` (M, K), then the least field distance over each beam's K end
-    points at its range ``z`` (M,), as ``field.lookup(ox + z u).min(axis=1)`` reads it
-    (``flat``: the padded float32 field, row length ``pw``; world origin ``x0, y0`` m,
-    ``inv`` cells per m, cells clipped to ``[0, hi]``). Writes the world mounts ``ox, oy``
-    (M,), directions ``wx, wy`` (M, K) and the clearances ``clear`` (M,), m."""
+    """:meth:`..localization.likelihood.SonarLikelihood._cone_ends` at the pose (``px, py`` m;
+    heading cosine and sine ``c, s``) for beams with robot-frame mounts ``mx, my`` (M,) and cone
+    directions ``ux, uy`` (M, K), then the least field distance over each beam's K end points at its
+    range ``z`` (M,), as ``field.lookup(ox + z u).min(axis=1)`` reads it (``flat``: the padded
+    float32 field, row length ``pw``; world origin ``x0, y0`` m, ``inv`` cells per m, cells clipped
+    to ``[0, hi]``). Writes the world mounts ``ox, oy`` (M,), directions ``wx, wy`` (M, K) and the
+    clearances ``clear`` (M,), m."""
     m, k = ux.shape
     for a in range(m):
         oxa = (px + c * mx[a]) - s * my[a]
@@ -71,10 +72,10 @@ def particle_cells(x: np.ndarray, y: np.ndarray, cos_th: np.ndarray, sin_th: np.
                    x0: float, y0: float, inv: float, px: np.ndarray, py: np.ndarray,
                    c: np.ndarray, s: np.ndarray) -> tuple[float, float, float, float]:
     """The particles' positions ``x, y`` (N,; m) in padded raster cells, as
-    :meth:`.likelihood.LikelihoodField.to_cells` computes them, rounded to float32 into
-    ``px, py``, and their heading cosines and sines rounded to float32 into ``c, s``;
-    returns the float64 cells' least and greatest x, then y (the bounds check of
-    :meth:`.likelihood.SonarLikelihood.log_likelihood`)."""
+    :meth:`..localization.likelihood.LikelihoodField.to_cells` computes them, rounded to float32
+    into ``px, py``, and their heading cosines and sines rounded to float32 into ``c, s``; returns
+    the float64 cells' least and greatest x, then y (the bounds check of
+    :meth:`..localization.likelihood.SonarLikelihood.log_likelihood`)."""
     lo_x = lo_y = np.inf
     hi_x = hi_y = -np.inf
     for q in range(x.size):
@@ -113,9 +114,9 @@ def scale_shift(b: np.ndarray, amp: np.ndarray, floor: float) -> None:
 
 @_jit
 def tempered_row_sum(rows: np.ndarray, temper: float, out: np.ndarray) -> None:
-    """``temper * row_sum(rows)`` (:func:`.likelihood.row_sum`: numpy's pairwise order for
-    a contiguous run of M <= 128 doubles, the sum over the rows of ``rows`` (M, N)) into
-    ``out`` (N,)."""
+    """``temper * row_sum(rows)`` (:func:`..localization.likelihood.row_sum`: numpy's pairwise order
+    for a contiguous run of M <= 128 doubles, the sum over the rows of ``rows`` (M, N)) into ``out``
+    (N,)."""
     m, n = rows.shape
     for q in range(n):
         if m < 8:

@@ -1,4 +1,4 @@
-"""The likelihood's compiled per-update passes (nomad_pymunk/localization/compiled.py)
+"""The likelihood's compiled per-update passes (nomad_pymunk/sim/mcl_passes.py)
 against the numpy code they stand in for, bit for bit: the unexpected-obstacle gate's end
 points and clearances, the cloud in raster cells, and the mixture's arithmetic around
 numpy's exp and log with the sum over the beams. Without numba the passes run as plain
@@ -12,13 +12,13 @@ import math
 import numpy as np
 import pytest
 
-from nomad_pymunk.localization import compiled
 from nomad_pymunk.localization.likelihood import (
     LikelihoodField,
     SensorParams,
     SonarGeometry,
     SonarLikelihood,
 )
+from nomad_pymunk.sim import mcl_passes
 
 
 def _model(seed: int, res: float) -> SonarLikelihood:
@@ -28,6 +28,15 @@ def _model(seed: int, res: float) -> SonarLikelihood:
         (x, y), (w, h) = rng.uniform(0.0, 10.0, 2), rng.uniform(0.05, 1.2, 2)
         polys.append([(x, y), (x + w, y), (x + w, y + h), (x, y + h)])
     return SonarLikelihood(LikelihoodField(polys, resolution=res), SonarGeometry.nomad200())
+
+
+def _with(model: SonarLikelihood, fn, *args, compiled: object = None):  # noqa: ANN001, ANN202
+    """``fn(*args)`` with ``model`` on these passes (and the kernels ``compiled``)."""
+    model.passes, model.compiled = mcl_passes, compiled
+    try:
+        return fn(*args)
+    finally:
+        model.passes = model.compiled = None
 
 
 def _pose(rng: np.random.Generator) -> tuple[float, float, float]:
@@ -46,7 +55,7 @@ def test_end_clearance_is_the_numpy_lookup(seed: int, res: float) -> None:
         z = rng.uniform(0.1, 6.6, beams.size)
         ox, oy, ux, uy = model._cone_ends(pose, beams)
         ref = model.field.lookup(ox + z[:, None] * ux, oy + z[:, None] * uy).min(axis=1)
-        ours = model._clearance_compiled(pose, beams, z)
+        ours = _with(model, model._clearance_compiled, pose, beams, z)
         for a, b in zip(ours, (ox, oy, ux, uy, ref), strict=True):
             assert a.shape == b.shape and a.tobytes() == b.tobytes()
 
@@ -60,7 +69,7 @@ def test_particle_cells_is_to_cells() -> None:
         cos_th, sin_th = np.cos(p[:, 2]), np.sin(p[:, 2])
         gx, gy = f.to_cells(p[:, 0], p[:, 1])
         out = [np.empty(1000, np.float32) for _ in range(4)]
-        ext = compiled.particle_cells(p[:, 0], p[:, 1], cos_th, sin_th, f.bounds[0],
+        ext = mcl_passes.particle_cells(p[:, 0], p[:, 1], cos_th, sin_th, f.bounds[0],
                                       f.bounds[1], f._inv, *out)
         assert ext == (gx.min(), gx.max(), gy.min(), gy.max())
         for a, b in zip(out, (gx, gy, cos_th, sin_th), strict=True):
@@ -78,12 +87,31 @@ def test_score_passes_are_numpys(m: int) -> None:
     dmin *= rng.uniform(0.5, 1.5, (m, n)).astype(np.float32)
     z = rng.uniform(0.15, 6.5, m)
     ref = model._score(dmin, np.empty((n, m)), z)
-    model.compiled = object()  # the switch only: _score calls nothing of it
-    try:
-        ours = model._score(dmin, np.empty((n, m)), z)
-    finally:
-        model.compiled = None
+    ours = _with(model, model._score, dmin, np.empty((n, m)), z)
     assert ours.tobytes() == ref.tobytes()
+
+
+@pytest.mark.parametrize(("seed", "res"), [(7, 0.05), (8, 0.07)])
+def test_the_likelihood_is_the_same_on_the_passes(seed: int, res: float) -> None:
+    """Whole log-likelihoods on the passes alone (numpy's gather) and with the kernels
+    too, clouds tight and wide, on and off the map: the numpy code's floats."""
+    model = _model(seed, res)
+    rng = np.random.default_rng(seed)
+    try:
+        from nomad_pymunk.control import kernels
+    except ImportError:
+        kernels = None
+    for _ in range(30):
+        n = int(rng.choice([500, 1000]))
+        centre, spread = rng.uniform(-1.0, 11.0, 2), float(rng.choice([0.05, 0.5, 3.0]))
+        particles = np.column_stack([centre + rng.normal(0.0, spread, (n, 2)),
+                                     rng.uniform(-4.0, 4.0, n)])
+        ranges = rng.uniform(0.1, 6.6, 16)
+        fresh = rng.random(16) < 0.8
+        ref = model.log_likelihood(particles, ranges, fresh)
+        for k in (None, kernels) if kernels is not None else (None,):
+            ours = _with(model, model.log_likelihood, particles, ranges, fresh, compiled=k)
+            assert ours.tobytes() == ref.tobytes()
 
 
 def _kernels():  # noqa: ANN202 (the simulator's kernels module)
@@ -107,11 +135,7 @@ def test_the_gate_is_the_same_with_the_kernels_on(seed: int, res: float) -> None
         ranges = model.expected_ranges(pose, beams) * rng.choice([0.3, 1.0, 1.5], 16)
         ranges = np.minimum(ranges + rng.normal(0.0, 0.02, 16), 6.4)
         ref = model.unexpected_short(pose, ranges, beams)
-        model.compiled = k
-        try:
-            ours = model.unexpected_short(pose, ranges, beams)
-        finally:
-            model.compiled = None
+        ours = _with(model, model.unexpected_short, pose, ranges, beams, compiled=k)
         assert ours.tobytes() == ref.tobytes()
         left_out += int(ref.sum())
     assert left_out > 50  # the gate did leave readings out
@@ -138,8 +162,23 @@ def test_end_clearance_rounds_as_numpy_at_cell_edges() -> None:
                 gx = (ox[a, 0] + z[a] * ux[a, 0] - x0) * inv
                 z[a] = (x0 + round(gx) / inv - ox[a, 0]) / ux[a, 0]
         ref = field.lookup(ox + z[:, None] * ux, oy + z[:, None] * uy).min(axis=1)
-        ours = model._clearance_compiled(pose, beams, z)[4]
+        ours = _with(model, model._clearance_compiled, pose, beams, z)[4]
         assert ours.tobytes() == ref.tobytes()
         gx = (ox[:, 0] + z * ux[:, 0] - x0) * inv
         edges += int((np.abs(gx - np.round(gx)) < 1e-12).sum())
     assert edges > 1000
+
+
+def test_the_simulator_hands_the_passes_in_with_its_kernels(
+        monkeypatch: pytest.MonkeyPatch) -> None:
+    """The filter runs the passes exactly when :func:`jit.kernels` gives the kernels."""
+    from nomad_pymunk import worldfile
+    from nomad_pymunk.control import jit
+    from nomad_pymunk.sim import Simulation
+
+    spec = worldfile.load(worldfile.resolve_world("office"))
+    monkeypatch.setattr(jit, "kernels", lambda: None)
+    assert Simulation(spec, 0, "fused").localizer.mcl.model.passes is None
+    k = _kernels()
+    monkeypatch.setattr(jit, "kernels", lambda: k)
+    assert Simulation(spec, 0, "fused").localizer.mcl.model.passes is mcl_passes
