@@ -359,6 +359,8 @@ class EchoMap:
         self._n = 0
         self.replaced = 0  # vague cells deleted by better-localised echoes so far
         self._jit = jit.kernels()  # compiled per-scan loops (same results), or None
+        # the keys of _slot for the kernels (_key_table), None until built or once stale
+        self._table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
 
     def __len__(self) -> int:
         return int(self._alive[: self._n].sum())
@@ -530,6 +532,7 @@ class EchoMap:
                 self._n += 1
                 self._slot[key] = i
                 self._keys.append(key)
+                self._table = None  # a key the kernels' table lacks
             self._alive[i] = True
             self._firm[i] = firm
             new.append((px, py))
@@ -657,48 +660,45 @@ class EchoMap:
         """:meth:`add` with replacement when no eviction can happen (``n + k`` within the
         capacity), by the compiled kernel (:func:`.kernels.add_echoes`): the echoes not
         ``firm`` as :meth:`_add_scan` adds them, then the firm ones as :meth:`_add_firm`
-        does, in one call. The cell keys and the key -> slot dictionary are kept here:
-        each echo's key and slot (-1: a key not in the map; the echoes of one new key
-        share the first one's slot), in the order the echoes go in."""
+        does, in one call (:func:`.kernels.add_keyed`), which also looks the echoes' cells
+        up, in a table of the keys (:meth:`_key_table`, built again after the keys changed
+        otherwise: ``_table`` None) kept beside the key -> slot dictionary; the keys of the
+        cells it opens go into the dictionary here."""
         if self._dr_from != (robot[0], robot[1]):  # else carve() has just computed them
             self._distances(robot)
+        if self._table is None:
+            self._table = self._key_table()
         k = len(rng)
-        if firm is None:
-            order = list(range(k))
-            judged = k
-        else:
-            fl = firm.tolist()
-            order = [j for j in range(k) if not fl[j]]
-            judged = len(order)
-            order += [j for j in range(k) if fl[j]]
-        pl = pts.tolist()
-        inv = 1.0 / self.cell
-        floor, get = math.floor, self._slot.get
-        keys, slots, group, first = [], [], [], {}
-        for p, j in enumerate(order):
-            px, py = pl[j]
-            key = (floor(px * inv), floor(py * inv))  # as _insert keys the cell
-            keys.append(key)
-            i = get(key)
-            slots.append(-1 if i is None else i)
-            group.append(p if i is not None else first.setdefault(key, p))
         n0 = self._n
         new = np.empty((k, 2))
-        opened = np.empty(k, dtype=np.int64)
-        n, self._reach_max, replaced, q = self._jit.add_echoes(
+        okeys = np.empty((k, 2), dtype=np.int64)
+        fe = np.zeros(k, dtype=bool) if firm is None else np.ascontiguousarray(firm, dtype=bool)
+        n, self._reach_max, replaced, q = self._jit.add_keyed(
             self._w, self._wx, self._wy, self._best, self._sig, self._alive, self._cx,
             self._cy, self._reach, self._dr, self._firm, n0,
-            np.ascontiguousarray(pts, dtype=float),
-            np.ascontiguousarray(rng, dtype=float), np.ascontiguousarray(sig, dtype=float),
-            np.array(order, dtype=np.int64), judged, np.array(slots, dtype=np.int64),
-            np.array(group, dtype=np.int64), float(robot[0]), float(robot[1]),
-            self.vague_ratio, self.tan_half, self.cell, self._reach_max, new, opened)
-        for i, p in enumerate(opened[:n - n0].tolist(), start=n0):
-            self._slot[keys[p]] = i
-            self._keys.append(keys[p])
+            np.ascontiguousarray(pts, dtype=float), np.ascontiguousarray(rng, dtype=float),
+            np.ascontiguousarray(sig, dtype=float), fe, 1.0 / self.cell, *self._table,
+            float(robot[0]), float(robot[1]), self.vague_ratio, self.tan_half, self.cell,
+            self._reach_max, new, okeys)
+        if n > n0:
+            slot, keys = self._slot, self._keys
+            for i, (kx, ky) in enumerate(okeys[:n - n0].tolist(), start=n0):
+                slot[kx, ky] = i
+                keys.append((kx, ky))
         self._n = n
         self.replaced += replaced
         return new[:q]
+
+    def _key_table(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The cell keys of ``_keys`` (slot i's at i) as the open-addressing table of
+        :func:`.kernels.key_find` (kx, ky, slot; -1 where empty), at least twice the
+        capacity long, so at most half full."""
+        size = 1 << max(4, (2 * self.capacity - 1).bit_length())
+        tab = (np.zeros(size, dtype=np.int64), np.zeros(size, dtype=np.int64),
+               np.full(size, -1, dtype=np.int64))
+        keys = np.array(self._keys, dtype=np.int64).reshape(-1, 2)
+        self._jit.key_table(keys, *tab)
+        return tab
 
     def carve(self, obs: Observation, tol_abs: float = 0.05, tol_rel: float = 0.03) -> int:
         """Delete cells that this scan shows are empty. A reading is the nearest echo in the
@@ -793,5 +793,6 @@ class EchoMap:
             arr[m:] = 0
         self._keys = keys
         self._slot = {k: i for i, k in enumerate(keys)}
+        self._table = None
         self._n = m
 

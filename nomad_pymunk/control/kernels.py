@@ -285,6 +285,88 @@ def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
 
 
 @_jit
+def key_find(tkx: np.ndarray, tky: np.ndarray, tslot: np.ndarray, kx: int, ky: int) -> int:
+    """The slot of the cell key (kx, ky) in the open-addressing table (``tkx``, ``tky``,
+    ``tslot``; a power of two long, ``tslot`` -1 where empty, at most half full) that
+    :meth:`.echomap.EchoMap._add_jit` keeps beside its dictionary of keys, or ``-1 - h``
+    when the key is not in it, ``h`` the empty place where it would go."""
+    mask = tslot.size - 1
+    h = ((kx * 0x9E3779B1) ^ (ky * 0x85EBCA77)) & mask
+    while tslot[h] >= 0:
+        if tkx[h] == kx and tky[h] == ky:
+            return tslot[h]
+        h = (h + 1) & mask
+    return -1 - h
+
+
+@_jit
+def key_table(keys: np.ndarray, tkx: np.ndarray, tky: np.ndarray, tslot: np.ndarray) -> None:
+    """Fill the empty table (``tslot`` all -1) with the cell keys ``keys`` (n, 2), key i at
+    slot i (:func:`key_find`)."""
+    for i in range(keys.shape[0]):
+        h = -1 - key_find(tkx, tky, tslot, keys[i, 0], keys[i, 1])
+        tkx[h], tky[h], tslot[h] = keys[i, 0], keys[i, 1], i
+
+
+@_jit
+def add_keyed(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
+              sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+              reach: np.ndarray, dr: np.ndarray, firm: np.ndarray, n: int, pts: np.ndarray,
+              rng: np.ndarray, sg: np.ndarray, fe: np.ndarray, inv: float, tkx: np.ndarray,
+              tky: np.ndarray, tslot: np.ndarray, rx: float, ry: float, vague_ratio: float,
+              tan_half: float, cell: float, reach_max: float, new: np.ndarray,
+              okeys: np.ndarray) -> tuple[int, float, int, int]:
+    """:func:`add_echoes` with the cells looked up here: the echoes not firm (``fe`` (k,)
+    bool False) first, then the firm ones, in their order; each echo's cell key
+    ``(floor(x inv), floor(y inv))`` (``inv`` the caller's ``1 / cell``, 1/m, as
+    :meth:`.echomap.EchoMap._insert` keys it), its slot from the key table (:func:`key_find`;
+    -1 for a key not in the map, the echoes of one new key grouped under the first). The
+    cells opened go into the table, and their keys, in slot order, into ``okeys`` (k, 2).
+    Returns what :func:`add_echoes` returns."""
+    k = rng.size
+    order = np.empty(k, np.int64)
+    judged = 0
+    for j in range(k):
+        if not fe[j]:
+            order[judged] = j
+            judged += 1
+    p = judged
+    for j in range(k):
+        if fe[j]:
+            order[p] = j
+            p += 1
+    kx = np.empty(k, np.int64)
+    ky = np.empty(k, np.int64)
+    slot = np.empty(k, np.int64)
+    group = np.empty(k, np.int64)
+    for p in range(k):
+        j = order[p]
+        a, b = math.floor(pts[j, 0] * inv), math.floor(pts[j, 1] * inv)
+        kx[p], ky[p] = a, b
+        i = key_find(tkx, tky, tslot, a, b)
+        group[p] = p
+        if i >= 0:
+            slot[p] = i
+            continue
+        slot[p] = -1
+        for q in range(p):  # the first echo of the scan with this new key
+            if slot[q] < 0 and kx[q] == a and ky[q] == b:
+                group[p] = q
+                break
+    opened = np.empty(k, np.int64)
+    n1, reach_max, replaced, q = add_echoes(
+        w, wx, wy, best, sig, alive, cx, cy, reach, dr, firm, n, pts, rng, sg, order,
+        judged, slot, group, rx, ry, vague_ratio, tan_half, cell, reach_max, new, opened)
+    for i in range(n, n1):
+        p = opened[i - n]
+        a, b = kx[p], ky[p]
+        okeys[i - n, 0], okeys[i - n, 1] = a, b
+        h = -1 - key_find(tkx, tky, tslot, a, b)
+        tkx[h], tky[h], tslot[h] = a, b, i
+    return n1, reach_max, replaced, q
+
+
+@_jit
 def upper_chain(sx: np.ndarray, sy: np.ndarray) -> np.ndarray:
     """The monotone chain of :func:`.viapoints.upper_hull` over points already sorted by
     x, then by y falling (``sx``, ``sy``, m): the upper hull's vertices (m, 2), the same
