@@ -431,3 +431,48 @@ def test_a_map_on_the_kernels_copies_and_pickles() -> None:
         for m in (*twins, b):
             assert m.add(pts, r, robot, sig).tobytes() == ref
     assert all(_state(m) == _state(a) for m in (*twins, b))
+
+
+def test_the_key_table_holds_the_maps_keys() -> None:
+    """The insertion kernel's open-addressing table of cell keys (kernels.key_find) finds
+    every key of the map at its slot and no other, also after evictions and the Python
+    insertions beside it have made it stale (rebuilt then), with collisions (a table of
+    128 places for the 40 cells of a small map)."""
+    k = _compiled()
+    m = EchoMap(capacity=40)
+    m._jit = k
+    rebuilt = 0
+    for pts, r, robot, sig in _scans(3):
+        rebuilt += m._table is None
+        m.add(pts, r, robot, sig)
+        if m._table is None:
+            continue
+        tkx, tky, tslot = m._table
+        assert int((tslot >= 0).sum()) == len(m._keys) == m._n
+        for i, (kx, ky) in enumerate(m._keys):
+            assert k.key_find(tkx, tky, tslot, kx, ky) == i
+        assert k.key_find(tkx, tky, tslot, 10**6, -(10**6)) < 0
+    assert rebuilt > 2  # evictions did make it stale
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_compiled_ring_laws_are_pythons(seed: int) -> None:
+    """The ring's avoidance sum (eq. (2)-(3)) and forward gap, compiled, against their
+    Python loops: the same floats, also for readings at max range and exactly at d_OA and
+    for bearings beyond +-pi."""
+    from nomad_pymunk.control import avoidance
+
+    k = _compiled()
+    rng = np.random.default_rng(seed)
+    for t in range(400):
+        r = np.minimum(rng.uniform(0.0, 4.5, 16), 4.0)
+        r[rng.integers(0, 16)] = 0.8  # d = d_OA below: W_OA's edge
+        b = (np.sort(rng.uniform(-8.0, 8.0, 16)) if t % 2
+             else np.radians(np.arange(16) * 22.5))
+        phi = float(rng.uniform(-10.0, 10.0))
+        args = (0.2, 4.0, 1.0, float(rng.uniform(0.01, 0.1)))
+        assert k.ring_sum(r, b, phi, *args) == avoidance._ring_sum(r.tolist(), b.tolist(),
+                                                                  phi, *args)
+        fov, hw = float(rng.uniform(0.1, 1.2)), float(rng.uniform(0.1, 0.6))
+        ref = avoidance.forward_gap(r.tolist(), b.tolist(), 0.2, 4.0, fov, hw)
+        assert k.forward_gap(r, b, 0.2, 4.0, fov, hw) == ref

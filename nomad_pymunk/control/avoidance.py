@@ -34,7 +34,10 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
+import numpy as np
+
 from ..geometry import wrap_angle
+from . import jit
 from .tracking import brake_shape
 
 
@@ -142,7 +145,34 @@ def ring_avoidance(
     relative to the heading, rad. phi: heading, rad.
     Each echo at ``d_i = range_i + turret_radius`` contributes the vector
     ``W_OA(d_i) * (cos, sin)(phi + bearing_i + pi)`` (away from the echo).
+
+    Ranges and bearings as float64 arrays of one length, with the compiled kernels
+    (:mod:`.jit`): the sum is :func:`.kernels.ring_sum`'s, the same floats.
     """
+    k = jit.kernels() if type(ranges) is np.ndarray and type(bearings) is np.ndarray else None
+    if (k is not None and ranges.dtype == bearings.dtype == np.float64
+            and ranges.shape == bearings.shape and ranges.ndim == 1):
+        sx, sy, d_min = k.ring_sum(ranges, bearings, float(phi), float(turret_radius),
+                                   float(max_range), float(d_oa), float(eps))
+    else:
+        sx, sy, d_min = _ring_sum(ranges, bearings, phi, turret_radius, max_range, d_oa, eps)
+    w_min = w_oa(d_min, d_oa, eps) if d_min < math.inf else 0.0
+    if w_min <= 0.0 or (sx == 0.0 and sy == 0.0):
+        return Avoidance(0.0, math.nan, 0.0, d_min)
+    phi_tilde = math.atan2(sy, sx)  # eq. (3), summed over the ring
+    if tangent > 0.0:
+        phi_tilde = tangential_heading(phi_tilde, phi_ref,
+                                       tangent_bound(d_min, tangent, c_s, band))
+    om = brake_shape(omega_oa(c_oa, w_min, phi_tilde, phi), wrap_angle(phi_tilde - phi),
+                     brake_accel)
+    return Avoidance(om, phi_tilde, w_min, d_min)
+
+
+def _ring_sum(ranges: Sequence[float], bearings: Sequence[float], phi: float,
+              turret_radius: float, max_range: float, d_oa: float, eps: float
+              ) -> tuple[float, float, float]:
+    """:func:`ring_avoidance`'s per-beam loop in Python: the summed away vectors (sx, sy),
+    1/m^2, and the nearest echo's distance from the robot centre, m (inf: none)."""
     sx = sy = 0.0
     d_min = math.inf
     no_echo = max_range - 1e-6
@@ -159,16 +189,7 @@ def ring_avoidance(
             a = phi + b + math.pi
             sx += w * math.cos(a)
             sy += w * math.sin(a)
-    w_min = w_oa(d_min, d_oa, eps) if d_min < math.inf else 0.0
-    if w_min <= 0.0 or (sx == 0.0 and sy == 0.0):
-        return Avoidance(0.0, math.nan, 0.0, d_min)
-    phi_tilde = math.atan2(sy, sx)  # eq. (3), summed over the ring
-    if tangent > 0.0:
-        phi_tilde = tangential_heading(phi_tilde, phi_ref,
-                                       tangent_bound(d_min, tangent, c_s, band))
-    om = brake_shape(omega_oa(c_oa, w_min, phi_tilde, phi), wrap_angle(phi_tilde - phi),
-                     brake_accel)
-    return Avoidance(om, phi_tilde, w_min, d_min)
+    return sx, sy, d_min
 
 
 def forward_gap(
@@ -188,9 +209,18 @@ def forward_gap(
     turret_radius``: if it lies in the strip (``d_i |sin b*| < half_width``, ``cos b* > 0``)
     the robot can meet it after ``d_i cos b*``. The result is the smallest such distance
     (a conservative bound: the echo may lie farther out in the cone).
+
+    Ranges and bearings as 1-D float64 arrays, with the compiled kernels (:mod:`.jit`):
+    :func:`.kernels.forward_gap`, the same float.
     """
     if len(ranges) != len(bearings):
         raise ValueError(f"{len(ranges)} ranges but {len(bearings)} bearings")
+    if type(ranges) is np.ndarray and type(bearings) is np.ndarray:
+        k = jit.kernels()
+        if (k is not None and ranges.dtype == bearings.dtype == np.float64
+                and ranges.ndim == bearings.ndim == 1):
+            return k.forward_gap(ranges, bearings, float(turret_radius), float(max_range),
+                                 float(fov), float(half_width))
     no_echo = max_range - 1e-6
     best = math.inf
     for i, s, c in _gap_geometry(tuple(bearings), fov):

@@ -361,6 +361,7 @@ class EchoMap:
         self._jit = jit.kernels()  # compiled per-scan loops (same results), or None
         # the keys of _slot for the kernels (_key_table), None until built or once stale
         self._table: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._scratch: tuple[np.ndarray, ...] | None = None  # _carve_jit's working arrays
 
     def __len__(self) -> int:
         return int(self._alive[: self._n].sum())
@@ -370,9 +371,11 @@ class EchoMap:
         looked up again (:meth:`__setstate__`)."""
         state = self.__dict__.copy()
         state["_jit"] = state["_jit"] is not None
+        state["_scratch"] = None  # working arrays: not state
         return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
+        self._table = self._scratch = None  # (a state from before they were kept)
         self.__dict__.update(state)
         self._jit = jit.kernels() if state["_jit"] else None
 
@@ -746,14 +749,20 @@ class EchoMap:
     def _carve_jit(self, obs: Observation, tol_abs: float, tol_rel: float) -> int:
         """:meth:`carve` by the compiled kernels (:func:`.kernels.carve_near`,
         :func:`.kernels.carve_through`), the cells' bearings by numpy's ``arctan2`` between
-        them (the kernels' would be the C library's, not always the same float)."""
+        them (the kernels' would be the C library's, not always the same float). The
+        kernels' working arrays (``_scratch``: near cells, their offsets, m, the carving
+        beams and their reach, m) are the map's, allocated once."""
         n, jit = self._n, self._jit
         x, y, th = obs.pose
         dr = self._dr[:n]
         ranges = np.ascontiguousarray(obs.ranges, dtype=float)
         nb = ranges.size
-        near, ox, oy = np.empty(n, dtype=np.int64), np.empty(n), np.empty(n)
-        beams, short = np.empty(nb, dtype=np.int64), np.empty(nb)
+        sc = self._scratch
+        if sc is None or sc[3].size < nb:
+            cap = self.capacity
+            sc = self._scratch = (np.empty(cap, dtype=np.int64), np.empty(cap), np.empty(cap),
+                                  np.empty(nb, dtype=np.int64), np.empty(nb))
+        near, ox, oy, beams, short = sc
         b, m = jit.carve_near(
             ranges, np.ascontiguousarray(obs.fresh, dtype=bool), obs.max_range,
             obs.turret_radius, tol_abs, tol_rel, self.map_range, self._cx[:n], self._cy[:n],

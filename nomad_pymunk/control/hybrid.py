@@ -62,6 +62,7 @@ from typing import Any
 import numpy as np
 
 from ..geometry import wrap_angle
+from . import jit
 from .avoidance import forward_gap, guard_speed, ring_avoidance, ring_clearance, tangent_bound
 from .base import Action, ControllerContext, Limits, Observation, saturate
 from .echomap import EchoMap
@@ -75,6 +76,16 @@ KINDS = ("fused", "switching", "oa-only", "pf-only")
 def _floats(a: Any) -> list[float]:
     """A sequence of numbers (a numpy array or any sequence) as a list of floats."""
     return a.tolist() if isinstance(a, np.ndarray) else [float(v) for v in a]
+
+
+def _ring(obs: Observation) -> tuple[Any, Any]:
+    """The ranges (m) and bearings (rad) of ``obs`` for the ring's laws
+    (:mod:`.avoidance`): float64 arrays when the compiled kernels are on (:mod:`.jit`),
+    else lists of floats."""
+    if jit.kernels() is None:
+        return _floats(obs.ranges), _floats(obs.bearings)
+    return (np.ascontiguousarray(obs.ranges, dtype=np.float64),
+            np.ascontiguousarray(obs.bearings, dtype=np.float64))
 
 
 def _p(params: Any, name: str, default: float) -> float:
@@ -189,9 +200,9 @@ class HybridController:
         if self._done or dist_goal <= obs.goal_tolerance:
             self._done = True
             return Action(0.0, 0.0, done=True)
-        # the ring's per-beam laws loop in Python: over floats, not numpy scalars (the same
-        # values, several times cheaper)
-        ranges, bearings = _floats(obs.ranges), _floats(obs.bearings)
+        # the ring's per-beam laws loop in Python over floats, not numpy scalars (the same
+        # values, several times cheaper), or in the compiled kernels over the arrays
+        ranges, bearings = _ring(obs)
         if not self.uses_planner:  # oa-only, Fig. 1
             av = ring_avoidance(ranges, bearings, phi, obs.turret_radius,
                                 obs.max_range, self.d_oa, self.eps, self.c_oa, self.brake_accel)

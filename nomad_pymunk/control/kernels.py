@@ -1,8 +1,9 @@
 """Optional compiled kernels for the controller's hot loops, with numba: the echo
 placement and the echo map's per-scan insertion and carving (:mod:`.echomap`), the via
 points' hulls and chain and the clusters' components (:mod:`.viapoints`), the planner's
-clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), and
-the path follower's step, eq. (13) and (15) (:mod:`.tracking`).
+clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), the
+path follower's step, eq. (13) and (15) (:mod:`.tracking`), and the ring's avoidance sum,
+eq. (2)-(3), and forward gap (:mod:`.avoidance`).
 
 These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
 numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost
@@ -149,13 +150,17 @@ def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, sig: np.nda
     beam's ``short`` (m); returns how many."""
     m = 0
     two_pi = 2.0 * np.pi
+    axes = np.empty(beams.size)
+    for b in range(beams.size):
+        axes[b] = th + bearings[beams[b]]
     for q in range(near.size):
         d = dr[near[q]]
         w = min(sig[near[q]] / max(d, 1e-9), spare_max)
         for b in range(beams.size):
-            axis = th + bearings[beams[b]]
-            da = abs(np.remainder(ang[q] - axis + np.pi, two_pi) - np.pi)
-            if da + w < half_fov and d < short[b]:
+            if not d < short[b]:  # the cheap test first (the same verdict)
+                continue
+            da = abs(np.remainder(ang[q] - axes[b] + np.pi, two_pi) - np.pi)
+            if da + w < half_fov:
                 alive[near[q]] = False
                 m += 1
                 break
@@ -364,6 +369,59 @@ def add_keyed(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
         h = -1 - key_find(tkx, tky, tslot, a, b)
         tkx[h], tky[h], tslot[h] = a, b, i
     return n1, reach_max, replaced, q
+
+
+@_jit
+def ring_sum(r: np.ndarray, b: np.ndarray, phi: float, turret: float, max_range: float,
+             d_oa: float, eps: float) -> tuple[float, float, float]:
+    """The per-beam loop of :func:`.avoidance.ring_avoidance` (eq. (2)-(3)): the summed
+    away vectors (sx, sy), 1/m^2, and the nearest echo's distance from the robot centre,
+    m (inf: none), over ranges ``r`` (m) and bearings ``b`` (rad) at heading ``phi``
+    (rad). ``(d + eps) ** 3`` is Python's float power, the C library's ``pow``."""
+    sx = sy = 0.0
+    d_min = math.inf
+    no_echo = max_range - 1e-6
+    for i in range(r.size):
+        if r[i] >= no_echo:
+            continue
+        d = r[i] + turret
+        if d < d_min:
+            d_min = d
+        if d >= d_oa:
+            continue
+        w = (d_oa - d) / math.pow(d + eps, 3.0)  # eq. (2)
+        if w > 0.0:
+            a = phi + b[i] + math.pi
+            sx += w * math.cos(a)
+            sy += w * math.sin(a)
+    return sx, sy, d_min
+
+
+@_jit
+def forward_gap(r: np.ndarray, b: np.ndarray, turret: float, max_range: float, fov: float,
+                half_width: float) -> float:
+    """:func:`.avoidance.forward_gap` of ranges ``r`` (m) and bearings ``b`` (rad), the
+    cone geometry of :func:`.avoidance._gap_geometry` computed per beam (the same floats);
+    m, inf if nothing is in the strip."""
+    half = 0.5 * fov
+    no_echo = max_range - 1e-6
+    best = math.inf
+    for i in range(r.size):
+        bw = (b[i] + math.pi) % (2.0 * math.pi) - math.pi  # geometry.wrap_angle
+        lo = bw - half
+        bs = lo if lo > 0.0 else 0.0  # Python's max(0.0, lo)
+        hi = bw + half
+        if hi < bs:  # Python's min(bs, hi)
+            bs = hi
+        c = math.cos(bs)
+        if not c > 0.0 or r[i] >= no_echo:
+            continue
+        d = r[i] + turret
+        if d * abs(math.sin(bs)) < half_width:
+            g = d * c
+            if g < best:
+                best = g
+    return best
 
 
 @_jit
