@@ -40,6 +40,10 @@ from ..geometry import wrap_angle
 from . import jit
 from .tracking import brake_shape
 
+#: float64, the dtype the compiled ring laws take (an array of another dtype, or of a
+#: float64 dtype object not this one, takes the Python loops)
+_F8 = np.dtype(np.float64)
+
 
 def w_oa(d: float, d_oa: float, eps: float) -> float:
     """The avoidance weight of eq. (2): ``(d_OA - d)/(d + eps)^3`` inside d_OA, else 0.
@@ -150,7 +154,7 @@ def ring_avoidance(
     (:mod:`.jit`): the sum is :func:`.kernels.ring_sum`'s, the same floats.
     """
     k = jit.kernels() if type(ranges) is np.ndarray and type(bearings) is np.ndarray else None
-    if (k is not None and ranges.dtype == bearings.dtype == np.float64
+    if (k is not None and ranges.dtype is _F8 and bearings.dtype is _F8
             and ranges.shape == bearings.shape and ranges.ndim == 1):
         sx, sy, d_min = k.ring_sum(ranges, bearings, float(phi), float(turret_radius),
                                    float(max_range), float(d_oa), float(eps))
@@ -217,7 +221,7 @@ def forward_gap(
         raise ValueError(f"{len(ranges)} ranges but {len(bearings)} bearings")
     if type(ranges) is np.ndarray and type(bearings) is np.ndarray:
         k = jit.kernels()
-        if (k is not None and ranges.dtype == bearings.dtype == np.float64
+        if (k is not None and ranges.dtype is _F8 and bearings.dtype is _F8
                 and ranges.ndim == bearings.ndim == 1):
             return k.forward_gap(ranges, bearings, float(turret_radius), float(max_range),
                                  float(fov), float(half_width))

@@ -32,6 +32,8 @@ from .base import Observation
 
 # --------------------------------------------------------------------------- echo placement
 
+#: the face hypotheses' arrays :func:`place_echoes` gives the kernel when it asks for none
+_NO_HYP = (np.empty((0, 2)), np.empty((2, 0)))
 
 
 def place_echoes(
@@ -132,8 +134,11 @@ def place_echoes(
             float(range_quantum), float(face_margin), float(hedge_step),
             3.0 * math.sqrt(2.0) * range_sigma, float(edge_ratio))
     out, rs, gss = np.empty((2 * n, 2)), np.empty((2, 2 * n)), np.empty(2 * n, dtype=bool)
-    room = 4 * n + 16 if hedge_step > 0.0 else 0
-    hyp, hrs = np.empty((room, 2)), np.empty((2, room))
+    if hedge_step > 0.0:
+        room = 4 * n + 16
+        hyp, hrs = np.empty((room, 2)), np.empty((2, room))
+    else:  # no hypotheses, none written: the kernel is given no room
+        hyp, hrs = _NO_HYP
     m, h = k.place(*args, out, rs, gss, hyp, hrs)
     if h < 0:  # more hypotheses than room for them: again, with room
         hyp, hrs = np.empty((-h, 2)), np.empty((2, -h))
@@ -754,7 +759,7 @@ class EchoMap:
         beams and their reach, m) are the map's, allocated once."""
         n, jit = self._n, self._jit
         x, y, th = obs.pose
-        dr = self._dr[:n]
+        dr = self._dr
         ranges = np.ascontiguousarray(obs.ranges, dtype=float)
         nb = ranges.size
         sc = self._scratch
@@ -765,17 +770,17 @@ class EchoMap:
         near, ox, oy, beams, short = sc
         b, m = jit.carve_near(
             ranges, np.ascontiguousarray(obs.fresh, dtype=bool), obs.max_range,
-            obs.turret_radius, tol_abs, tol_rel, self.map_range, self._cx[:n], self._cy[:n],
-            self._alive[:n], self._best[:n], x, y, dr, near, ox, oy, beams, short)
+            obs.turret_radius, tol_abs, tol_rel, self.map_range, n, self._cx, self._cy,
+            self._alive, self._best, x, y, dr, near, ox, oy, beams, short)
         if b == 0:
             return 0
         self._dr_from = (x, y)
         if m == 0:
             return 0
-        return jit.carve_through(near[:m], np.arctan2(oy[:m], ox[:m]), dr, self._sig[:n],
-                                 self._spare_max(obs), th,
-                                 np.ascontiguousarray(obs.bearings, dtype=float), beams[:b],
-                                 short[:b], 0.5 * obs.fov, self._alive[:n])
+        return jit.carve_through(near[:m], np.arctan2(oy[:m], ox[:m]), dr, self._sig,
+                                 float(obs.fov), th,
+                                 np.ascontiguousarray(obs.bearings, dtype=float), beams, b,
+                                 short, self._alive)
 
     @staticmethod
     def _spare_max(obs: Observation) -> float:

@@ -98,12 +98,12 @@ def scan_pairs(dr: np.ndarray, alive: np.ndarray, sig: np.ndarray, reach: np.nda
 
 @_jit
 def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: float,
-               tol_abs: float, tol_rel: float, map_range: float, cxa: np.ndarray,
+               tol_abs: float, tol_rel: float, map_range: float, n: int, cxa: np.ndarray,
                cya: np.ndarray, alive: np.ndarray, best: np.ndarray, x: float, y: float,
                dr: np.ndarray, near: np.ndarray, ox: np.ndarray, oy: np.ndarray,
                beams: np.ndarray, short: np.ndarray) -> tuple[int, int]:
-    """The first half of :meth:`.echomap.EchoMap.carve` over ``n`` cells (the map's arrays
-    sliced to its ``n``): the beams that carve (fresh, an echo) into ``beams`` and their
+    """The first half of :meth:`.echomap.EchoMap.carve` over the first ``n`` cells (of the
+    map's whole arrays): the beams that carve (fresh, an echo) into ``beams`` and their
     ``short`` (m) into ``short`` (both (nb,)); if there are any (else nothing more
     written), every cell's distance from (x, y) written into ``dr`` (m), and the cells
     alive, nearer than the largest ``short`` and the map range, and seen only from farther
@@ -120,7 +120,6 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
             b += 1
     if b == 0:
         return 0, 0
-    n = cxa.size
     limit = map_range + turret
     smax = short[0]
     for i in range(1, b):
@@ -140,23 +139,27 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
 
 @_jit
 def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, sig: np.ndarray,
-                  spare_max: float, th: float, bearings: np.ndarray, beams: np.ndarray,
-                  short: np.ndarray, half_fov: float, alive: np.ndarray) -> int:
+                  fov: float, th: float, bearings: np.ndarray, beams: np.ndarray, nb: int,
+                  short: np.ndarray, alive: np.ndarray) -> int:
     """The second half of :meth:`.echomap.EchoMap.carve`: delete (``alive`` False) the
     cells of ``near`` (their bearings ``ang`` from the robot, rad, by numpy's arctan2;
     distances ``dr`` and lateral uncertainties ``sig``, m) that lie inside a carving beam's
-    cone (axes ``th + bearings``, rad) with their uncertainty (as an angle, at most
-    ``spare_max``, rad) to spare, nearer than that
-    beam's ``short`` (m); returns how many."""
+    cone (``beams[:nb]``, axes ``th + bearings``, cones ``fov`` wide, rad) with their
+    uncertainty (as an angle, at most :meth:`.echomap.EchoMap._spare_max`'s, rad) to spare,
+    nearer than that beam's ``short`` (m); returns how many."""
     m = 0
     two_pi = 2.0 * np.pi
-    axes = np.empty(beams.size)
-    for b in range(beams.size):
+    spare_max = 0.5 * (fov - 2.0 * math.pi / bearings.size)  # EchoMap._spare_max
+    if not spare_max > 0.0:  # Python's max(0.0, spare_max)
+        spare_max = 0.0
+    half_fov = 0.5 * fov
+    axes = np.empty(nb)
+    for b in range(nb):
         axes[b] = th + bearings[beams[b]]
     for q in range(near.size):
         d = dr[near[q]]
         w = min(sig[near[q]] / max(d, 1e-9), spare_max)
-        for b in range(beams.size):
+        for b in range(nb):
             if not d < short[b]:  # the cheap test first (the same verdict)
                 continue
             da = abs(np.remainder(ang[q] - axes[b] + np.pi, two_pi) - np.pi)
