@@ -1,8 +1,9 @@
 """Optional compiled kernels for the controller's hot loops, with numba: the echo
 placement and the echo map's per-scan insertion and carving (:mod:`.echomap`), the via
 points' hulls and chain and the clusters' components (:mod:`.viapoints`), the planner's
-clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), and
-the path follower's step, eq. (13) and (15) (:mod:`.tracking`).
+clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), the
+path follower's step, eq. (13) and (15) (:mod:`.tracking`), and the ring's avoidance sum,
+eq. (2)-(3), and forward gap (:mod:`.avoidance`).
 
 These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
 numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost
@@ -97,12 +98,12 @@ def scan_pairs(dr: np.ndarray, alive: np.ndarray, sig: np.ndarray, reach: np.nda
 
 @_jit
 def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: float,
-               tol_abs: float, tol_rel: float, map_range: float, cxa: np.ndarray,
+               tol_abs: float, tol_rel: float, map_range: float, n: int, cxa: np.ndarray,
                cya: np.ndarray, alive: np.ndarray, best: np.ndarray, x: float, y: float,
                dr: np.ndarray, near: np.ndarray, ox: np.ndarray, oy: np.ndarray,
                beams: np.ndarray, short: np.ndarray) -> tuple[int, int]:
-    """The first half of :meth:`.echomap.EchoMap.carve` over ``n`` cells (the map's arrays
-    sliced to its ``n``): the beams that carve (fresh, an echo) into ``beams`` and their
+    """The first half of :meth:`.echomap.EchoMap.carve` over the first ``n`` cells (of the
+    map's whole arrays): the beams that carve (fresh, an echo) into ``beams`` and their
     ``short`` (m) into ``short`` (both (nb,)); if there are any (else nothing more
     written), every cell's distance from (x, y) written into ``dr`` (m), and the cells
     alive, nearer than the largest ``short`` and the map range, and seen only from farther
@@ -119,7 +120,6 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
             b += 1
     if b == 0:
         return 0, 0
-    n = cxa.size
     limit = map_range + turret
     smax = short[0]
     for i in range(1, b):
@@ -139,23 +139,31 @@ def carve_near(ranges: np.ndarray, fresh: np.ndarray, max_range: float, turret: 
 
 @_jit
 def carve_through(near: np.ndarray, ang: np.ndarray, dr: np.ndarray, sig: np.ndarray,
-                  spare_max: float, th: float, bearings: np.ndarray, beams: np.ndarray,
-                  short: np.ndarray, half_fov: float, alive: np.ndarray) -> int:
+                  fov: float, th: float, bearings: np.ndarray, beams: np.ndarray, nb: int,
+                  short: np.ndarray, alive: np.ndarray) -> int:
     """The second half of :meth:`.echomap.EchoMap.carve`: delete (``alive`` False) the
     cells of ``near`` (their bearings ``ang`` from the robot, rad, by numpy's arctan2;
     distances ``dr`` and lateral uncertainties ``sig``, m) that lie inside a carving beam's
-    cone (axes ``th + bearings``, rad) with their uncertainty (as an angle, at most
-    ``spare_max``, rad) to spare, nearer than that
-    beam's ``short`` (m); returns how many."""
+    cone (``beams[:nb]``, axes ``th + bearings``, cones ``fov`` wide, rad) with their
+    uncertainty (as an angle, at most :meth:`.echomap.EchoMap._spare_max`'s, rad) to spare,
+    nearer than that beam's ``short`` (m); returns how many."""
     m = 0
     two_pi = 2.0 * np.pi
+    spare_max = 0.5 * (fov - 2.0 * math.pi / bearings.size)  # EchoMap._spare_max
+    if not spare_max > 0.0:  # Python's max(0.0, spare_max)
+        spare_max = 0.0
+    half_fov = 0.5 * fov
+    axes = np.empty(nb)
+    for b in range(nb):
+        axes[b] = th + bearings[beams[b]]
     for q in range(near.size):
         d = dr[near[q]]
         w = min(sig[near[q]] / max(d, 1e-9), spare_max)
-        for b in range(beams.size):
-            axis = th + bearings[beams[b]]
-            da = abs(np.remainder(ang[q] - axis + np.pi, two_pi) - np.pi)
-            if da + w < half_fov and d < short[b]:
+        for b in range(nb):
+            if not d < short[b]:  # the cheap test first (the same verdict)
+                continue
+            da = abs(np.remainder(ang[q] - axes[b] + np.pi, two_pi) - np.pi)
+            if da + w < half_fov:
                 alive[near[q]] = False
                 m += 1
                 break
@@ -282,6 +290,141 @@ def add_echoes(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
                 dead[c] = True
                 replaced += 1
     return n, reach_max, replaced, q
+
+
+@_jit
+def key_find(tkx: np.ndarray, tky: np.ndarray, tslot: np.ndarray, kx: int, ky: int) -> int:
+    """The slot of the cell key (kx, ky) in the open-addressing table (``tkx``, ``tky``,
+    ``tslot``; a power of two long, ``tslot`` -1 where empty, at most half full) that
+    :meth:`.echomap.EchoMap._add_jit` keeps beside its dictionary of keys, or ``-1 - h``
+    when the key is not in it, ``h`` the empty place where it would go."""
+    mask = tslot.size - 1
+    h = ((kx * 0x9E3779B1) ^ (ky * 0x85EBCA77)) & mask
+    while tslot[h] >= 0:
+        if tkx[h] == kx and tky[h] == ky:
+            return tslot[h]
+        h = (h + 1) & mask
+    return -1 - h
+
+
+@_jit
+def key_table(keys: np.ndarray, tkx: np.ndarray, tky: np.ndarray, tslot: np.ndarray) -> None:
+    """Fill the empty table (``tslot`` all -1) with the cell keys ``keys`` (n, 2), key i at
+    slot i (:func:`key_find`)."""
+    for i in range(keys.shape[0]):
+        h = -1 - key_find(tkx, tky, tslot, keys[i, 0], keys[i, 1])
+        tkx[h], tky[h], tslot[h] = keys[i, 0], keys[i, 1], i
+
+
+@_jit
+def add_keyed(w: np.ndarray, wx: np.ndarray, wy: np.ndarray, best: np.ndarray,
+              sig: np.ndarray, alive: np.ndarray, cx: np.ndarray, cy: np.ndarray,
+              reach: np.ndarray, dr: np.ndarray, firm: np.ndarray, n: int, pts: np.ndarray,
+              rng: np.ndarray, sg: np.ndarray, fe: np.ndarray, inv: float, tkx: np.ndarray,
+              tky: np.ndarray, tslot: np.ndarray, rx: float, ry: float, vague_ratio: float,
+              tan_half: float, cell: float, reach_max: float, new: np.ndarray,
+              okeys: np.ndarray) -> tuple[int, float, int, int]:
+    """:func:`add_echoes` with the cells looked up here: the echoes not firm (``fe`` (k,)
+    bool False) first, then the firm ones, in their order; each echo's cell key
+    ``(floor(x inv), floor(y inv))`` (``inv`` the caller's ``1 / cell``, 1/m, as
+    :meth:`.echomap.EchoMap._insert` keys it), its slot from the key table (:func:`key_find`;
+    -1 for a key not in the map, the echoes of one new key grouped under the first). The
+    cells opened go into the table, and their keys, in slot order, into ``okeys`` (k, 2).
+    Returns what :func:`add_echoes` returns."""
+    k = rng.size
+    order = np.empty(k, np.int64)
+    judged = 0
+    for j in range(k):
+        if not fe[j]:
+            order[judged] = j
+            judged += 1
+    p = judged
+    for j in range(k):
+        if fe[j]:
+            order[p] = j
+            p += 1
+    kx = np.empty(k, np.int64)
+    ky = np.empty(k, np.int64)
+    slot = np.empty(k, np.int64)
+    group = np.empty(k, np.int64)
+    for p in range(k):
+        j = order[p]
+        a, b = math.floor(pts[j, 0] * inv), math.floor(pts[j, 1] * inv)
+        kx[p], ky[p] = a, b
+        i = key_find(tkx, tky, tslot, a, b)
+        group[p] = p
+        if i >= 0:
+            slot[p] = i
+            continue
+        slot[p] = -1
+        for q in range(p):  # the first echo of the scan with this new key
+            if slot[q] < 0 and kx[q] == a and ky[q] == b:
+                group[p] = q
+                break
+    opened = np.empty(k, np.int64)
+    n1, reach_max, replaced, q = add_echoes(
+        w, wx, wy, best, sig, alive, cx, cy, reach, dr, firm, n, pts, rng, sg, order,
+        judged, slot, group, rx, ry, vague_ratio, tan_half, cell, reach_max, new, opened)
+    for i in range(n, n1):
+        p = opened[i - n]
+        a, b = kx[p], ky[p]
+        okeys[i - n, 0], okeys[i - n, 1] = a, b
+        h = -1 - key_find(tkx, tky, tslot, a, b)
+        tkx[h], tky[h], tslot[h] = a, b, i
+    return n1, reach_max, replaced, q
+
+
+@_jit
+def ring_sum(r: np.ndarray, b: np.ndarray, phi: float, turret: float, max_range: float,
+             d_oa: float, eps: float) -> tuple[float, float, float]:
+    """The per-beam loop of :func:`.avoidance.ring_avoidance` (eq. (2)-(3)): the summed
+    away vectors (sx, sy), 1/m^2, and the nearest echo's distance from the robot centre,
+    m (inf: none), over ranges ``r`` (m) and bearings ``b`` (rad) at heading ``phi``
+    (rad). ``(d + eps) ** 3`` is Python's float power, the C library's ``pow``."""
+    sx = sy = 0.0
+    d_min = math.inf
+    no_echo = max_range - 1e-6
+    for i in range(r.size):
+        if r[i] >= no_echo:
+            continue
+        d = r[i] + turret
+        if d < d_min:
+            d_min = d
+        if d >= d_oa:
+            continue
+        w = (d_oa - d) / math.pow(d + eps, 3.0)  # eq. (2)
+        if w > 0.0:
+            a = phi + b[i] + math.pi
+            sx += w * math.cos(a)
+            sy += w * math.sin(a)
+    return sx, sy, d_min
+
+
+@_jit
+def forward_gap(r: np.ndarray, b: np.ndarray, turret: float, max_range: float, fov: float,
+                half_width: float) -> float:
+    """:func:`.avoidance.forward_gap` of ranges ``r`` (m) and bearings ``b`` (rad), the
+    cone geometry of :func:`.avoidance._gap_geometry` computed per beam (the same floats);
+    m, inf if nothing is in the strip."""
+    half = 0.5 * fov
+    no_echo = max_range - 1e-6
+    best = math.inf
+    for i in range(r.size):
+        bw = (b[i] + math.pi) % (2.0 * math.pi) - math.pi  # geometry.wrap_angle
+        lo = bw - half
+        bs = lo if lo > 0.0 else 0.0  # Python's max(0.0, lo)
+        hi = bw + half
+        if hi < bs:  # Python's min(bs, hi)
+            bs = hi
+        c = math.cos(bs)
+        if not c > 0.0 or r[i] >= no_echo:
+            continue
+        d = r[i] + turret
+        if d * abs(math.sin(bs)) < half_width:
+            g = d * c
+            if g < best:
+                best = g
+    return best
 
 
 @_jit
