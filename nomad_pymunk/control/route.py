@@ -88,6 +88,7 @@ from scipy.sparse import csr_matrix
 from scipy.sparse.csgraph import dijkstra
 
 from .. import arraycache
+from ..pages import small_pages
 from . import jit, routewidth
 from .routegrid import (
     Bounds,
@@ -260,14 +261,15 @@ class RouteMap:
         if hit is not None:  # built by an earlier process: the same arrays, bit for bit
             self._restore(hit, radius, margin, preferred_clearance, clearance_weight)
         else:
-            occ = np.zeros(self._shape, dtype=bool)  # one ring of wall cells outside
-            occ[[0, -1], :] = True
-            occ[:, [0, -1]] = True
-            for g in geoms:
-                occ |= self._raster(g, thin=True)
-            occ[[0, -1], :] = True
-            occ[:, [0, -1]] = True
-            self._finish(occ, radius, margin, preferred_clearance, clearance_weight)
+            with small_pages():  # fresh set-up arrays: no huge-page compaction (..pages)
+                occ = np.zeros(self._shape, dtype=bool)  # one ring of wall cells outside
+                occ[[0, -1], :] = True
+                occ[:, [0, -1]] = True
+                for g in geoms:
+                    occ |= self._raster(g, thin=True)
+                occ[[0, -1], :] = True
+                occ[:, [0, -1]] = True
+                self._finish(occ, radius, margin, preferred_clearance, clearance_weight)
             if disk is not None:
                 arraycache.store(disk, self._arrays())
         _keep_built(key, self)
@@ -299,7 +301,8 @@ class RouteMap:
         self.polygons = ()
         self._tree = None
         self._disk, self._paths = None, {}
-        self._finish(padded, radius, margin, preferred_clearance, clearance_weight)
+        with small_pages():
+            self._finish(padded, radius, margin, preferred_clearance, clearance_weight)
         return self
 
     # --- construction -------------------------------------------------------------------

@@ -46,6 +46,7 @@ import numpy as np
 from scipy import ndimage
 
 from ..control.base import Observation
+from ..pages import small_pages
 from ..raster import fill_like_skimage
 
 Polygon = Sequence[tuple[float, float]]
@@ -87,6 +88,12 @@ class LikelihoodField:
             self.occupied, self.grid = arrays["occupied"], arrays["grid"]
             self._flat = arrays["padded"].reshape(-1)
             return
+        with small_pages():  # fresh set-up arrays: no huge-page compaction (..pages)
+            self._build(polys, resolution)
+
+    def _build(self, polys: Sequence[np.ndarray], resolution: float) -> None:
+        """Rasterise ``polys`` ((K, 2) vertices, m) and take the distance transform."""
+        x0, y0 = self.bounds[0], self.bounds[1]
         occ = np.zeros((self.height, self.width), dtype=bool)
         for p in polys:
             # Pixel coordinates with cell centres on the integers.

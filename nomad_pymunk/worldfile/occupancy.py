@@ -58,6 +58,7 @@ from shapely.geometry import LineString, MultiLineString, MultiPolygon, Polygon
 from shapely.geometry.polygon import orient
 from shapely.ops import split
 
+from ..pages import small_pages
 from .hausdorff import boundary_hausdorff
 from .mapserver import MapError, OccupancyGrid, read_map_yaml
 
@@ -219,6 +220,14 @@ def vectorise(grid: OccupancyGrid, tolerance: float = 0.03, unknown_occupied: bo
     ``min_area`` (m^2): components (before hole cutting) smaller than this are dropped and
     counted in the report; default 0 keeps every speck (a one-cell speck is a square).
     """
+    with small_pages():  # fresh grids: no huge-page compaction (see ..pages)
+        return _vectorise(grid, tolerance, unknown_occupied, fill_unreachable, fill_from,
+                          min_area)
+
+
+def _vectorise(grid: OccupancyGrid, tolerance: float, unknown_occupied: bool,
+               fill_unreachable: bool, fill_from: Point | None, min_area: float) -> MapImport:
+    """:func:`vectorise`, its arguments all given."""
     src = grid.source
     if not (tolerance >= 0 and math.isfinite(tolerance)):
         raise MapError(src, "tolerance", f"{tolerance} m; must be >= 0")
