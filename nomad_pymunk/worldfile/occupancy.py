@@ -34,7 +34,11 @@ The report's ``hausdorff_m`` is ``shapely.hausdorff_distance`` (segments densifi
 quarters; computed by :mod:`.hausdorff`, the same figure bit for bit, 7x faster) between
 each simplified component's boundary and the same component's exact pixel boundary,
 maximised over components: an upper bound of the figure for the whole geometry (which may
-match a point to a neighbouring component). Cutting holes does not move the
+match a point to a neighbouring component). It is measured when the report is first read
+(a world file's load never reads it). Which components keep their exact outline needs
+only each component's distance against the tolerance: a cheap bound, the largest
+distance from an exact vertex to the simplified edge that replaced it (``_outline_bound``),
+settles most (warehouse: 84 of 97); only the rest are measured. Cutting holes does not move the
 outline, so it holds for the returned pieces. Components dropped by ``min_area`` are not in
 it; they are counted apart.
 
@@ -47,6 +51,7 @@ pass between them. A 45-degree staircase is smoothed only when the tolerance is 
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -59,7 +64,7 @@ from shapely.geometry.polygon import orient
 from shapely.ops import split
 
 from ..pages import small_pages
-from .hausdorff import boundary_hausdorff
+from .hausdorff import boundary_hausdorff, point_segment_distance
 from .mapserver import MapError, OccupancyGrid, read_map_yaml
 
 Point = tuple[float, float]
@@ -94,12 +99,23 @@ class ImportReport:
     overlap_m2: float  # total pairwise overlap of the returned polygons (0 up to rounding)
 
 
-@dataclass(frozen=True)
 class MapImport:
-    """Simple polygons (world m, counter-clockwise, no closing vertex) and the report."""
+    """Simple polygons (world m, counter-clockwise, no closing vertex) and the report.
 
-    polygons: tuple[Ring, ...]
-    report: ImportReport
+    The report is made when first read (its Hausdorff figure and overlap are measured
+    then): a world file's load uses the polygons alone."""
+
+    def __init__(self, polygons: tuple[Ring, ...],
+                 report: ImportReport | Callable[[], ImportReport]) -> None:
+        self.polygons = polygons
+        self._report = report
+
+    @property
+    def report(self) -> ImportReport:
+        """What :func:`vectorise` made, and how far it is from the pixels."""
+        if not isinstance(self._report, ImportReport):
+            self._report = self._report()
+        return self._report
 
 
 # --------------------------------------------------------------------------- vectorising
@@ -130,8 +146,8 @@ def _fill_unreachable(grid: OccupancyGrid, blocked: np.ndarray,
         if n == 0:
             return np.zeros_like(blocked), None
         keep = int(np.argmax(np.bincount(labels.ravel())[1:])) + 1
-        r, c = np.argwhere(labels == keep)[0]
-        used = grid.cell_centre(int(r), int(c))
+        r, c = divmod(int(np.argmax(labels.ravel() == keep)), labels.shape[1])  # 1st cell
+        used = grid.cell_centre(r, c)
     return free & (labels != keep), used
 
 
@@ -148,29 +164,92 @@ def _runs_union(blocked: np.ndarray) -> list[Polygon]:
     return [g for g in shapely.get_parts(union) if isinstance(g, Polygon) and g.area > 0]
 
 
-def _simplify(exact: list[Polygon], tol_px: float) -> tuple[list[Polygon], int, float]:
+def _simplify(exact: list[Polygon], tol_px: float
+              ) -> tuple[list[Polygon], int, Callable[[], float]]:
     """Topology-preserving simplification of all components together (see module docstring).
 
-    Returns the components (same order), how many were left exact, and the largest Hausdorff
-    distance (px) of a component's boundary from its exact pixel boundary (discrete, with
-    every segment densified into quarters).
+    Returns the components (same order), how many were left exact, and a function giving
+    the largest Hausdorff distance (px) of a component's boundary from its exact pixel
+    boundary (discrete, with every segment densified into quarters; the report's figure,
+    measured only when asked for).
+
+    Which components keep their exact outline needs only whether that distance exceeds the
+    tolerance: a component whose :func:`_outline_bound` is within it cannot (it is measured
+    only when the bound is not, and the same components are kept as when every one is).
     """
     if tol_px <= 0 or not exact:
-        return list(exact), 0, 0.0
+        return list(exact), 0, lambda: 0.0
     simp = list(shapely.get_parts(shapely.simplify(MultiPolygon(exact), tol_px,
                                                    preserve_topology=True)))
     if len(simp) != len(exact):  # the simplifier keeps components; never seen otherwise
         raise RuntimeError("topology-preserving simplification changed the component count")
-    h = boundary_hausdorff(simp, exact, densify=0.25)  # = shapely.hausdorff_distance's
-    kept = 0
+    unsure = [i for i, (s, e) in enumerate(zip(simp, exact, strict=True))
+              if not _outline_bound(s, e) <= tol_px]
+    h = np.zeros(len(exact))  # = shapely.hausdorff_distance's, where measured
+    h[unsure] = boundary_hausdorff([simp[i] for i in unsure], [exact[i] for i in unsure],
+                                   densify=0.25)
+    kept = np.zeros(len(exact), dtype=bool)
     for i in np.nonzero(h > tol_px + 1e-9)[0]:
         others = shapely.STRtree(simp[:i] + simp[i + 1:])
         hits = others.query(exact[i], predicate="intersects")
         if all(shapely.area(shapely.intersection(exact[i], others.geometries[hits])) <= 1e-12):
             simp[i] = exact[i]
-            h[i] = 0.0
-            kept += 1
-    return simp, kept, float(np.max(h))
+            kept[i] = True
+    rest = np.nonzero(~kept)[0]  # a kept component is its exact outline: distance 0
+
+    def largest() -> float:
+        got = boundary_hausdorff([simp[i] for i in rest], [exact[i] for i in rest],
+                                 densify=0.25)
+        return float(np.max(got, initial=0.0))
+
+    return simp, int(kept.sum()), largest
+
+
+def _outline_bound(simp: Polygon, exact: Polygon) -> float:
+    """An upper bound (px) of the discrete Hausdorff distance (any densification) between
+    the boundaries of a simplified component and its exact outline; inf unless every
+    simplified ring is its exact ring's vertices kept in their cyclic order.
+
+    Then each simplified edge ``s_j -> s_j+1`` replaces the exact chain between the same two
+    vertices, and the bound is the largest distance from a vertex of a chain to the edge
+    replacing it. It holds both ways. A point of the chain is within it of the edge (the
+    distance to a segment is convex along each straight piece of the chain). A point q of
+    the edge is within it of the chain: the chain runs from one end of the edge to the
+    other, so some point p of it projects onto the edge's line at q, and |p - q| is p's
+    distance to that line, no more than its distance to the edge."""
+    if len(simp.interiors) != len(exact.interiors):
+        return math.inf
+    bound = 0.0
+    for s_ring, e_ring in zip(_rings(simp), _rings(exact), strict=True):
+        bound = max(bound, _ring_bound(s_ring, e_ring))
+    return bound
+
+
+def _rings(poly: Polygon) -> list[np.ndarray]:
+    """Exterior then interiors as (k, 2) arrays without the closing vertex."""
+    return [np.asarray(r.coords)[:-1, :2] for r in (poly.exterior, *poly.interiors)]
+
+
+def _ring_bound(s: np.ndarray, e: np.ndarray) -> float:
+    """:func:`_outline_bound` for one ring ``s`` simplified from ring ``e`` (open vertex
+    arrays); inf unless ``s`` is a subsequence of a rotation of ``e``."""
+    m = len(e)
+    ek = e[:, 0] + 1j * e[:, 1]  # one exact key per vertex (lexicographic order)
+    order = np.argsort(ek, kind="stable")
+    sk = s[:, 0] + 1j * s[:, 1]
+    at = np.clip(np.searchsorted(ek[order], sk), 0, m - 1)
+    pos = order[at]
+    if len(s) < 3 or not np.array_equal(ek[pos], sk) or len(np.unique(ek)) != m:
+        return math.inf
+    chain = np.roll(e, -int(pos[0]), axis=0)  # e from the vertex s starts at
+    pos = (pos - pos[0]) % m
+    if np.any(np.diff(pos) <= 0):
+        return math.inf
+    ends = np.append(pos, m)  # edge j replaces chain vertices ends[j] .. ends[j + 1]
+    t = np.arange(m)
+    j = np.searchsorted(ends, t, side="right") - 1
+    a, b = s[j], s[(j + 1) % len(s)]
+    return float(point_segment_distance(chain, a, b).max())
 
 
 def _cut_holes(poly: Polygon) -> list[Polygon]:
@@ -248,7 +327,6 @@ def _vectorise(grid: OccupancyGrid, tolerance: float, unknown_occupied: bool,
     exact = _runs_union(blocked)
     tol_px = min(tolerance / grid.resolution, MAX_SIMPLIFY_PX)
     simp, kept, h_px = _simplify(exact, tol_px)
-    hausdorff = h_px * grid.resolution
 
     min_px = min_area / cell_area
     dropped = [g for g in simp if g.area < min_px]
@@ -262,36 +340,45 @@ def _vectorise(grid: OccupancyGrid, tolerance: float, unknown_occupied: bool,
     for r, g in zip(rings, world, strict=True):
         if not (g.is_valid and g.exterior.is_simple and g.area > 0):
             raise RuntimeError(f"internal error: polygon not simple/valid: {r[:4]}...")
-    overlap = 0.0
-    if world:
-        tree = shapely.STRtree(world)
-        a, b = tree.query(world, predicate="intersects")
-        pairs = a < b
-        if pairs.any():
-            overlap = float(shapely.area(shapely.intersection(
-                np.array(world)[a[pairs]], np.array(world)[b[pairs]])).sum())
-    report = ImportReport(
-        polygons=len(rings),
-        vertices=sum(len(r) for r in rings),
-        hausdorff_m=hausdorff,
-        tolerance_m=tolerance,
-        simplify_tolerance_m=tol_px * grid.resolution,
-        extent=grid.extent(),
-        occupied_area_m2=float(sum(g.area for g in world)),
-        pixel_occupied_area_m2=float(blocked.sum()) * cell_area,
-        unknown_area_m2=float(grid.unknown.sum()) * cell_area,
-        unknown_occupied=unknown_occupied,
-        unreachable_area_m2=filled_area,
-        fill=fill,
-        fill_from=used,
-        min_area_m2=min_area,
-        dropped_polygons=len(dropped),
-        dropped_area_m2=float(sum(g.area for g in dropped)) * cell_area,
-        kept_exact=kept,
-        holes_cut=holes,
-        overlap_m2=overlap,
-    )
+    pixel_area = float(blocked.sum()) * cell_area
+
+    def report() -> ImportReport:
+        return ImportReport(
+            polygons=len(rings),
+            vertices=sum(len(r) for r in rings),
+            hausdorff_m=h_px() * grid.resolution,
+            tolerance_m=tolerance,
+            simplify_tolerance_m=tol_px * grid.resolution,
+            extent=grid.extent(),
+            occupied_area_m2=float(sum(g.area for g in world)),
+            pixel_occupied_area_m2=pixel_area,
+            unknown_area_m2=float(grid.unknown.sum()) * cell_area,
+            unknown_occupied=unknown_occupied,
+            unreachable_area_m2=filled_area,
+            fill=fill,
+            fill_from=used,
+            min_area_m2=min_area,
+            dropped_polygons=len(dropped),
+            dropped_area_m2=float(sum(g.area for g in dropped)) * cell_area,
+            kept_exact=kept,
+            holes_cut=holes,
+            overlap_m2=_overlap(world),
+        )
+
     return MapImport(rings, report)
+
+
+def _overlap(world: list[Polygon]) -> float:
+    """Total pairwise overlap (m^2) of the returned polygons."""
+    if not world:
+        return 0.0
+    tree = shapely.STRtree(world)
+    a, b = tree.query(world, predicate="intersects")
+    pairs = a < b
+    if not pairs.any():
+        return 0.0
+    return float(shapely.area(shapely.intersection(
+        np.array(world)[a[pairs]], np.array(world)[b[pairs]])).sum())
 
 
 def import_map(path: str | Path, tolerance: float = 0.03, unknown_occupied: bool = True,
