@@ -200,12 +200,23 @@ def _outline_cells(r: np.ndarray, c: np.ndarray, shape: tuple[int, int]
     r0, c0 = r, c
     r1, c1 = np.roll(r, -1), np.roll(c, -1)
     n = np.maximum(2, np.ceil(np.hypot(r1 - r0, c1 - c0) / 0.1).astype(int) + 1)
-    t = np.concatenate([np.linspace(0.0, 1.0, k) for k in n])
     e = np.repeat(np.arange(r.size), n)
+    t = _linspaces(n)
     rr = np.floor(r0[e] + t * (r1 - r0)[e]).astype(np.intp)
     cc = np.floor(c0[e] + t * (c1 - c0)[e]).astype(np.intp)
     ok = (rr >= 0) & (rr < shape[0]) & (cc >= 0) & (cc < shape[1])
     return rr[ok], cc[ok]
+
+
+def _linspaces(n: np.ndarray) -> np.ndarray:
+    """``np.concatenate([np.linspace(0.0, 1.0, k) for k in n])`` for counts ``k >= 2``, in
+    one pass and bit for bit: linspace's ``i * (1 / (k - 1))``, its last sample set to 1."""
+    ends = np.cumsum(n)
+    first = np.repeat(ends - n, n)
+    t = (np.arange(int(ends[-1]) if len(n) else 0) - first).astype(np.float64)
+    t *= np.repeat(1.0 / (n - 1).astype(np.float64), n)
+    t[ends - 1] = 1.0
+    return t
 
 
 @dataclass(frozen=True, slots=True)
