@@ -22,7 +22,8 @@ PACKAGE = Path(nomad_pymunk.__file__).parent
 #: of a lower rank, or of its own subpackage; never one of a higher rank or of another
 #: subpackage at the same rank.
 LAYERS: dict[str, int] = {
-    "errors": 0, "geometry": 0, "pyhypot": 0, "raster": 0, "arraycache": 0, "__init__": 0,
+    "errors": 0, "geometry": 0, "pyhypot": 0, "raster": 0, "arraycache": 0, "pages": 0,
+    "__init__": 0,
     "worlds": 0,
     "control": 1, "localization": 2,
     "worldfile": 2,

@@ -51,7 +51,8 @@ def room(w: float, h: float, t: float = 0.2) -> list[Poly]:
 
 def test_localization_imports_no_physics_no_drawing_and_no_sibling_module() -> None:
     """By source: only numpy / scipy / skimage, its own modules, control.base and the
-    package's rasteriser; at import time: no pymunk, no pygame."""
+    package's rasteriser and page setting (both level 0); at import time: no pymunk, no
+    pygame."""
     allowed = {"__future__", "math", "collections", "dataclasses", "typing", "numpy",
                "scipy", "skimage"}
     files = sorted(pathlib.Path(localization.__file__).parent.glob("*.py"))
@@ -63,7 +64,8 @@ def test_localization_imports_no_physics_no_drawing_and_no_sibling_module() -> N
             elif isinstance(node, ast.ImportFrom) and node.level == 0:
                 names = [node.module or ""]
             elif isinstance(node, ast.ImportFrom):  # relative: its own modules or ..control
-                assert (node.level, node.module) in ((2, "control.base"), (2, "raster")) \
+                assert (node.level, node.module) in (
+                    (2, "control.base"), (2, "raster"), (2, "pages")) \
                     or node.level == 1, \
                     f"{f.name} imports {'.' * node.level}{node.module}"
                 continue
