@@ -232,22 +232,29 @@ def _rings(poly: Polygon) -> list[np.ndarray]:
 
 def _ring_bound(s: np.ndarray, e: np.ndarray) -> float:
     """:func:`_outline_bound` for one ring ``s`` simplified from ring ``e`` (open vertex
-    arrays); inf unless ``s`` is a subsequence of a rotation of ``e``."""
+    arrays, pixel corners: whole numbers); inf unless ``s`` is a subsequence of a rotation
+    of ``e`` (or a coordinate is not a whole number: then the caller measures)."""
     m = len(e)
-    ek = e[:, 0] + 1j * e[:, 1]  # one exact key per vertex (lexicographic order)
-    order = np.argsort(ek, kind="stable")
-    sk = s[:, 0] + 1j * s[:, 1]
-    at = np.clip(np.searchsorted(ek[order], sk), 0, m - 1)
+    lo = e.min(axis=0)
+    span = e.max(axis=0) - lo + 1.0
+    if len(s) < 3 or not (np.all(e == np.floor(e)) and span[0] * span[1] < 2.0**52):
+        return math.inf
+    ek = ((e[:, 0] - lo[0]) * span[1] + (e[:, 1] - lo[1])).astype(np.int64)  # one per vertex
+    sk = ((s[:, 0] - lo[0]) * span[1] + (s[:, 1] - lo[1]))
+    order = np.argsort(ek)
+    sorted_keys = ek[order]
+    if np.any(np.diff(sorted_keys) == 0):  # a repeated vertex: no unique correspondence
+        return math.inf
+    at = np.clip(np.searchsorted(sorted_keys, sk), 0, m - 1)
     pos = order[at]
-    if len(s) < 3 or not np.array_equal(ek[pos], sk) or len(np.unique(ek)) != m:
+    if not np.array_equal(ek[pos], sk):  # a vertex that is not one of e's
         return math.inf
     chain = np.roll(e, -int(pos[0]), axis=0)  # e from the vertex s starts at
     pos = (pos - pos[0]) % m
     if np.any(np.diff(pos) <= 0):
         return math.inf
     ends = np.append(pos, m)  # edge j replaces chain vertices ends[j] .. ends[j + 1]
-    t = np.arange(m)
-    j = np.searchsorted(ends, t, side="right") - 1
+    j = np.searchsorted(ends, np.arange(m), side="right") - 1
     a, b = s[j], s[(j + 1) % len(s)]
     return float(point_segment_distance(chain, a, b).max())
 
