@@ -13,6 +13,8 @@ loop time afterwards (best of 6 fresh processes each, interleaved).
 :func:`small_pages` turns numpy's request off while the set-up builds its arrays and puts
 the previous setting back. It changes where the bytes live, never what they are: every
 array is bit for bit the same. ``NUMPY_MADVISE_HUGEPAGE`` still decides everything else.
+The setting is numpy's, process-wide: another thread allocating meanwhile shares it (which
+again changes only where its pages come from).
 """
 
 from __future__ import annotations
