@@ -23,17 +23,12 @@ map_server values. Keys map_server requires but this reader defaults: ``origin``
 keys (e.g. elevation layers) are ignored. A yaw other than 0 is SUPPORTED: the polygons are
 rotated by it about the origin.
 
-Pillow reads PGM/PNG; PyYAML reads the YAML (``safe_load``). Both are imported only when
-needed: a YAML of flat ``key: value`` lines with plain numbers, number lists and file or
-mode names (what map_saver writes) is read by :func:`_flat_yaml`, which gives what
-``safe_load`` gives or declines; a binary 8-bit PGM (P5, maxval 255) by :func:`_raw_pgm`,
-its bytes as Pillow gives them. That saves a first run's map import some 35 ms of imports.
+Pillow reads PGM/PNG; PyYAML reads the YAML (``safe_load``).
 """
 
 from __future__ import annotations
 
 import math
-import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -41,6 +36,8 @@ from typing import Any
 import numpy as np
 import shapely
 import shapely.affinity
+import yaml
+from PIL import Image, UnidentifiedImageError
 
 Point = tuple[float, float]
 
@@ -153,12 +150,6 @@ def _read_image(path: Path, file: str | Path, key: str, levels: bool = False
     if not path.is_file():
         raise MapError(file, key, f"image file {path} does not exist (a PGM or PNG; a relative "
                                   "path is taken from the YAML file's folder)")
-    if levels:
-        raw = _raw_pgm(path)
-        if raw is not None:
-            return raw, None
-    from PIL import Image, UnidentifiedImageError
-
     try:
         with Image.open(path) as im:
             im.load()
@@ -180,85 +171,6 @@ def _read_image(path: Path, file: str | Path, key: str, levels: bool = False
     return shade, (rgba[..., 3] if has_alpha else None)
 
 
-#: Pillow's default decompression-bomb limit (pixels): larger images go through Pillow.
-_PIL_MAX_PIXELS = int(1024 * 1024 * 1024 // 4 // 3)
-_PGM_TOKEN = re.compile(rb"(?:\s|#[^\r\n]*[\r\n]?)*(\d+)")
-_PGM_SPACE = (b" ", b"\t", b"\n", b"\r", b"\x0b", b"\x0c")
-
-
-def _raw_pgm(path: Path) -> np.ndarray | None:
-    """The levels (uint8, row 0 on top) of a binary 8-bit PGM (``P5``, maxval 255, exactly
-    width x height bytes after the header), as Pillow reads them; None for anything else
-    (Pillow then reads it). Header: magic, width, height, maxval separated by whitespace or
-    ``#`` comments, then one whitespace byte."""
-    data = path.read_bytes()
-    if data[:2] != b"P5":
-        return None
-    at, fields = 2, []
-    for _ in range(3):  # each field after whitespace, and followed by whitespace
-        m = _PGM_TOKEN.match(data, at)
-        if m is None or data[at:at + 1] not in _PGM_SPACE or data[m.end(1):m.end(1) + 1] \
-                not in _PGM_SPACE:
-            return None
-        fields.append(int(m.group(1)))
-        at = m.end(1)
-    w, h, maxval = fields
-    if maxval != 255 or not 0 < w * h <= _PIL_MAX_PIXELS or len(data) != at + 1 + w * h:
-        return None
-    return np.frombuffer(data, dtype=np.uint8, count=w * h, offset=at + 1).reshape(h, w)
-
-
-_YAML_TEXT = re.compile(r"[ -~\r\n]*")
-_YAML_KEY = re.compile(r"([A-Za-z_][A-Za-z0-9_]*): +(\S(?:.*\S)?) *")
-_YAML_INT = re.compile(r"[-+]?(?:0|[1-9][0-9]*)")
-_YAML_FLOAT = re.compile(r"[-+]?[0-9]+\.[0-9]*")
-_YAML_NAME = re.compile(r"[A-Za-z_][A-Za-z0-9_.\-/]*")
-#: Plain words YAML 1.1 (PyYAML) reads as booleans or null (lower case): never a name here.
-_YAML_WORDS = frozenset({"yes", "no", "true", "false", "on", "off", "null", "y", "n"})
-
-
-def _yaml_scalar(text: str) -> object:
-    """A plain scalar of :func:`_flat_yaml`'s subset as ``safe_load`` reads it, or
-    ``_flat_yaml`` (the function itself) when it is outside the subset."""
-    if _YAML_INT.fullmatch(text):
-        return int(text)
-    if _YAML_FLOAT.fullmatch(text):
-        return float(text)
-    if _YAML_NAME.fullmatch(text) and text.lower() not in _YAML_WORDS:
-        return text
-    return _flat_yaml
-
-
-def _flat_yaml(text: str) -> dict[str, Any] | None:
-    """``yaml.safe_load(text)`` for a flat mapping, or None when ``text`` is outside the
-    subset read here: printable ASCII lines ``key: value`` (no indentation, no tab, no
-    comment after a value, no key twice, no key YAML reads as a boolean or null) and
-    whole-line ``#`` comments; a value is a decimal integer (no leading zero), a float with
-    a point and no exponent, a name (letters, digits, ``_.-/``, starting with a letter or
-    ``_``, not a YAML boolean or null word), or a ``[...]`` list of numbers."""
-    if not _YAML_TEXT.fullmatch(text):  # printable ASCII lines only: no tab, no odd break
-        return None
-    doc: dict[str, Any] = {}
-    for line in text.splitlines():
-        if not line.strip() or line.startswith("#"):
-            continue
-        m = _YAML_KEY.fullmatch(line)
-        if m is None or "#" in line or m.group(1) in doc or m.group(1).lower() in _YAML_WORDS:
-            return None
-        value = m.group(2)
-        if value.startswith("[") and value.endswith("]"):
-            items = [_yaml_scalar(v.strip()) for v in value[1:-1].split(",")]
-            if not all(isinstance(v, int | float) for v in items):
-                return None
-            doc[m.group(1)] = items
-            continue
-        v = _yaml_scalar(value)
-        if v is _flat_yaml:
-            return None
-        doc[m.group(1)] = v
-    return doc or None
-
-
 def _number(doc: dict[str, Any], key: str, file: Path, default: float | None) -> float:
     if key not in doc:
         if default is None:
@@ -274,21 +186,12 @@ def read_map_yaml(path: str | Path) -> OccupancyGrid:
     """Read a ROS map_server map (YAML + PGM/PNG) with map_server's semantics."""
     file = Path(path)
     try:
-        text = file.read_text(encoding="utf-8")
+        doc = yaml.safe_load(file.read_text(encoding="utf-8"))
     except OSError as e:
         raise MapError(file, "yaml", f"cannot read the file: {e.strerror or e}") from None
-    except UnicodeDecodeError as e:
+    except (yaml.YAMLError, UnicodeDecodeError) as e:
         raise MapError(file, "yaml", f"not valid YAML ({e}); expected map_server keys "
                                      "image, resolution, origin, ...") from None
-    doc = _flat_yaml(text)
-    if doc is None:
-        import yaml
-
-        try:
-            doc = yaml.safe_load(text)
-        except yaml.YAMLError as e:
-            raise MapError(file, "yaml", f"not valid YAML ({e}); expected map_server keys "
-                                         "image, resolution, origin, ...") from None
     if not isinstance(doc, dict):
         raise MapError(file, "yaml", "expected a mapping of map_server keys (image: FILE, "
                                      f"resolution: M_PER_CELL, ...), got {type(doc).__name__}")
