@@ -395,3 +395,75 @@ def test_with_far_echoes_mapped_the_gap_is_not_driven_through():
     sim, s, events = _run_gap_room(_gap_room(leg_map_range=3.0))
     rer = [e for e in events if e["type"] in ("reroute", "recovery")]
     assert not s["arrived"] or rer or sim.t >= 40.0, (s["end_reason"], sim.t)
+
+
+def _furniture_row(gap: float, x: float = 5.0) -> np.ndarray:
+    """Echo points (m) of a row of furniture across a 10 x 10 m room at ``x``, from 0.4 m
+    off one wall to 0.4 m off the other (too little for the robot), with a ``gap`` (m)
+    between echoes centred on y = 5."""
+    h = 0.5 * gap
+    ys = np.r_[np.arange(5.0 - h, 0.35, -0.1), np.arange(5.0 + h, 9.65, 0.1)]
+    return np.column_stack([np.full(len(ys), x), ys])
+
+
+def _room10(**nav: object):
+    spec = world([], robot={"start": [1.0, 5.0], "goal": [9.0, 5.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 10.0], "mapped": True})
+    if not nav:
+        return spec
+    n = spec.controller.navigation.model_copy(update=nav)
+    return spec.model_copy(update={"controller": spec.controller.model_copy(
+        update={"navigation": n})})
+
+
+def test_a_gap_between_two_pieces_of_furniture_is_a_doorway():
+    """A route through a 0.9 m gap between two rows of furniture the sonar found, far from
+    every mapped wall, gets a passage leg: the passage speed and a C_s lowered to what the
+    gap allows (issue 13, item 3: "where the map or the echoes show a passage narrower than
+    2 C_s"). The width used to be the distance to the map plus the distance to the nearest
+    region: here about 4.5 m, no passage, and the legs drove the gap with the world's
+    C_s = 0.5 m and clusters linked at 1 m, one obstacle (seen: scattered 7, a 0.8 m gap
+    between a circle and a star)."""
+    nav, _ = _first_route(_room10())
+    nav.blocked = [shapely.MultiPoint(_furniture_row(0.9)).buffer(0.05)]
+    ev = next(e for e in nav._plan((1.0, 5.0), "reroute", "test", 1.0)
+              if e["type"] == "reroute")
+    assert ev["length"] < 8.5, ev  # through the gap
+    slow = [leg for leg in nav.legs if leg.slow]
+    assert slow, ev
+    # the regions are the echoes grown by 0.05 m: 0.8 m between them
+    assert min(leg.width for leg in slow) == pytest.approx(0.8, abs=0.03)
+    assert nav.radius + nav.p.min_margin <= min(leg.c_s for leg in slow) < nav.c_s - 0.1
+    assert any(p["slow"] for p in ev["passages"])
+
+
+def _refreshed(**nav: object) -> tuple[Navigator, list[dict]]:
+    """The room of :func:`_room10`: the route planned straight before anything was heard,
+    then the 0.9 m gap's row of furniture in the echo map, and a tick at t = 2 s."""
+    nav, _ = _first_route(_room10(**nav))
+    em = nav.inner.echo_map
+    assert em is not None
+    row = _furniture_row(0.9)
+    em.add(row, np.full(len(row), 1.0), (4.0, 5.0))
+    n = 16
+    obs = Observation(2.0, np.full(n, 6.5), np.arange(n) * 2 * math.pi / n,
+                      math.radians(30.0), 0.15, 6.5, 0.225, np.ones(n, bool),
+                      (1.5, 5.0, 0.0), (9.0, 5.0), 0.1)
+    return nav, list(nav.act(obs).events)
+
+
+def test_furniture_heard_after_the_route_was_planned_makes_its_gap_a_doorway():
+    """The route was planned before the furniture was heard, so its legs had no passage;
+    the blocked-leg check's tick re-judges them with the furniture heard since
+    (``passage_refresh``): the same route, now with a passage leg at the gap (an event
+    ``passages``). Without it the gap was met with the world's C_s: robots looped in front
+    of a 0.98 m gap between furniture and a wall, the C_s guard keeping 0.48 m from each
+    side (scattered 18, every seed of the second set)."""
+    nav, events = _refreshed()
+    ev = [e for e in events if e["type"] == "passages"]
+    assert ev, [e["type"] for e in events]
+    assert [leg for leg in nav.legs if leg.slow and leg.c_s < nav.c_s - 0.1]
+    assert all(abs(p[1] - 5.0) < 1e-6 for p in nav.route)  # the same straight route
+    nav, events = _refreshed(passage_refresh=False)
+    assert not [e for e in events if e["type"] == "passages"]
+    assert not [leg for leg in nav.legs if leg.slow]

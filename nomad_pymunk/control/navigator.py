@@ -291,6 +291,9 @@ class NavParams:
     keep_floor: float = 0.045  # ... and never deeper than C_s in force - this, m
     keep_rate: float = 2.0  # ... approaching an echo within it at most this x the depth left, 1/s
     keep_memory: float = 0.5  # the C_s guard also keeps the echoes of this many s, s
+    # the remaining route's passages re-judged with the furniture heard since it was planned
+    # (:meth:`Navigator._refresh_passages`), at the blocked-leg check's period
+    passage_refresh: bool = True
 
     @classmethod
     def from_paper(cls, paper: Any) -> NavParams:
@@ -554,8 +557,10 @@ class Navigator:
                 "d_oa": d_oa if d_oa < self.d_oa else math.nan,
                 "slow": width < 2.0 * self.c_s}
 
-    def _legs(self, pts: list[Point]) -> tuple[list[Leg], list[dict[str, Any]]]:
-        """The route's legs, cut ``passage_lead`` before and after each narrow span."""
+    def _legs(self, pts: list[Point], regions: list[shapely.Geometry] | None = None
+              ) -> tuple[list[Leg], list[dict[str, Any]]]:
+        """The route's legs, cut ``passage_lead`` before and after each narrow span (the
+        blocked regions ``regions``, m, world; None: :meth:`_regions`)."""
         length = polyline_length(pts)
         spans: list[tuple[float, float, float]] = []
         mapped: list[bool] = []  # the span's width is the floor plan's (a door, a corridor)
@@ -563,7 +568,7 @@ class Navigator:
             threshold = 2.0 * max(self.c_s, _STEP_REACH * self.d_oa)
             raw = self.map.narrow_spans(pts, threshold)
             mapped = [True] * len(raw)
-            blk = self._blocked_spans(pts, threshold)
+            blk = self._blocked_spans(pts, threshold, regions)
             raw += blk
             mapped += [False] * len(blk)
             lead = self.p.passage_lead
@@ -594,14 +599,20 @@ class Navigator:
                          "slow": v["slow"]})
         return legs, info
 
-    def _blocked_spans(self, pts: list[Point], threshold: float
+    def _blocked_spans(self, pts: list[Point], threshold: float,
+                       regions: list[shapely.Geometry] | None = None
                        ) -> list[tuple[float, float, float]]:
         """Narrow spans (s0, s1, width), m, between a blocked region (unmapped echoes the
         sonar found) and the map: the width at a route point is approximated by its distance
         to the map plus its distance to the nearest blocked region (exact on the segment
         joining the two); only points within C_s of a blocked region are judged (seen: a
-        pillar 0.95 m from a door jamb, passed at the world's C_s = 0.5 m only by circling)."""
-        regions = self._regions()
+        pillar 0.95 m from a door jamb, passed at the world's C_s = 0.5 m only by circling).
+        Between two blocked regions the width is the distance to the nearest plus the
+        distance to the regions on the other side (:meth:`_opposite_gap`): a gap between
+        two pieces of furniture is a doorway too. A point within the radius of a region (a
+        route planned before that furniture was heard runs into it: the blocked-leg check's
+        business) has no width. ``regions``: the blocked regions (None: :meth:`_regions`)."""
+        regions = self._regions() if regions is None else regions
         if not regions or self.map is None:
             return []
         step = 0.05
@@ -613,9 +624,12 @@ class Navigator:
                 p.append((a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])))
                 s.append(s[-1] + math.dist(a, b) / n)
         arr = np.asarray(p)
-        d_blk = shapely.distance(shapely.union_all(regions), shapely.points(arr))
-        width = self.map.clearance_at(arr) + d_blk
-        bad = (d_blk < self.c_s) & (width < threshold)
+        union = shapely.union_all(regions)
+        pts_g = shapely.points(arr)
+        d_blk = shapely.distance(union, pts_g)
+        opposite = self._opposite_gap(arr, pts_g, union, threshold)
+        width = np.minimum(self.map.clearance_at(arr), opposite) + d_blk
+        bad = (d_blk < self.c_s) & (d_blk >= self.radius) & (width < threshold)
         spans: list[tuple[float, float, float]] = []
         k = 0
         while k < len(arr):
@@ -628,6 +642,34 @@ class Navigator:
             spans.append((s[k], s[j], float(width[k:j + 1].min())))
             k = j + 1
         return spans
+
+    @staticmethod
+    def _opposite_gap(arr: np.ndarray, pts: np.ndarray, union: shapely.Geometry,
+                      reach: float) -> np.ndarray:
+        """For each route point (m, world, (n, 2); ``pts`` the same as shapely points), the
+        distance (m) to the blocked regions ``union`` on the side facing away from their
+        nearest point: along the ray from the point away from that nearest point, up to
+        ``reach`` m (inf beyond, or where the point touches a region). With the distance to
+        the nearest point it is the free width of a gap between two pieces of furniture
+        the sonar found, which the map's clearance alone does not see (seen: scattered 7,
+        the goal behind a 0.8 m gap between a circle and a star: driven with the world's
+        C_s and clusters linked at 2 C_s, the legs' planner saw one obstacle and went
+        round it, into the wall)."""
+        near = shapely.get_coordinates(shapely.shortest_line(pts, union)).reshape(-1, 2, 2)
+        away = near[:, 0] - near[:, 1]
+        norm = np.hypot(away[:, 0], away[:, 1])
+        ok = norm > 1e-9
+        out = np.full(len(arr), np.inf)
+        if not ok.any():
+            return out
+        u = away[ok] / norm[ok, None]
+        ends = arr[ok] + reach * u
+        rays = shapely.linestrings(np.stack([arr[ok], ends], axis=1))
+        hit = shapely.intersection(rays, union)
+        d = shapely.distance(pts[ok], hit)
+        d = np.where(shapely.is_empty(hit) | np.isnan(d), np.inf, d)
+        out[ok] = d
+        return out
 
     def _remaining(self, pose: Point) -> float:
         """Route length still to drive (m): to the current leg's end, then the rest."""
@@ -858,6 +900,80 @@ class Navigator:
         self.reroutes += 1
         return self._plan(pose, "reroute", reason, t)
 
+    def _refresh_passages(self, pose: Point, t: float) -> list[dict[str, Any]]:
+        """The remaining route's legs cut again around the furniture heard since it was
+        planned (every unmapped echo of the echo map, :meth:`_furniture`, with the blocked
+        regions), when that lowers what is in force on the next ``block_lookahead`` m: a
+        lower C_s or d_OA, or the passage speed where there was none. The route (its
+        polyline from the pose) is kept; an event ``passages`` with the spans. The passages
+        were judged only when a route was planned, and a route into the unknown meets its
+        furniture later: robots met a 0.98 m gap between a piece of furniture and the wall
+        with the world's C_s = 0.5 m in force and its clusters linked at 2 C_s, which the
+        C_s guard (0.48 m from each side) all but closed, and looped there (seen: scattered
+        18, every seed). [] when nothing is lowered."""
+        furniture = self._furniture(pose)
+        if furniture is None or not self.legs:
+            return []
+        pts: list[Point] = [pose, *[leg.end for leg in self.legs[self.leg:]]]
+        pts = [p for i, p in enumerate(pts) if i == 0 or math.dist(p, pts[i - 1]) > 1e-6]
+        if len(pts) < 2:
+            return []
+        regions = [*self.blocked, furniture]
+        reach = min(self.p.block_lookahead, self._valid_length(pts, regions))
+        legs, info = self._legs(pts, regions)
+        if not self._lowers(legs, pts, self.legs[self.leg:], reach):
+            return []
+        self.route = pts
+        self.legs = legs
+        self.leg = 0
+        self._leg_started = False
+        return [{"type": "passages", "t": round(t, 4),
+                 "reason": "furniture heard along the route: what is in force re-judged",
+                 "passages": info}]
+
+    def _valid_length(self, pts: list[Point], regions: list[shapely.Geometry]) -> float:
+        """Arc length (m) along the polyline ``pts`` (m, world) before it first comes within
+        the radius + 0.05 m of the ``regions`` (the grown echoes): beyond, the route runs
+        into furniture heard after it was planned, and the legs' planner, not the route,
+        says where the robot will drive (a gap judged there is not one the robot meets)."""
+        step = 0.05
+        s = 0.0
+        union = shapely.union_all(regions)
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            seg = math.dist(a, b)
+            n = max(1, math.ceil(seg / step))
+            u = np.arange(n + 1) / n
+            q = np.column_stack([a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])])
+            hit = np.flatnonzero(shapely.distance(union, shapely.points(q))
+                                 < self.radius + 0.05)
+            if hit.size:
+                return s + float(u[hit[0]]) * seg
+            s += seg
+        return s
+
+    def _lowers(self, new: list[Leg], pts: list[Point], old: list[Leg], reach: float
+                ) -> bool:
+        """Whether the legs ``new`` of the polyline ``pts`` (m, from the pose) lower what is
+        in force on its first ``reach`` m compared with ``old`` (the same polyline's
+        current legs, from the current one): C_s by more than 0.02 m, or the passage speed
+        where there was none."""
+        total = min(polyline_length(pts), reach)
+
+        def values(legs: list[Leg]) -> list[tuple[float, float, bool]]:
+            ends = np.cumsum([math.dist(a, b.end) for a, b in
+                              zip([pts[0], *[leg.end for leg in legs[:-1]]], legs,
+                                  strict=True)])
+            out = []
+            for s in np.arange(0.05, total, 0.1):
+                leg = legs[min(int(np.searchsorted(ends, s)), len(legs) - 1)]
+                out.append((self.c_s if math.isnan(leg.c_s) else leg.c_s,
+                            self.d_oa if math.isnan(leg.d_oa) else leg.d_oa, leg.slow))
+            return out
+        for (c0, _, s0), (c1, _, s1) in zip(values(old), values(new), strict=False):
+            if c1 < c0 - 0.02 or (s1 and not s0):
+                return True
+        return False
+
     # ------------------------------------------------------------------ recovery
 
     def _note_motion(self, obs: Observation) -> str | None:
@@ -1034,6 +1150,11 @@ class Navigator:
                 if self.failed:
                     return Action(0.0, 0.0, events=tuple(events))
                 events += self._begin_leg(obs)
+            elif not blocked and self.p.passage_refresh:
+                evs = self._refresh_passages(pose, obs.t)
+                if evs:
+                    events += evs
+                    events += self._begin_leg(obs)
         events += self._check_lag(obs)
         act = self.inner.act(self._leg_obs(obs))
         events += act.events
