@@ -439,31 +439,40 @@ def test_a_gap_between_two_pieces_of_furniture_is_a_doorway():
 
 def _refreshed(**nav: object) -> tuple[Navigator, list[dict]]:
     """The room of :func:`_room10`: the route planned straight before anything was heard,
-    then the 0.9 m gap's row of furniture in the echo map, and a tick at t = 2 s."""
+    then the 0.9 m gap's row of furniture in the echo map, and a recovery (no progress)
+    at t = 20 s."""
     nav, _ = _first_route(_room10(**nav))
     em = nav.inner.echo_map
     assert em is not None
     row = _furniture_row(0.9)
     em.add(row, np.full(len(row), 1.0), (4.0, 5.0))
-    n = 16
-    obs = Observation(2.0, np.full(n, 6.5), np.arange(n) * 2 * math.pi / n,
-                      math.radians(30.0), 0.15, 6.5, 0.225, np.ones(n, bool),
-                      (1.5, 5.0, 0.0), (9.0, 5.0), 0.1)
-    return nav, list(nav.act(obs).events)
+    return nav, nav._recover(_obs20(), "no progress")
 
 
-def test_furniture_heard_after_the_route_was_planned_makes_its_gap_a_doorway():
+def test_a_recovery_first_drives_a_gap_the_furniture_heard_since_makes_a_doorway():
     """The route was planned before the furniture was heard, so its legs had no passage;
-    the blocked-leg check's tick re-judges them with the furniture heard since
-    (``passage_refresh``): the same route, now with a passage leg at the gap (an event
-    ``passages``). Without it the gap was met with the world's C_s: robots looped in front
-    of a 0.98 m gap between furniture and a wall, the C_s guard keeping 0.48 m from each
-    side (scattered 18, every seed of the second set)."""
+    the first recovery re-judges them with the furniture heard since
+    (``passage_refresh``): the same route, now with a passage leg at the gap (events
+    ``recovery`` with the action ``passage``, and ``passages``), before the other side,
+    a re-route or wall following. Without it the gap was met with the world's C_s: robots
+    looped in front of a 0.98 m gap between furniture and a wall, the C_s guard keeping
+    0.48 m from each side (scattered 18, every seed of the second set)."""
     nav, events = _refreshed()
-    ev = [e for e in events if e["type"] == "passages"]
-    assert ev, [e["type"] for e in events]
+    assert [e["action"] for e in events if e["type"] == "recovery"] == ["passage"]
+    assert [e for e in events if e["type"] == "passages"]
     assert [leg for leg in nav.legs if leg.slow and leg.c_s < nav.c_s - 0.1]
     assert all(abs(p[1] - 5.0) < 1e-6 for p in nav.route)  # the same straight route
+    assert nav.recoveries == 0  # not counted
+    # a second recovery with nothing new heard lowers nothing: the ladder goes on
+    again = nav._recover(dataclasses.replace(_obs20(), t=30.0), "no progress")
+    assert [e["action"] for e in again if e["type"] == "recovery"] != ["passage"]
     nav, events = _refreshed(passage_refresh=False)
+    assert [e["action"] for e in events if e["type"] == "recovery"] != ["passage"]
     assert not [e for e in events if e["type"] == "passages"]
-    assert not [leg for leg in nav.legs if leg.slow]
+
+
+def _obs20() -> Observation:
+    n = 16
+    return Observation(20.0, np.full(n, 6.5), np.arange(n) * 2 * math.pi / n,
+                       math.radians(30.0), 0.15, 6.5, 0.225, np.ones(n, bool),
+                       (4.0, 5.0, 0.0), (9.0, 5.0), 0.1)

@@ -291,8 +291,8 @@ class NavParams:
     keep_floor: float = 0.045  # ... and never deeper than C_s in force - this, m
     keep_rate: float = 2.0  # ... approaching an echo within it at most this x the depth left, 1/s
     keep_memory: float = 0.5  # the C_s guard also keeps the echoes of this many s, s
-    # the remaining route's passages re-judged with the furniture heard since it was planned
-    # (:meth:`Navigator._refresh_passages`), at the blocked-leg check's period
+    # the first recovery: the remaining route's passages re-judged with the furniture heard
+    # since it was planned (:meth:`Navigator._refresh_passages`)
     passage_refresh: bool = True
 
     @classmethod
@@ -903,8 +903,11 @@ class Navigator:
     def _refresh_passages(self, pose: Point, t: float) -> list[dict[str, Any]]:
         """The remaining route's legs cut again around the furniture heard since it was
         planned (every unmapped echo of the echo map, :meth:`_furniture`, with the blocked
-        regions), when that lowers what is in force on the next ``block_lookahead`` m: a
-        lower C_s or d_OA, or the passage speed where there was none. The route (its
+        regions; the first recovery, :meth:`_recover`), when that lowers what is in force
+        on the next ``block_lookahead`` m up to where the route runs into furniture
+        (:meth:`_valid_length`): a lower C_s, or the passage speed where there was none (a
+        lower d_OA alone, or the check at every ``block_interval`` instead of at the first
+        recovery: measured worse, maze-lite 16 looped). The route (its
         polyline from the pose) is kept; an event ``passages`` with the spans. The passages
         were judged only when a route was planned, and a route into the unknown meets its
         furniture later: robots met a 0.98 m gap between a piece of furniture and the wall
@@ -932,20 +935,24 @@ class Navigator:
                  "passages": info}]
 
     def _valid_length(self, pts: list[Point], regions: list[shapely.Geometry]) -> float:
-        """Arc length (m) along the polyline ``pts`` (m, world) before it first comes within
-        the radius + 0.05 m of the ``regions`` (the grown echoes): beyond, the route runs
-        into furniture heard after it was planned, and the legs' planner, not the route,
-        says where the robot will drive (a gap judged there is not one the robot meets)."""
+        """Arc length (m) along the polyline ``pts`` (m, world) before it first comes nearer
+        than a route keeps (the inflation less half a grid cell) to the ``regions`` (the
+        grown echoes): beyond, the route runs into furniture heard after it was planned,
+        and the legs' planner, not the route, says where the robot will drive (a gap judged
+        there is not one the robot meets; with the radius + 0.05 m instead, a maze-lite
+        robot was given a passage between a pillar and a wall the route grazed, and looped:
+        maze-lite 16 seeds 5 and 7)."""
+        assert self.map is not None
         step = 0.05
         s = 0.0
         union = shapely.union_all(regions)
+        reach = self.map.inflation - 0.5 * self.map.resolution
         for a, b in zip(pts[:-1], pts[1:], strict=True):
             seg = math.dist(a, b)
             n = max(1, math.ceil(seg / step))
             u = np.arange(n + 1) / n
             q = np.column_stack([a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])])
-            hit = np.flatnonzero(shapely.distance(union, shapely.points(q))
-                                 < self.radius + 0.05)
+            hit = np.flatnonzero(shapely.distance(union, shapely.points(q)) < reach)
             if hit.size:
                 return s + float(u[hit[0]]) * seg
             s += seg
@@ -1016,6 +1023,14 @@ class Navigator:
             self.recoveries = 0
         self._remaining_at_recovery = min(remaining, self._remaining_at_recovery)
         t = round(obs.t, 4)
+        if self.p.passage_refresh and self.map is not None:
+            # first, a gap the furniture heard since the route was planned makes narrow:
+            # the same route with what is in force there lowered (not counted: it is taken
+            # only when it lowers something, down to radius + min_margin at most)
+            out = self._refresh_passages(pose, obs.t)
+            if out:
+                return [{"type": "recovery", "t": t, "reason": why, "action": "passage",
+                         "attempt": self.recoveries}, *out]
         ladder = ["other_side", "reroute", "wall_follow_right", "wall_follow_left"]
         while self.recoveries < min(self.p.max_recoveries, len(ladder)):
             step = ladder[self.recoveries]
@@ -1150,11 +1165,6 @@ class Navigator:
                 if self.failed:
                     return Action(0.0, 0.0, events=tuple(events))
                 events += self._begin_leg(obs)
-            elif not blocked and self.p.passage_refresh:
-                evs = self._refresh_passages(pose, obs.t)
-                if evs:
-                    events += evs
-                    events += self._begin_leg(obs)
         events += self._check_lag(obs)
         act = self.inner.act(self._leg_obs(obs))
         events += act.events

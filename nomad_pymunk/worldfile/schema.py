@@ -89,11 +89,12 @@ class NavigationSpec(_Spec):
                                      "up to this range only (or controller.map_range if "
                                      "shorter), m: a gap between furniture heard from farther "
                                      "is filled by echoes across the cone.")
-    passage_refresh: bool = Field(True, description="Re-judge the remaining route's "
-                                  "passages (a lower C_s, the passage speed) with the "
-                                  "furniture heard since it was planned, at block_interval: a "
-                                  "gap between furniture, or furniture and a wall, narrower "
-                                  "than 2 C_s is driven as a doorway.")
+    passage_refresh: bool = Field(True, description="The first recovery (stalled, looping, "
+                                  "no progress): re-judge the remaining route's passages (a "
+                                  "lower C_s, the passage speed) with the furniture heard "
+                                  "since it was planned; a gap between furniture, or "
+                                  "furniture and a wall, narrower than 2 C_s is then driven "
+                                  "as a doorway.")
     stall_time: PositiveM = Field(6.0, description="No net progress this long: a stall "
                                   "(judged on the pose estimate), s.")
     stall_distance: PositiveM = Field(0.15, description="Stall: moved less than this, m.")
