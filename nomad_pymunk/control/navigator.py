@@ -64,7 +64,9 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   is not in sight on the map.
 * **Blocked regions narrow the way**: a route between a blocked region and the map gets a
   passage leg too, its width the route point's distance to the map plus its distance to the
-  region (:meth:`Navigator._blocked_spans`).
+  region (:meth:`Navigator._blocked_spans`); between two blocked regions, the distance to
+  the nearest plus the distance across to the other side (:meth:`Navigator._opposite_gap`):
+  a gap between two pieces of furniture is a doorway too.
 * **Plans into the map**: the inner planner sees only unmapped echoes, so a side may run
   through a mapped wall; an adopted plan nearer than ``radius + PLAN_MAP_SLACK`` to the map
   re-routes with the unmapped echoes ahead blocked (``reason: the adopted plan runs into the
@@ -91,6 +93,9 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   least ``loop_travel``) or makes *no progress* (within ``loop_radius`` after ``stall_time``
   and the route not shorter by as much). Windows shorter than the simulator's (15 s stuck,
   15-30 s looping).
+  First (``passage_refresh``, not counted) the remaining route's passages are re-judged
+  with the furniture heard since it was planned, when that lowers what is in force
+  (:meth:`Navigator._refresh_passages`: a route into the unknown meets its furniture later).
   Recoveries, in turn: the other side of the obstacle (the inner planner's other candidate),
   a route avoiding the blocked leg (the unmapped echoes near the robot blocked), a
   wall-following escape (the pieces of :mod:`.bug2`: obstacle on the right, then on the left)
