@@ -457,7 +457,7 @@ def test_a_recovery_first_drives_a_gap_the_furniture_heard_since_makes_a_doorway
     a re-route or wall following. Without it the gap was met with the world's C_s: robots
     looped in front of a 0.98 m gap between furniture and a wall, the C_s guard keeping
     0.48 m from each side (scattered 18, every seed of the second set)."""
-    nav, events = _refreshed()
+    nav, events = _refreshed(passage_refresh=True)
     assert [e["action"] for e in events if e["type"] == "recovery"] == ["passage"]
     assert [e for e in events if e["type"] == "passages"]
     assert [leg for leg in nav.legs if leg.slow and leg.c_s < nav.c_s - 0.1]

@@ -93,7 +93,7 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   least ``loop_travel``) or makes *no progress* (within ``loop_radius`` after ``stall_time``
   and the route not shorter by as much). Windows shorter than the simulator's (15 s stuck,
   15-30 s looping).
-  First (``passage_refresh``, not counted) the remaining route's passages are re-judged
+  First (``passage_refresh``, off by default; not counted) the remaining route's passages are re-judged
   with the furniture heard since it was planned, when that lowers what is in force
   (:meth:`Navigator._refresh_passages`: a route into the unknown meets its furniture later).
   Recoveries, in turn: the other side of the obstacle (the inner planner's other candidate),
@@ -297,8 +297,10 @@ class NavParams:
     keep_rate: float = 2.0  # ... approaching an echo within it at most this x the depth left, 1/s
     keep_memory: float = 0.5  # the C_s guard also keeps the echoes of this many s, s
     # the first recovery: the remaining route's passages re-judged with the furniture heard
-    # since it was planned (:meth:`Navigator._refresh_passages`)
-    passage_refresh: bool = True
+    # since it was planned (:meth:`Navigator._refresh_passages`). Off by default: measured,
+    # scattered 44 -> 44 of 50 (set 1) but maze-lite 49 -> 46 (world 1 looped); at every
+    # block check instead, scattered 44 -> 45 and 41 -> 45, maze-lite 49 -> 50, 50 -> 48
+    passage_refresh: bool = False
 
     @classmethod
     def from_paper(cls, paper: Any) -> NavParams:

@@ -89,7 +89,7 @@ class NavigationSpec(_Spec):
                                      "up to this range only (or controller.map_range if "
                                      "shorter), m: a gap between furniture heard from farther "
                                      "is filled by echoes across the cone.")
-    passage_refresh: bool = Field(True, description="The first recovery (stalled, looping, "
+    passage_refresh: bool = Field(False, description="The first recovery (stalled, looping, "
                                   "no progress): re-judge the remaining route's passages (a "
                                   "lower C_s, the passage speed) with the furniture heard "
                                   "since it was planned; a gap between furniture, or "
