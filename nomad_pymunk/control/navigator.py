@@ -93,9 +93,10 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   least ``loop_travel``) or makes *no progress* (within ``loop_radius`` after ``stall_time``
   and the route not shorter by as much). Windows shorter than the simulator's (15 s stuck,
   15-30 s looping).
-  First (``passage_refresh``, off by default; not counted) the remaining route's passages are re-judged
-  with the furniture heard since it was planned, when that lowers what is in force
-  (:meth:`Navigator._refresh_passages`: a route into the unknown meets its furniture later).
+  First (``passage_refresh``, off by default; not counted) the remaining route's passages
+  are re-judged with the furniture heard since it was planned, when that lowers what is in
+  force (:meth:`Navigator._refresh_passages`: a route into the unknown meets its furniture
+  later).
   Recoveries, in turn: the other side of the obstacle (the inner planner's other candidate),
   a route avoiding the blocked leg (the unmapped echoes near the robot blocked), a
   wall-following escape (the pieces of :mod:`.bug2`: obstacle on the right, then on the left)
