@@ -64,7 +64,9 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   is not in sight on the map.
 * **Blocked regions narrow the way**: a route between a blocked region and the map gets a
   passage leg too, its width the route point's distance to the map plus its distance to the
-  region (:meth:`Navigator._blocked_spans`).
+  region (:meth:`Navigator._blocked_spans`); between two blocked regions, the distance to
+  the nearest plus the distance across to the other side (:meth:`Navigator._opposite_gap`):
+  a gap between two pieces of furniture is a doorway too.
 * **Plans into the map**: the inner planner sees only unmapped echoes, so a side may run
   through a mapped wall; an adopted plan nearer than ``radius + PLAN_MAP_SLACK`` to the map
   re-routes with the unmapped echoes ahead blocked (``reason: the adopted plan runs into the
@@ -91,6 +93,10 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   least ``loop_travel``) or makes *no progress* (within ``loop_radius`` after ``stall_time``
   and the route not shorter by as much). Windows shorter than the simulator's (15 s stuck,
   15-30 s looping).
+  First (``passage_refresh``, off by default; not counted) the remaining route's passages
+  are re-judged with the furniture heard since it was planned, when that lowers what is in
+  force (:meth:`Navigator._refresh_passages`: a route into the unknown meets its furniture
+  later).
   Recoveries, in turn: the other side of the obstacle (the inner planner's other candidate),
   a route avoiding the blocked leg (the unmapped echoes near the robot blocked), a
   wall-following escape (the pieces of :mod:`.bug2`: obstacle on the right, then on the left)
@@ -291,6 +297,11 @@ class NavParams:
     keep_floor: float = 0.045  # ... and never deeper than C_s in force - this, m
     keep_rate: float = 2.0  # ... approaching an echo within it at most this x the depth left, 1/s
     keep_memory: float = 0.5  # the C_s guard also keeps the echoes of this many s, s
+    # the first recovery: the remaining route's passages re-judged with the furniture heard
+    # since it was planned (:meth:`Navigator._refresh_passages`). Off by default: measured,
+    # scattered 44 -> 44 of 50 (set 1) but maze-lite 49 -> 46 (world 1 looped); at every
+    # block check instead, scattered 44 -> 45 and 41 -> 45, maze-lite 49 -> 50, 50 -> 48
+    passage_refresh: bool = False
 
     @classmethod
     def from_paper(cls, paper: Any) -> NavParams:
@@ -554,8 +565,10 @@ class Navigator:
                 "d_oa": d_oa if d_oa < self.d_oa else math.nan,
                 "slow": width < 2.0 * self.c_s}
 
-    def _legs(self, pts: list[Point]) -> tuple[list[Leg], list[dict[str, Any]]]:
-        """The route's legs, cut ``passage_lead`` before and after each narrow span."""
+    def _legs(self, pts: list[Point], regions: list[shapely.Geometry] | None = None
+              ) -> tuple[list[Leg], list[dict[str, Any]]]:
+        """The route's legs, cut ``passage_lead`` before and after each narrow span (the
+        blocked regions ``regions``, m, world; None: :meth:`_regions`)."""
         length = polyline_length(pts)
         spans: list[tuple[float, float, float]] = []
         mapped: list[bool] = []  # the span's width is the floor plan's (a door, a corridor)
@@ -563,7 +576,7 @@ class Navigator:
             threshold = 2.0 * max(self.c_s, _STEP_REACH * self.d_oa)
             raw = self.map.narrow_spans(pts, threshold)
             mapped = [True] * len(raw)
-            blk = self._blocked_spans(pts, threshold)
+            blk = self._blocked_spans(pts, threshold, regions)
             raw += blk
             mapped += [False] * len(blk)
             lead = self.p.passage_lead
@@ -594,14 +607,20 @@ class Navigator:
                          "slow": v["slow"]})
         return legs, info
 
-    def _blocked_spans(self, pts: list[Point], threshold: float
+    def _blocked_spans(self, pts: list[Point], threshold: float,
+                       regions: list[shapely.Geometry] | None = None
                        ) -> list[tuple[float, float, float]]:
         """Narrow spans (s0, s1, width), m, between a blocked region (unmapped echoes the
         sonar found) and the map: the width at a route point is approximated by its distance
         to the map plus its distance to the nearest blocked region (exact on the segment
         joining the two); only points within C_s of a blocked region are judged (seen: a
-        pillar 0.95 m from a door jamb, passed at the world's C_s = 0.5 m only by circling)."""
-        regions = self._regions()
+        pillar 0.95 m from a door jamb, passed at the world's C_s = 0.5 m only by circling).
+        Between two blocked regions the width is the distance to the nearest plus the
+        distance to the regions on the other side (:meth:`_opposite_gap`): a gap between
+        two pieces of furniture is a doorway too. A point within the radius of a region (a
+        route planned before that furniture was heard runs into it: the blocked-leg check's
+        business) has no width. ``regions``: the blocked regions (None: :meth:`_regions`)."""
+        regions = self._regions() if regions is None else regions
         if not regions or self.map is None:
             return []
         step = 0.05
@@ -613,9 +632,12 @@ class Navigator:
                 p.append((a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])))
                 s.append(s[-1] + math.dist(a, b) / n)
         arr = np.asarray(p)
-        d_blk = shapely.distance(shapely.union_all(regions), shapely.points(arr))
-        width = self.map.clearance_at(arr) + d_blk
-        bad = (d_blk < self.c_s) & (width < threshold)
+        union = shapely.union_all(regions)
+        pts_g = shapely.points(arr)
+        d_blk = shapely.distance(union, pts_g)
+        opposite = self._opposite_gap(arr, pts_g, union, threshold)
+        width = np.minimum(self.map.clearance_at(arr), opposite) + d_blk
+        bad = (d_blk < self.c_s) & (d_blk >= self.radius) & (width < threshold)
         spans: list[tuple[float, float, float]] = []
         k = 0
         while k < len(arr):
@@ -628,6 +650,34 @@ class Navigator:
             spans.append((s[k], s[j], float(width[k:j + 1].min())))
             k = j + 1
         return spans
+
+    @staticmethod
+    def _opposite_gap(arr: np.ndarray, pts: np.ndarray, union: shapely.Geometry,
+                      reach: float) -> np.ndarray:
+        """For each route point (m, world, (n, 2); ``pts`` the same as shapely points), the
+        distance (m) to the blocked regions ``union`` on the side facing away from their
+        nearest point: along the ray from the point away from that nearest point, up to
+        ``reach`` m (inf beyond, or where the point touches a region). With the distance to
+        the nearest point it is the free width of a gap between two pieces of furniture
+        the sonar found, which the map's clearance alone does not see (seen: scattered 7,
+        the goal behind a 0.8 m gap between a circle and a star: driven with the world's
+        C_s and clusters linked at 2 C_s, the legs' planner saw one obstacle and went
+        round it, into the wall)."""
+        near = shapely.get_coordinates(shapely.shortest_line(pts, union)).reshape(-1, 2, 2)
+        away = near[:, 0] - near[:, 1]
+        norm = np.hypot(away[:, 0], away[:, 1])
+        ok = norm > 1e-9
+        out = np.full(len(arr), np.inf)
+        if not ok.any():
+            return out
+        u = away[ok] / norm[ok, None]
+        ends = arr[ok] + reach * u
+        rays = shapely.linestrings(np.stack([arr[ok], ends], axis=1))
+        hit = shapely.intersection(rays, union)
+        d = shapely.distance(pts[ok], hit)
+        d = np.where(shapely.is_empty(hit) | np.isnan(d), np.inf, d)
+        out[ok] = d
+        return out
 
     def _remaining(self, pose: Point) -> float:
         """Route length still to drive (m): to the current leg's end, then the rest."""
@@ -858,6 +908,87 @@ class Navigator:
         self.reroutes += 1
         return self._plan(pose, "reroute", reason, t)
 
+    def _refresh_passages(self, pose: Point, t: float) -> list[dict[str, Any]]:
+        """The remaining route's legs cut again around the furniture heard since it was
+        planned (every unmapped echo of the echo map, :meth:`_furniture`, with the blocked
+        regions; the first recovery, :meth:`_recover`), when that lowers what is in force
+        on the next ``block_lookahead`` m up to where the route runs into furniture
+        (:meth:`_valid_length`): a lower C_s, or the passage speed where there was none (a
+        lower d_OA alone, or the check at every ``block_interval`` instead of at the first
+        recovery: measured worse, maze-lite 16 looped). The route (its
+        polyline from the pose) is kept; an event ``passages`` with the spans. The passages
+        were judged only when a route was planned, and a route into the unknown meets its
+        furniture later: robots met a 0.98 m gap between a piece of furniture and the wall
+        with the world's C_s = 0.5 m in force and its clusters linked at 2 C_s, which the
+        C_s guard (0.48 m from each side) all but closed, and looped there (seen: scattered
+        18, every seed). [] when nothing is lowered."""
+        furniture = self._furniture(pose)
+        if furniture is None or not self.legs:
+            return []
+        pts: list[Point] = [pose, *[leg.end for leg in self.legs[self.leg:]]]
+        pts = [p for i, p in enumerate(pts) if i == 0 or math.dist(p, pts[i - 1]) > 1e-6]
+        if len(pts) < 2:
+            return []
+        regions = [*self.blocked, furniture]
+        reach = min(self.p.block_lookahead, self._valid_length(pts, regions))
+        legs, info = self._legs(pts, regions)
+        if not self._lowers(legs, pts, self.legs[self.leg:], reach):
+            return []
+        self.route = pts
+        self.legs = legs
+        self.leg = 0
+        self._leg_started = False
+        return [{"type": "passages", "t": round(t, 4),
+                 "reason": "furniture heard along the route: what is in force re-judged",
+                 "passages": info}]
+
+    def _valid_length(self, pts: list[Point], regions: list[shapely.Geometry]) -> float:
+        """Arc length (m) along the polyline ``pts`` (m, world) before it first comes nearer
+        than a route keeps (the inflation less half a grid cell) to the ``regions`` (the
+        grown echoes): beyond, the route runs into furniture heard after it was planned,
+        and the legs' planner, not the route, says where the robot will drive (a gap judged
+        there is not one the robot meets; with the radius + 0.05 m instead, a maze-lite
+        robot was given a passage between a pillar and a wall the route grazed, and looped:
+        maze-lite 16 seeds 5 and 7)."""
+        assert self.map is not None
+        step = 0.05
+        s = 0.0
+        union = shapely.union_all(regions)
+        reach = self.map.inflation - 0.5 * self.map.resolution
+        for a, b in zip(pts[:-1], pts[1:], strict=True):
+            seg = math.dist(a, b)
+            n = max(1, math.ceil(seg / step))
+            u = np.arange(n + 1) / n
+            q = np.column_stack([a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])])
+            hit = np.flatnonzero(shapely.distance(union, shapely.points(q)) < reach)
+            if hit.size:
+                return s + float(u[hit[0]]) * seg
+            s += seg
+        return s
+
+    def _lowers(self, new: list[Leg], pts: list[Point], old: list[Leg], reach: float
+                ) -> bool:
+        """Whether the legs ``new`` of the polyline ``pts`` (m, from the pose) lower what is
+        in force on its first ``reach`` m compared with ``old`` (the same polyline's
+        current legs, from the current one): C_s by more than 0.02 m, or the passage speed
+        where there was none."""
+        total = min(polyline_length(pts), reach)
+
+        def values(legs: list[Leg]) -> list[tuple[float, float, bool]]:
+            ends = np.cumsum([math.dist(a, b.end) for a, b in
+                              zip([pts[0], *[leg.end for leg in legs[:-1]]], legs,
+                                  strict=True)])
+            out = []
+            for s in np.arange(0.05, total, 0.1):
+                leg = legs[min(int(np.searchsorted(ends, s)), len(legs) - 1)]
+                out.append((self.c_s if math.isnan(leg.c_s) else leg.c_s,
+                            self.d_oa if math.isnan(leg.d_oa) else leg.d_oa, leg.slow))
+            return out
+        for (c0, _, s0), (c1, _, s1) in zip(values(old), values(new), strict=False):
+            if c1 < c0 - 0.02 or (s1 and not s0):
+                return True
+        return False
+
     # ------------------------------------------------------------------ recovery
 
     def _note_motion(self, obs: Observation) -> str | None:
@@ -900,6 +1031,14 @@ class Navigator:
             self.recoveries = 0
         self._remaining_at_recovery = min(remaining, self._remaining_at_recovery)
         t = round(obs.t, 4)
+        if self.p.passage_refresh and self.map is not None:
+            # first, a gap the furniture heard since the route was planned makes narrow:
+            # the same route with what is in force there lowered (not counted: it is taken
+            # only when it lowers something, down to radius + min_margin at most)
+            out = self._refresh_passages(pose, obs.t)
+            if out:
+                return [{"type": "recovery", "t": t, "reason": why, "action": "passage",
+                         "attempt": self.recoveries}, *out]
         ladder = ["other_side", "reroute", "wall_follow_right", "wall_follow_left"]
         while self.recoveries < min(self.p.max_recoveries, len(ladder)):
             step = ladder[self.recoveries]
