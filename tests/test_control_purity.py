@@ -48,14 +48,15 @@ def test_no_forbidden_imports_in_the_sources():
 
 
 def test_importing_the_controllers_loads_neither():
-    # control/kernels.py needs numba, an optional extra: without it, it is the one module
-    # that may fail to import (and then for numba, nothing else)
+    # control/kernels.py and control/plankernels.py need numba, an optional extra: without
+    # it, they are the modules that may fail to import (and then for numba, nothing else)
     code = ("import sys, pkgutil, importlib, nomad_pymunk.control as c\n"
             "for m in pkgutil.iter_modules(c.__path__):\n"
             "    try:\n"
             "        importlib.import_module('nomad_pymunk.control.' + m.name)\n"
             "    except ModuleNotFoundError as e:\n"
-            "        assert m.name == 'kernels' and e.name == 'numba', (m.name, e.name)\n"
+            "        assert m.name in ('kernels', 'plankernels') and e.name == 'numba', "
+            "(m.name, e.name)\n"
             "import nomad_pymunk.control.hybrid\n"
             "bad = [m for m in sys.modules if m.split('.')[0] in ('pymunk', 'pygame')]\n"
             "assert not bad, bad\n")

@@ -57,11 +57,18 @@ try:  # the optional 'fast' extra; without it these functions run as plain Pytho
     #: cast 1.4x slower). The per-shape queries stay calls: inlined too, they doubled the
     #: compile time (~15 s of CPU for the cast alone) for no measurable speed.
     _inl = numba.njit(cache=True, nogil=True, inline="always")
+    #: The C library's hypot (np.hypot's): compiled, numba's math.hypot is it.
+    c_hypot = math.hypot
 except ImportError:  # pragma: no cover - CI has no numba
     def _jit(f):  # type: ignore[no-untyped-def]  # noqa: ANN001, ANN202
         return f
 
     _inl = _jit
+
+    def c_hypot(x: float, y: float) -> float:
+        """The C library's hypot as plain Python: np.hypot (Python's math.hypot is
+        CPython's own algorithm and differs in the last bit now and then)."""
+        return float(np.hypot(x, y))
 
 #: C's DBL_MIN (CPFLOAT_MIN), added to a length before Chipmunk divides by it.
 DBL_MIN = 2.2250738585072014e-308
@@ -662,7 +669,7 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
     near = np.empty(n_p, np.int64)
     n_near = 0
     for k in range(n_p):
-        d0 = math.hypot(px[k] - x, py[k] - y) - pr[k]
+        d0 = c_hypot(px[k] - x, py[k] - y) - pr[k]
         if d0 < reach and d0 > covered[k]:
             near[n_near] = k
             n_near += 1
@@ -679,7 +686,7 @@ def poles_in_cones(hits: np.ndarray, mount: np.ndarray, beams: np.ndarray,
         for q in range(n_near):
             k = near[q]
             vx, vy = px[k] - mx, py[k] - my
-            dist = math.hypot(vx, vy)
+            dist = c_hypot(vx, vy)
             r_echo = dist - pr[k]
             along = vx * cos_ax[i] + vy * sin_ax[i]
             if along >= dist * cos_half and r_echo < hits[b] - 1e-6:
@@ -974,7 +981,7 @@ def near_pieces(cx: np.ndarray, cy: np.ndarray, cr: np.ndarray, x: float, y: flo
         dx, dy = cx[k] - x, cy[k] - y
         if _fmax(abs(dx), abs(dy)) - cr[k] >= beyond:
             continue
-        if math.hypot(dx, dy) - cr[k] < reach:
+        if c_hypot(dx, dy) - cr[k] < reach:
             near[n] = k
             rel[n, 0], rel[n, 1] = dx, dy
             n += 1
