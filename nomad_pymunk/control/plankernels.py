@@ -24,6 +24,12 @@ decided exactly or handed back:
 * **Ties** that Python breaks by an iteration order (two obstacles whose echoes reach
   equally near the start) and driven paths with repeated abscissae (where ``np.interp``
   picks among equal knots) are handed back too.
+
+The union-find of the clusters and the tridiagonal solve of the spline fit are written out
+here again (the first as in :func:`.kernels.components`, the second as
+``spline._tridiagonal_solve``, LAPACK's ``dgtsv`` operation for operation): a cached numba
+function that calls into another module is not recompiled when that module changes, so a
+shared helper could run stale code.
 """
 
 from __future__ import annotations
