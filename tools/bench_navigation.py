@@ -26,7 +26,7 @@ ROOT = Path(__file__).resolve().parent.parent
 sys.path.insert(0, str(ROOT))
 
 from nomad_pymunk import worldfile  # noqa: E402
-from nomad_pymunk.authoring.generate import generate  # noqa: E402
+from nomad_pymunk.authoring.generate import KINDS, generate  # noqa: E402
 from nomad_pymunk.sim import Simulation  # noqa: E402
 
 
@@ -94,7 +94,14 @@ def main() -> int:
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--failures", action="store_true", help="list the runs that did not arrive")
     a = ap.parse_args()
-    kinds = a.families.split(",") if a.families else a.kinds
+    kinds = [k for k in (a.families.split(",") if a.families else a.kinds) if k]
+    bad = [k for k in kinds if k not in KINDS]
+    if bad:
+        ap.error(f"--kinds/--families: no generator {', '.join(map(repr, bad))}; "
+                 f"one of {', '.join(KINDS)} (none: --kinds with no value)")
+    missing = [f for f in a.files if not Path(f).is_file()]
+    if missing:
+        ap.error(f"--files: no such world file {', '.join(missing)}")
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     jobs = [(k, k, i, s) for k in kinds for i in range(a.first_world, a.first_world + a.worlds)
             for s in seeds]
