@@ -11,6 +11,7 @@ import math
 
 import numpy as np
 import pytest
+from test_mcl_kernels import _model  # the same random maps
 
 from nomad_pymunk.localization.likelihood import (
     LikelihoodField,
@@ -19,15 +20,6 @@ from nomad_pymunk.localization.likelihood import (
     SonarLikelihood,
 )
 from nomad_pymunk.sim import mcl_passes
-
-
-def _model(seed: int, res: float) -> SonarLikelihood:
-    rng = np.random.default_rng(seed)
-    polys = []
-    for _ in range(30):
-        (x, y), (w, h) = rng.uniform(0.0, 10.0, 2), rng.uniform(0.05, 1.2, 2)
-        polys.append([(x, y), (x + w, y), (x + w, y + h), (x, y + h)])
-    return SonarLikelihood(LikelihoodField(polys, resolution=res), SonarGeometry.nomad200())
 
 
 def _with(model: SonarLikelihood, fn, *args, compiled: object = None):  # noqa: ANN001, ANN202

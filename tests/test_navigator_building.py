@@ -326,13 +326,9 @@ def _gap_row(gap: float) -> list[dict]:
 def _gap_room(**nav: float):
     """The 10 x 6 m mapped room of :func:`_gap_row` (1.5 m gap), from (1, 3) to (9, 3), with
     ``[controller.navigation]`` values ``nav``."""
-    spec = world(_gap_row(1.5), robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
-                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
-    if not nav:
-        return spec
-    n = spec.controller.navigation.model_copy(update=nav)
-    return spec.model_copy(update={"controller": spec.controller.model_copy(
-        update={"navigation": n})})
+    return world(_gap_row(1.5), robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True},
+                 controller={"navigation": nav})
 
 
 def _run_gap_room(spec) -> tuple[Simulation, dict, list[dict]]:
@@ -407,13 +403,9 @@ def _furniture_row(gap: float, x: float = 5.0) -> np.ndarray:
 
 
 def _room10(**nav: object):
-    spec = world([], robot={"start": [1.0, 5.0], "goal": [9.0, 5.0]},
-                 bounds={"min": [0.0, 0.0], "max": [10.0, 10.0], "mapped": True})
-    if not nav:
-        return spec
-    n = spec.controller.navigation.model_copy(update=nav)
-    return spec.model_copy(update={"controller": spec.controller.model_copy(
-        update={"navigation": n})})
+    return world([], robot={"start": [1.0, 5.0], "goal": [9.0, 5.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 10.0], "mapped": True},
+                 controller={"navigation": nav})
 
 
 def test_a_gap_between_two_pieces_of_furniture_is_a_doorway():
