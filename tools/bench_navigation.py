@@ -4,6 +4,8 @@ and on world files, full noise, default parameters.
     python tools/bench_navigation.py --kinds office corridor scattered maze-lite \
         --worlds 10 --seeds 5 --workers 2 [--files path/*.toml]
     python tools/bench_navigation.py --families office,scattered --worlds 10 --seeds 5
+    python tools/bench_navigation.py --families scattered --worlds 10 --seeds 5 \
+        --set controller.navigation.passage_refresh=true     # a parameter tried on every run
 
 Per family: arrived rate, collisions (runs with any, and total), share of runs keeping the
 C_s in force minus 0.05 m (``min_safety_margin_m >= -0.05``), localisation error median and
@@ -27,13 +29,27 @@ sys.path.insert(0, str(ROOT))
 
 from nomad_pymunk import worldfile  # noqa: E402
 from nomad_pymunk.authoring.generate import KINDS, generate  # noqa: E402
+from nomad_pymunk.errors import UsageError  # noqa: E402
 from nomad_pymunk.sim import Simulation  # noqa: E402
 
 
-def run_one(job: tuple[str, str, int, int]) -> dict:
-    """One run: (family, kind-or-file, index, seed) -> figures."""
-    family, what, index, seed = job
-    spec = worldfile.load(what) if what.endswith(".toml") else generate(what, 0, index)
+def run_spec(kind: str, file: str, sets: dict, index: int = 0) -> worldfile.WorldSpec:
+    """World ``index`` of generator ``kind`` (or, when ``kind`` is empty, the world file
+    ``file``) with the ``--set`` overrides ``sets`` (WorldFileError on a bad one)."""
+    if not kind:
+        return worldfile.load(file, sets)
+    spec = generate(kind, 0, index)
+    if not sets:
+        return spec
+    raw = worldfile.apply_overrides(spec.model_dump(mode="json", exclude_none=True), sets)
+    return worldfile.from_dict(raw, f"{spec.name} with --set")
+
+
+def run_one(job: tuple[str, str, int, int, dict]) -> dict:
+    """One run: (family, kind-or-file, index, seed, --set overrides) -> figures."""
+    family, what, index, seed, sets = job
+    toml = what.endswith(".toml")
+    spec = run_spec("" if toml else what, what if toml else "", sets, index)
     sim = Simulation(spec, seed)
     route_len = None
     t0 = time.perf_counter()
@@ -93,7 +109,14 @@ def main() -> int:
     ap.add_argument("--files", nargs="*", default=[], help="world files (their own family)")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--failures", action="store_true", help="list the runs that did not arrive")
+    ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                    help="override a world key in every run, as nomad-sim run --set, e.g. "
+                    "controller.navigation.probe_distance=1.2")
     a = ap.parse_args()
+    try:
+        sets = worldfile.parse_sets(a.set)
+    except UsageError as e:
+        ap.error(str(e))
     kinds = [k for k in (a.families.split(",") if a.families else a.kinds) if k]
     bad = [k for k in kinds if k not in KINDS]
     if bad:
@@ -102,10 +125,15 @@ def main() -> int:
     missing = [f for f in a.files if not Path(f).is_file()]
     if missing:
         ap.error(f"--files: no such world file {', '.join(missing)}")
+    if sets:  # a bad key or value is a usage error here, not a traceback in a worker
+        try:
+            run_spec(kinds[0] if kinds else "", a.files[0] if a.files else "", sets)
+        except worldfile.WorldFileError as e:
+            ap.error(f"--set: {e}")
     seeds = range(a.first_seed, a.first_seed + a.seeds)
-    jobs = [(k, k, i, s) for k in kinds for i in range(a.first_world, a.first_world + a.worlds)
-            for s in seeds]
-    jobs += [(Path(f).stem, f, 0, s) for f in a.files for s in seeds]
+    jobs = [(k, k, i, s, sets) for k in kinds
+            for i in range(a.first_world, a.first_world + a.worlds) for s in seeds]
+    jobs += [(Path(f).stem, f, 0, s, sets) for f in a.files for s in seeds]
     t0 = time.perf_counter()
     with ProcessPoolExecutor(a.workers) as ex:
         rows = list(ex.map(run_one, jobs))
