@@ -45,3 +45,26 @@ def test_a_set_reaches_every_run():
     spec = bench_navigation.run_spec("scattered", "", {"controller.safety_distance": 0.45})
     assert spec.controller.safety_distance == 0.45
     assert bench_navigation.run_spec("scattered", "", {}).controller.safety_distance == 0.5
+
+
+def test_a_no_op_set_gives_the_same_run():
+    """The world a --set hands a run holds only the keys the generator set plus the one
+    overridden: a default written out would count as set by the world (the navigator then
+    drops its leg departures; measured: scattered 19 -> 12 of 20 arrived with a no-op
+    --set before the fix). 30 s of the same seed give the same true poses."""
+    sys.path.insert(0, str(ROOT / "tools"))
+    try:
+        import bench_navigation
+    finally:
+        sys.path.remove(str(ROOT / "tools"))
+    from nomad_pymunk.sim import Simulation
+
+    poses = []
+    for sets in ({}, {"controller.navigation.stall_time": 6.0}):
+        sim = Simulation(bench_navigation.run_spec("scattered", "", sets), 0)
+        track = []
+        while sim.t < 30.0 and sim.end_reason is None:
+            sim.tick()
+            track.append(sim.robot.pose)
+        poses.append(track)
+    assert poses[0] == poses[1]

@@ -41,7 +41,9 @@ def run_spec(kind: str, file: str, sets: dict, index: int = 0) -> worldfile.Worl
     spec = generate(kind, 0, index)
     if not sets:
         return spec
-    raw = worldfile.apply_overrides(spec.model_dump(mode="json", exclude_none=True), sets)
+    # only the keys the generator set: a key written out is one the world "sets" (the
+    # navigator keeps its leg departures only for keys a world leaves out)
+    raw = worldfile.apply_overrides(spec.model_dump(mode="json", exclude_unset=True), sets)
     return worldfile.from_dict(raw, f"{spec.name} with --set")
 
 
