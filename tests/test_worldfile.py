@@ -340,3 +340,31 @@ def test_overlaps_extents_and_buffers() -> None:
     free = spec.model_copy(update={"bounds": None})
     assert geometry.world_extent(free, 1.0) == pytest.approx((-1.0, -2.5, 7.0, 2.0))
     assert geometry.world_extent(free, 1.0, bounds_only=True) == geometry.world_extent(free, 1.0)
+
+
+def test_to_toml_keeps_a_key_the_world_sets_at_its_default():
+    """``controller.oa_tangent = 0.0`` is the default, and still a choice: the navigator
+    departs from a [controller] key only where the world leaves it out. Written back and
+    read again, the world drives as the original (the same poses over 20 s of a mapped
+    room), and not as the world without that line, which takes the navigator's 90 deg."""
+    from nomad_pymunk.authoring.generate import generate
+    from nomad_pymunk.sim import Simulation
+
+    base = worldfile.to_toml(generate("scattered", 0, 0))
+    chosen = base.replace("[robot]", "[controller]\noa_tangent = 0.0\n\n[robot]", 1)
+    spec = worldfile.loads(chosen)
+    again = worldfile.loads(worldfile.to_toml(spec))
+    assert again == spec
+    assert "oa_tangent" in again.controller.model_fields_set
+
+    def poses(s) -> list:
+        sim = Simulation(s, 0)
+        out = []
+        while sim.t < 20.0 and sim.end_reason is None:
+            sim.tick()
+            out.append(sim.robot.pose)
+        return out
+
+    kept = poses(spec)
+    assert poses(again) == kept
+    assert poses(worldfile.loads(base)) != kept

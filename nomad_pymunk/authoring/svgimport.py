@@ -264,7 +264,8 @@ def cmd_import_svg(args: argparse.Namespace) -> int:
                          f"{imp.found_text()}; skipped: {skipped}. Give --allow-empty to "
                          "write the world anyway")
     if args.merge:
-        data = load_world(args.merge).model_dump(mode="json")
+        # the keys the world sets only: a default written out would count as set
+        data = load_world(args.merge).model_dump(mode="json", exclude_unset=True)
         first = len(data["obstacle"])
         data["obstacle"] += imp.obstacles
         if args.name:

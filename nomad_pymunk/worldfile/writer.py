@@ -6,19 +6,33 @@ from typing import Any
 
 from .schema import WorldSpec
 
+_SECTIONS = ("robot", "controller", "sonar", "odometry", "sim", "bounds", "map", "localization")
+
 
 def to_toml(spec: WorldSpec) -> str:
-    """Write a WorldSpec back as TOML (only what differs from the defaults, plus the
-    required keys), so that ``load(to_toml(s)) == s``."""
+    """Write a WorldSpec back as TOML (what differs from the defaults, what the world set
+    even at its default value, plus the required keys), so that ``load(to_toml(s)) == s``
+    and a section's key the world set stays set: the navigator keeps its leg departures
+    (``oa_tangent``, ...) only for the ``[controller]`` keys a world leaves out, so a world
+    setting ``oa_tangent = 0.0`` (the paper's eq. (3), the default) must keep that line."""
     data = spec.model_dump(exclude_defaults=True, mode="json")
+    given = spec.model_dump(exclude_unset=True, mode="json")
+    for section in _SECTIONS:
+        if not isinstance(given.get(section), dict):
+            continue
+        extra = {k: v for k, v in given[section].items()
+                 if k not in data.get(section, {}) and v is not None and not isinstance(v, dict)}
+        if extra:
+            order = list(type(getattr(spec, section)).model_fields)
+            both = {**data.get(section, {}), **extra}
+            data[section] = {k: both[k] for k in order if k in both}
     data.setdefault("robot", {})
     data["robot"]["start"] = list(spec.robot.start)
     data["robot"]["goal"] = list(spec.robot.goal)
     lines = [f"name = {toml_value(spec.name)}"]
     if spec.description:
         lines.append(f"description = {toml_value(spec.description)}")
-    for section in ("robot", "controller", "sonar", "odometry", "sim", "bounds", "map",
-                    "localization"):
+    for section in _SECTIONS:
         if section in data and data[section]:
             lines.append(f"\n[{section}]")
             lines += [f"{k} = {toml_value(v)}" for k, v in data[section].items()]
