@@ -356,6 +356,27 @@ def test_a_gap_between_furniture_wider_than_2_c_s_is_driven_through():
     assert not [e for e in events if e["type"] in ("reroute", "recovery")]
 
 
+# Open (issue 13): a gap between two pieces of furniture the robot does not know, narrower
+# than about 1.2 m, is not driven even when it is the only way. Measured on this room, seeds
+# 0-2, noise off / on: 0.85 m 0/3 and 0/3 arrived, 1.0 m 0/3 and 0/3, 1.2 m 2/3 and 2/3,
+# 1.5 m arrives (above). The cones put the boxes' corners 0.15-0.2 m into the gap from 1 m
+# (overlap echoes) and guesses across it, so the legs' planner, its clusters linked at
+# 2 C_s = 1 m, sees one obstacle and goes round the row into the mapped ends; the passage
+# rules (a lowered C_s, its link with it) act only where the route already knows the gap.
+# Tried and measured no better (scattered sets 1 and 2, 50 runs each; the first also on
+# this room): carving with the beams the map explains too, no re-route while the gap is
+# more than 1.2 m away, the legs' planner ruling out sides into the map, leg_map_range 1.0
+# to 1.8 m (every change moves which 2-5 scattered runs fail; none reaches 95%).
+# Strict: a fix makes these XPASS and the marker must go.
+@pytest.mark.xfail(strict=True, reason="a 1 m gap between unknown furniture is not driven")
+@pytest.mark.parametrize("noise", [False, True])
+def test_a_one_metre_gap_between_unknown_furniture_is_driven_through(noise):
+    spec = world(_gap_row(1.0), noise=noise, robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    _, s, _ = _run_gap_room(spec)
+    assert s["arrived"] and s["collisions"] == 0, s["end_reason"]
+
+
 def test_reroute_through_a_gap_the_legs_pass_rather_than_round_the_room():
     """Among the re-route's three widths (C_s + 0.05 m from the furniture, C_s - 0.02 m
     from its echoes, the inflation alone) the widest that is no long detour is taken: a
