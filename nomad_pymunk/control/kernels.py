@@ -428,6 +428,104 @@ def forward_gap(r: np.ndarray, b: np.ndarray, turret: float, max_range: float, f
 
 
 @_jit
+def hidden_beams(r: np.ndarray, b: np.ndarray, x: float, y: float, th: float, turret: float,
+                 max_range: float, off: np.ndarray, grid: np.ndarray, x0: float, y0: float,
+                 res: float, tol0: float, slack: float, hide: np.ndarray) -> int:
+    """The beams :meth:`.navigator.Navigator._hide_mapped` hides, into ``hide`` (bool, the
+    size of ``r``); returns how many. Ranges ``r`` (m) and bearings ``b`` (rad) at the pose
+    ``x, y`` (m), ``th`` (rad); ``off``: the arc's offsets across the cone (rad); ``grid``:
+    the route map's distance field (origin ``x0, y0``, cells of ``res``, m) read as
+    :meth:`.route.RouteMap.clearance_at` reads it (:func:`_bilinear_at`). A beam with an echo
+    is hidden when the least clearance over its arc points ``(x + (r + turret) cos(th + b +
+    o), ...)`` is below ``tol0 + slack (r + turret)``, numpy's ``min`` (a nan wins). The
+    numpy code's floats in its order, for a beam with no echo nothing (its row is masked
+    there)."""
+    no_echo = max_range - 1e-6
+    count = 0
+    for i in range(r.size):
+        hide[i] = False
+        if not r[i] < no_echo:
+            continue
+        d = r[i] + turret
+        base = th + b[i]
+        best = np.inf
+        for k in range(off.size):
+            a = base + off[k]
+            px = x + d * math.cos(a)
+            py = y + d * math.sin(a)
+            c = _bilinear_at(grid, (py - y0) / res - 0.5, (px - x0) / res - 0.5, -1.0)
+            if c < best or c != c:
+                best = c
+                if c != c:
+                    break
+        if best < tol0 + slack * d:
+            hide[i] = True
+            count += 1
+    return count
+
+
+@_jit
+def echo_arcs(r: np.ndarray, b: np.ndarray, fresh: np.ndarray, x: float, y: float,
+              th: float, turret: float, max_range: float, off: np.ndarray,
+              out: np.ndarray) -> int:
+    """:func:`.navigator.echo_arcs` into ``out`` ((n k, 2) for n beams and k offsets
+    ``off``, rad): the arc points of the fresh readings with an echo, in beam order, the
+    numpy code's floats; returns how many rows it wrote."""
+    no_echo = max_range - 1e-6
+    m = 0
+    for i in range(r.size):
+        if not (r[i] < no_echo and fresh[i]):
+            continue
+        d = r[i] + turret
+        base = th + b[i]
+        for k in range(off.size):
+            a = base + off[k]
+            out[m, 0] = x + d * math.cos(a)
+            out[m, 1] = y + d * math.sin(a)
+            m += 1
+    return m
+
+
+@_jit
+def keep_speed(points: np.ndarray, x: float, y: float, c: float, s: float, target: float,
+               floor: float, decel: float, rate: float) -> float:
+    """:func:`.navigator.keep_speed` over echo ``points`` ((k, 2), m) at the position ``x,
+    y`` (m) with the heading's cosine and sine ``c, s``: the same floats (the minimum of
+    each set as numpy's ``min``, a nan wins), m/s, inf when no point constrains."""
+    gap = np.inf
+    cap = np.inf
+    n_out = n_in = 0
+    for q in range(points.shape[0]):
+        dx, dy = points[q, 0] - x, points[q, 1] - y
+        a = c * dx + s * dy
+        lat = c * dy - s * dx
+        if not a > 0.0:
+            continue
+        r = math.hypot(a, lat)
+        if r >= target and abs(lat) < target:
+            g = a - math.sqrt(target * target - lat * lat)
+            if n_out == 0 or g < gap or g != g:
+                if gap == gap:
+                    gap = g
+            n_out += 1
+        elif r < target:
+            e = r - floor
+            if 0.0 >= e:  # numpy's maximum(0.0, e): 0.0 on ties, a nan passes
+                e = 0.0
+            v = rate * e * r / a
+            if n_in == 0 or v < cap or v != v:
+                if cap == cap:
+                    cap = v
+            n_in += 1
+    best = math.inf
+    if n_out:
+        best = math.sqrt(2.0 * decel * max(0.0, gap))
+    if n_in:
+        best = min(best, cap)
+    return best
+
+
+@_jit
 def upper_chain(sx: np.ndarray, sy: np.ndarray) -> np.ndarray:
     """The monotone chain of :func:`.viapoints.upper_hull` over points already sorted by
     x, then by y falling (``sx``, ``sy``, m): the upper hull's vertices (m, 2), the same

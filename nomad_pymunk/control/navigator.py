@@ -113,6 +113,7 @@ lines; the route planning itself is in route.py and its helpers.
 from __future__ import annotations
 
 import dataclasses
+import functools
 import math
 from collections import deque
 from dataclasses import dataclass
@@ -123,6 +124,7 @@ import shapely
 from scipy import ndimage
 
 from ..geometry import wrap_angle
+from . import jit
 from .avoidance import forward_gap, guard_speed
 from .base import Action, ControllerContext, Observation, saturate
 from .bug2 import follow_heading, gap_toward, heading_rate, nearest_boundary
@@ -182,13 +184,32 @@ def echo_arcs(obs: Observation, samples: int = 5) -> np.ndarray:
     (``firing = "sequential"``): taken at an earlier pose, they would be placed from this one
     (the C_s guard keeps the arcs of the last ``keep_memory`` s, 0.5 s, longer than the
     sequential ring's 0.4 s cycle)."""
+    compiled = jit.kernels()
+    if compiled is not None:  # the same points in one pass (the numpy code's 15 calls: 25 us)
+        r = np.ascontiguousarray(obs.ranges, dtype=np.float64)
+        out = np.empty((r.size * samples, 2))
+        x, y, th = obs.pose
+        m = compiled.echo_arcs(r, np.ascontiguousarray(obs.bearings, dtype=np.float64),
+                               np.ascontiguousarray(obs.fresh, dtype=np.bool_), x, y, th,
+                               obs.turret_radius, obs.max_range, arc_offsets(samples, obs.fov),
+                               out)
+        return out[:m]
     echo = (obs.ranges < obs.max_range - 1e-6) & obs.fresh
     if not echo.any():
         return np.zeros((0, 2))
     x, y, th = obs.pose
     d = (obs.ranges[echo] + obs.turret_radius)[:, None]
-    ang = th + obs.bearings[echo][:, None] + np.linspace(-0.5, 0.5, samples)[None, :] * obs.fov
+    ang = th + obs.bearings[echo][:, None] + arc_offsets(samples, obs.fov)[None, :]
     return np.column_stack([(x + d * np.cos(ang)).ravel(), (y + d * np.sin(ang)).ravel()])
+
+
+@functools.lru_cache(maxsize=8)
+def arc_offsets(samples: int, fov: float) -> np.ndarray:
+    """``np.linspace(-0.5, 0.5, samples) * fov``: the offsets (rad) of a reading's arc
+    points across its cone of ``fov`` rad, computed once (read-only)."""
+    off = np.linspace(-0.5, 0.5, samples) * fov
+    off.flags.writeable = False
+    return off
 
 
 def keep_speed(points: np.ndarray, pose: tuple[float, float, float], target: float,
@@ -210,8 +231,12 @@ def keep_speed(points: np.ndarray, pose: tuple[float, float, float], target: flo
     if not len(points):
         return math.inf
     x, y, th = pose
-    dx, dy = points[:, 0] - x, points[:, 1] - y
     c, s = math.cos(th), math.sin(th)
+    compiled = jit.kernels()
+    if compiled is not None:  # the same floats in one pass (the numpy code's: 25 us)
+        return compiled.keep_speed(np.ascontiguousarray(points, dtype=np.float64), x, y, c, s,
+                                   target, floor, decel, rate)
+    dx, dy = points[:, 0] - x, points[:, 1] - y
     a, lat = c * dx + s * dy, c * dy - s * dx
     r = np.hypot(a, lat)
     ahead = a > 0.0
@@ -716,12 +741,23 @@ class Navigator:
         the pose is an estimate) of its reading's arc (the cone at that range, 5 samples)."""
         assert self.map is not None
         x, y, th = obs.pose
+        compiled = jit.kernels()
+        if compiled is not None:  # the same floats in one pass (the numpy code's: 45 us)
+            m = self.map
+            hide = np.empty(len(obs.ranges), dtype=np.bool_)
+            if not compiled.hidden_beams(
+                    np.ascontiguousarray(obs.ranges, dtype=np.float64),
+                    np.ascontiguousarray(obs.bearings, dtype=np.float64), x, y, th,
+                    obs.turret_radius, obs.max_range, arc_offsets(5, obs.fov), m.sdf, m._x0,
+                    m._y0, m.resolution, self.p.unmapped_tolerance, self._heading_slack(),
+                    hide):
+                return obs
+            return dataclasses.replace(obs, fresh=obs.fresh & ~hide)
         r = obs.ranges + obs.turret_radius
         echo = obs.ranges < obs.max_range - 1e-6
         if not echo.any():
             return obs
-        off = np.linspace(-0.5, 0.5, 5) * obs.fov
-        ang = th + obs.bearings[:, None] + off[None, :]
+        ang = th + obs.bearings[:, None] + arc_offsets(5, obs.fov)[None, :]
         px = x + r[:, None] * np.cos(ang)
         py = y + r[:, None] * np.sin(ang)
         c = self.map.clearance_at(np.column_stack([px.ravel(), py.ravel()]))
