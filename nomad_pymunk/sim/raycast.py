@@ -577,6 +577,13 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
         t_bb, k = entry[q], entry_k[q]
         if not t_bb < _fmin(1.0, second) + SLACK:
             break
+        # Nor does a shape entered beyond the best hit (and its entry) by 2 SLACK change the
+        # answer: its hit, if any, lies beyond both by more than SLACK, so it neither beats
+        # the best nor decides ``safe`` below (a second hit there leaves it as it is). The
+        # shapes behind the first wall were most of a scan's hit tests (warehouse: 14
+        # entries a ray).
+        if t_bb > best + 2.0 * SLACK and t_bb > best_bb + 2.0 * SLACK:
+            break
         entry[q] = math.inf
         g = r2 + SLACK
         inside = (bb[k, 0] - g <= ax and ax <= bb[k, 2] + g and bb[k, 1] - g <= ay
