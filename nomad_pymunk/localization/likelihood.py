@@ -535,7 +535,13 @@ class SonarLikelihood:
         the caller has them (the same numbers either way). Zeros when no reading carries
         evidence.
         """
-        beams = self.used(ranges, fresh)
+        return self.beams_log_likelihood(particles, ranges, self.used(ranges, fresh), trig)
+
+    def beams_log_likelihood(self, particles: np.ndarray, ranges: np.ndarray,
+                             beams: np.ndarray,
+                             trig: tuple[np.ndarray, np.ndarray] | None = None) -> np.ndarray:
+        """:meth:`log_likelihood` of the readings ``beams`` (ascending indices of
+        :meth:`used` readings, intp), as ``fresh`` = those beams gives it."""
         n = particles.shape[0]
         if beams.size == 0:
             return np.zeros(n)

@@ -91,14 +91,23 @@ def estimate(particles: np.ndarray, weights: np.ndarray,
 
     trig: cos and sin of ``particles[:, 2]`` when the caller has them already (the filter
     estimates the same particles twice an update); computed here otherwise."""
-    w = weights / weights.sum()
+    return _estimate(particles, weights / weights.sum(), trig)
+
+
+def _estimate(particles: np.ndarray, w: np.ndarray,
+              trig: tuple[np.ndarray, np.ndarray] | None, spread: bool = True
+              ) -> tuple[tuple[float, float, float], float, float]:
+    """:func:`estimate` with the weights ``w`` normalised already; without ``spread`` the
+    pose only (both spreads nan: the filter's prior needs no more)."""
     x, y, th = particles[:, 0], particles[:, 1], particles[:, 2]
     mx, my = float(w @ x), float(w @ y)
-    var = float(w @ ((x - mx) ** 2 + (y - my) ** 2))
     cos_th, sin_th = trig if trig is not None else (np.cos(th), np.sin(th))
     cs, sn = float(w @ cos_th), float(w @ sin_th)
-    R = min(1.0, math.hypot(cs, sn))
     mt = math.atan2(sn, cs)
+    if not spread:
+        return (mx, my, mt), math.nan, math.nan
+    var = float(w @ ((x - mx) ** 2 + (y - my) ** 2))
+    R = min(1.0, math.hypot(cs, sn))
     s_t = math.sqrt(-2.0 * math.log(R)) if R > 0.0 else math.inf
     return (mx, my, mt), math.sqrt(max(var, 0.0)), s_t
 
@@ -155,7 +164,8 @@ class MonteCarloLocalization:
         """cos and sin of the particles' headings kept from the last update, if the
         particles still have those headings (None: compute them)."""
         t = self._trig
-        if t is None or not np.array_equal(t[0], self.particles[:, 2]):
+        # np.array_equal's test without its Python-level wrapper (the shapes are equal)
+        if t is None or not (t[0] == self.particles[:, 2]).all():
             return None
         return t[1], t[2]
 
@@ -194,23 +204,23 @@ class MonteCarloLocalization:
         trig = ((self._moved[0].copy(), self._moved[1].copy()) if moved_trig
                 else (np.cos(th), np.sin(th)))
         if beams.size:
-            prior, _, _ = estimate(self.particles, self.weights, trig)
+            prior, _, _ = _estimate(self.particles, self.weights / self.weights.sum(), trig,
+                                    spread=False)
             short = self.model.unexpected_short(prior, ranges, beams)
             rejected = int(short.sum())
             beams = beams[~short]
         sensed = beams.size > 0
-        if sensed:
-            use = np.zeros(n_beams, dtype=bool)
-            use[beams] = True
-            ll = self.model.log_likelihood(self.particles, ranges, use, trig)
+        if sensed:  # the readings of ``beams``, as log_likelihood(..., fresh=those) uses them
+            ll = self.model.beams_log_likelihood(self.particles, ranges, beams, trig)
             lw = np.log(self.weights) + ll
             lw -= lw.max()
             w = np.exp(lw)
             self.weights = w / w.sum()
         self._since_d[due] = 0.0  # max-range readings too: they were looked at
         self._since_a[due] = 0.0
-        ess = effective_sample_size(self.weights)
-        pose, s_xy, s_th = estimate(self.particles, self.weights, trig)
+        w = self.weights / self.weights.sum()  # as both functions normalise them
+        ess = float(1.0 / np.dot(w, w))  # effective_sample_size(self.weights)
+        pose, s_xy, s_th = _estimate(self.particles, w, trig)  # estimate(...)
         resampled = ess < self.resample_fraction * self.n
         if resampled:
             idx = low_variance_resample(self.weights, self.rng)

@@ -95,7 +95,9 @@ def odometry_increment(prev: tuple[float, float, float], cur: tuple[float, float
     robot frame of ``prev``: (dx forward m, dy left m, dtheta rad)."""
     c, s = math.cos(prev[2]), math.sin(prev[2])
     gx, gy = cur[0] - prev[0], cur[1] - prev[1]
-    dth = float(wrap(cur[2] - prev[2]))
+    # wrap() on a Python float: Python's float % is numpy's remainder, the same float
+    # (no 0-d arrays: 2 us an update)
+    dth = (float(cur[2] - prev[2]) + math.pi) % (2.0 * math.pi) - math.pi
     return c * gx + s * gy, -s * gx + c * gy, dth
 
 
