@@ -82,3 +82,58 @@ def test_compiled_hidden_beams_are_numpys(monkeypatch: pytest.MonkeyPatch) -> No
     hidden = sum(np.frombuffer(f, bool).sum() < o.fresh.sum()
                  for f, o in zip(compiled, scans, strict=True))
     assert hidden > 50  # the test hid beams
+
+
+def test_the_observation_copy_is_replaces() -> None:
+    """The navigator's written-out copy of an observation (``_observation``) carries every
+    field, as ``dataclasses.replace`` does."""
+    import dataclasses
+
+    from nomad_pymunk.control.navigator import _observation
+
+    o = _scan(np.random.default_rng(1), t=3.5)
+    o = dataclasses.replace(o, range_sigma=0.01, range_quantum=0.0254)
+    assert len(dataclasses.fields(Observation)) == 13
+    assert _observation(o) == dataclasses.replace(o)
+    fresh = ~o.fresh
+    for kw in ({"fresh": fresh}, {"goal": (1.0, 2.0)},
+               {"goal": (1.0, 2.0), "goal_tolerance": 0.05}):
+        a, b = _observation(o, **kw), dataclasses.replace(o, **kw)
+        assert all(getattr(a, f.name) is getattr(b, f.name)
+                   for f in dataclasses.fields(Observation))
+
+
+def test_compiled_blind_and_nearest_are_numpys(monkeypatch: pytest.MonkeyPatch) -> None:
+    """:func:`blind_ahead` and the nearest echo of ``_c_s_force``, compiled and not: also
+    for readings at the blanking range and bearings beyond +-pi."""
+    from nomad_pymunk.control.navigator import blind_ahead
+
+    rng = np.random.default_rng(3)
+    scans = []
+    for i in range(400):
+        o = _scan(rng)
+        r = o.ranges.copy()
+        r[rng.random(N) < 0.1] = 0.15  # blanked
+        if i % 3 == 0:
+            r[:] = 6.5  # no echo at all
+        b = rng.uniform(-8.0, 8.0, N) if i % 2 else BEARINGS
+        scans.append(Observation(o.t, r, b, o.fov, 0.15, 6.5, 0.225, o.fresh, o.pose,
+                                 o.goal, 0.1))
+    sim = Simulation(world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                           bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True}), 0)
+    sim.tick()
+    nav = sim.controller
+    from nomad_pymunk.control import navigator
+
+    # the nearest echo (m from the centre) that _c_s_force hands restore_c_s
+    monkeypatch.setattr(navigator, "restore_c_s", lambda leg, prev, nearest, rise: nearest)
+
+    def run() -> list[tuple[bool, bool, float]]:
+        return [(blind_ahead(o), blind_ahead(o, 0.3), nav._c_s_force(o)) for o in scans]
+
+    compiled = run()
+    _numpy(monkeypatch)
+    assert run() == compiled
+    assert {b for b, _, _ in compiled} == {True, False}
+    assert math.inf in {c for _, _, c in compiled}
+    assert len({c for _, _, c in compiled}) > 30

@@ -526,6 +526,29 @@ def keep_speed(points: np.ndarray, x: float, y: float, c: float, s: float, targe
 
 
 @_jit
+def nearest_echo(r: np.ndarray, max_range: float) -> float:
+    """The least of the ranges ``r`` (m) below ``max_range - 1e-6`` (an echo), inf when
+    none: :meth:`.navigator.Navigator._c_s_force`'s ``ranges[echo].min()``."""
+    no_echo = max_range - 1e-6
+    best = np.inf
+    for i in range(r.size):
+        if r[i] < no_echo and r[i] < best:
+            best = r[i]
+    return best
+
+
+@_jit
+def blind_ahead(r: np.ndarray, b: np.ndarray, lim: float, bearing: float) -> bool:
+    """:func:`.navigator.blind_ahead`: a range ``r`` (m) at most ``lim`` on a beam whose
+    bearing ``b`` (rad, wrapped as :func:`..geometry.wrap_angle`, Python's float %) is
+    within ``bearing`` of the heading."""
+    for i in range(r.size):
+        if r[i] <= lim and abs((b[i] + math.pi) % (2.0 * math.pi) - math.pi) <= bearing:
+            return True
+    return False
+
+
+@_jit
 def upper_chain(sx: np.ndarray, sy: np.ndarray) -> np.ndarray:
     """The monotone chain of :func:`.viapoints.upper_hull` over points already sorted by
     x, then by y falling (``sx``, ``sy``, m): the upper hull's vertices (m, 2), the same

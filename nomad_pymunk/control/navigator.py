@@ -173,6 +173,11 @@ def blind_ahead(obs: Observation, bearing: float = BLIND_BEARING) -> bool:
     (0.375 m from the centre for the Nomad), its true range unknown, so the speed guard's
     gap (:func:`~.avoidance.forward_gap`) overstates the room ahead; driving on is blind."""
     lim = obs.min_range + 1e-3
+    compiled = jit.kernels()
+    if compiled is not None and len(obs.ranges) == len(obs.bearings):  # one pass: 5 us less
+        return compiled.blind_ahead(np.ascontiguousarray(obs.ranges, dtype=np.float64),
+                                    np.ascontiguousarray(obs.bearings, dtype=np.float64),
+                                    lim, bearing)
     return any(r <= lim and abs(wrap_angle(b)) <= bearing
                for r, b in zip(obs.ranges, obs.bearings, strict=True))
 
@@ -210,6 +215,19 @@ def arc_offsets(samples: int, fov: float) -> np.ndarray:
     off = np.linspace(-0.5, 0.5, samples) * fov
     off.flags.writeable = False
     return off
+
+
+def _observation(obs: Observation, fresh: np.ndarray | None = None,
+                 goal: tuple[float, float] | None = None,
+                 goal_tolerance: float | None = None) -> Observation:
+    """``dataclasses.replace(obs, ...)`` of the fields the navigator changes (None: kept),
+    written out: half the cost of replace's generic copy, twice a tick
+    (tests/test_navigator_kernels.py checks that it copies every field)."""
+    return type(obs)(obs.t, obs.ranges, obs.bearings, obs.fov, obs.min_range, obs.max_range,
+                     obs.turret_radius, obs.fresh if fresh is None else fresh, obs.pose,
+                     obs.goal if goal is None else goal,
+                     obs.goal_tolerance if goal_tolerance is None else goal_tolerance,
+                     obs.range_sigma, obs.range_quantum)
 
 
 def keep_speed(points: np.ndarray, pose: tuple[float, float, float], target: float,
@@ -752,7 +770,7 @@ class Navigator:
                     m._y0, m.resolution, self.p.unmapped_tolerance, self._heading_slack(),
                     hide):
                 return obs
-            return dataclasses.replace(obs, fresh=obs.fresh & ~hide)
+            return _observation(obs, fresh=obs.fresh & ~hide)
         r = obs.ranges + obs.turret_radius
         echo = obs.ranges < obs.max_range - 1e-6
         if not echo.any():
@@ -766,7 +784,7 @@ class Navigator:
         hide = echo & explained
         if not hide.any():
             return obs
-        return dataclasses.replace(obs, fresh=obs.fresh & ~hide)
+        return _observation(obs, fresh=obs.fresh & ~hide)
 
     def _heading_slack(self) -> float:
         """:data:`HEADING_SLACK` (rad) while the current or the next leg is narrow on the
@@ -801,9 +819,8 @@ class Navigator:
     def _leg_obs(self, obs: Observation) -> Observation:
         leg = self.legs[self.leg]
         if leg.final:
-            return dataclasses.replace(obs, goal=leg.end)
-        return dataclasses.replace(obs, goal=leg.end, goal_tolerance=min(obs.goal_tolerance,
-                                                                          0.05))
+            return _observation(obs, goal=leg.end)
+        return _observation(obs, goal=leg.end, goal_tolerance=min(obs.goal_tolerance, 0.05))
 
     def _passed(self, pose: Point) -> bool:
         """Whether the current (intermediate) leg's end is passed (module docstring)."""
@@ -1039,23 +1056,25 @@ class Navigator:
             h.popleft()
         p = self.p
         rest = h[-1][4]
+        stall_time, loop_time = p.stall_time, p.loop_time
         for t0, x0, y0, d0, rest0 in h:
             age = t - t0
-            if age < p.stall_time - 1e-9:
+            if age < stall_time - 1e-9:
                 break
+            at_stall, at_loop = abs(age - stall_time) < 0.06, abs(age - loop_time) < 0.06
+            if not (at_stall or at_loop):  # no test below can pass (~20 entries a tick)
+                continue
             moved, drove = math.hypot(x - x0, y - y0), self._driven - d0
-            if abs(age - p.stall_time) < 0.06 and moved < p.stall_distance \
-                    and drove < p.loop_travel:
+            if at_stall and moved < p.stall_distance and drove < p.loop_travel:
                 return "stalled"
             # dithering: the simulator calls a place revisited after 15 s with the path
             # since >= 3x the farthest excursion looping; this sees it in stall_time
-            if abs(age - p.stall_time) < 0.06 and moved < p.loop_radius \
-                    and rest > rest0 - p.loop_radius:
+            if at_stall and moved < p.loop_radius and rest > rest0 - p.loop_radius:
                 return "no progress"
             # back where it was without getting nearer along the route (a re-route that turns
             # back shortens the route to drive: that is progress, not a loop)
-            if abs(age - p.loop_time) < 0.06 and moved < p.loop_radius \
-                    and drove >= p.loop_travel and rest > rest0 - p.loop_radius:
+            if at_loop and moved < p.loop_radius and drove >= p.loop_travel \
+                    and rest > rest0 - p.loop_radius:
                 return "looping"
         return None
 
@@ -1304,8 +1323,15 @@ class Navigator:
         sent on the last tick allow (:func:`restore_c_s`)."""
         leg = self._c_s_now()
         leg = self.c_s if math.isnan(leg) else leg
-        echo = obs.ranges < obs.max_range - 1e-6
-        nearest = float(obs.ranges[echo].min()) + obs.turret_radius if echo.any() else math.inf
+        compiled = jit.kernels()
+        if compiled is not None:  # the least echo in one pass (the numpy code's: 5 us)
+            least = compiled.nearest_echo(np.ascontiguousarray(obs.ranges, dtype=np.float64),
+                                          obs.max_range)
+            nearest = least + obs.turret_radius if least < math.inf else math.inf
+        else:
+            echo = obs.ranges < obs.max_range - 1e-6
+            nearest = (float(obs.ranges[echo].min()) + obs.turret_radius if echo.any()
+                       else math.inf)
         rise = abs(self._v_prev) * max(0.0, obs.t - self._c_s_t)
         self._c_s_t = obs.t
         return restore_c_s(leg, self._c_s_prev, nearest, rise)
