@@ -401,6 +401,39 @@ def poly_hit(verts: np.ndarray, norms: np.ndarray, lo: int, hi: int, pr: float, 
     return hit
 
 
+#: How far (in alpha) beyond the best hit :func:`poly_entry_bound` must put a polygon for
+#: :func:`first_hit` to skip it: far above the bound's rounding (1e-12 at the faces it
+#: reads) and a grazing corner hit's (1e-8).
+BOUND_SLACK = 1e-6
+#: The faces :func:`poly_entry_bound` reads: the ray approaching them at this fraction of
+#: its length or more (0.06 deg and up), so that their crossing is well conditioned.
+BOUND_MIN_APPROACH = 1e-3
+
+
+@_inl
+def poly_entry_bound(verts: np.ndarray, norms: np.ndarray, lo: int, hi: int, pr: float,
+                     ax: float, ay: float, bx: float, by: float, r2: float) -> float:
+    """A lower bound on the alpha at which the ray a -> b of sweep radius ``r2`` meets the
+    convex polygon ``verts[lo:hi]`` of radius ``pr`` (:func:`poly_hit`'s alpha, faces or
+    bevelled corners): the latest crossing of a face plane grown by ``pr + r2`` that a
+    starts outside of, over the faces it approaches at ``BOUND_MIN_APPROACH`` of its length
+    or more (the polygon grown by ``pr + r2``, corners and all, lies inside every such
+    plane); -inf when no face counts."""
+    rsum = pr + r2
+    dx, dy = bx - ax, by - ay
+    need = BOUND_MIN_APPROACH * math.sqrt(dx * dx + dy * dy)
+    lb = -math.inf
+    for v in range(lo, hi):
+        nx, ny = norms[v, 0], norms[v, 1]
+        d = (ax - verts[v, 0]) * nx + (ay - verts[v, 1]) * ny - rsum
+        den = -(dx * nx + dy * ny)
+        if d >= 0.0 and den >= need:
+            t = d / den
+            if t > lb:
+                lb = t
+    return lb
+
+
 @_inl
 def closest_on_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float
                        ) -> tuple[float, float]:
@@ -588,6 +621,13 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
         g = r2 + SLACK
         inside = (bb[k, 0] - g <= ax and ax <= bb[k, 2] + g and bb[k, 1] - g <= ay
                   and ay <= bb[k, 3] + g)
+        if best_k >= 0 and not inside and kind[k] == POLY:
+            # A polygon whose faces put its hit beyond the best by BOUND_SLACK changes
+            # nothing either (as above); its box is a loose bound (a rack's long pieces).
+            lb = poly_entry_bound(verts, norms, vptr[k], vptr[k + 1], rad[k], ax, ay, bx, by,
+                                  r2)
+            if lb > best + BOUND_SLACK and lb > best_bb + BOUND_SLACK:
+                continue
         if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ax, ay, bx, by, r2, inside,
                          tmp, 10):
             continue
