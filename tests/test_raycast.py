@@ -293,3 +293,41 @@ def test_a_ring_among_many_thin_pieces_reads_what_chipmunk_reads() -> None:
         x, y, th = float(rng.uniform(1, 23)), float(rng.uniform(1, 23)), float(rng.uniform(-3, 3))
         other.rng.bit_generator.state = ring.rng.bit_generator.state
         assert ring.scan(x, y, th)[0].tobytes() == other.scan(x, y, th)[0].tobytes()
+
+
+@pytest.mark.skipif(not COMPILED, reason="numba not installed: the kernels are off")
+def test_rays_on_shared_corners_read_what_chipmunk_reads() -> None:
+    """Blocks of squares sharing edges and corners (a rasterised floor plan, such as the
+    warehouse map): rays that meet several pieces at one corner are ties for the tree's
+    order, which :func:`raycast.tie_answer` settles when every piece gives the same hit; the
+    readings are Chipmunk's, and fewer beams are read by hand."""
+    obs = [{"polygon": [[x, y], [x + 0.25, y], [x + 0.25, y + 0.25], [x, y + 0.25]]}
+           for x0, y0 in ((2.0, 2.0), (5.0, 4.5), (1.5, 5.5))
+           for x in np.arange(x0, x0 + 1.0, 0.25).tolist()
+           for y in np.arange(y0, y0 + 1.5, 0.25).tolist()]
+    spec = worldfile.from_dict({
+        "name": "corners", "robot": {"start": [0.4, 0.4], "goal": [7.6, 7.6]},
+        "obstacle": obs, "bounds": {"min": [0.0, 0.0], "max": [8.0, 8.0]}})
+    a, b, world = _ring_pair(spec, 0)
+    rng = np.random.default_rng(0)
+    t, sp = a._table, a.spec
+    ties = settled = poses = 0
+    while poses < 400:
+        x, y = (np.round(rng.uniform(0.3, 7.7, 2) / 0.125) * 0.125).tolist()
+        if world.clearance(x, y) < spec.robot.radius:
+            continue
+        th = math.radians(float(rng.integers(0, 64)) * 5.625)
+        a._aim(x, y, th)
+        starts, ends = a._mount_xy[a._ray_beam], a._ends_flat
+        shape, _ = raycast.cast_first(starts, ends, sp.ray_radius, sp.rays_per_beam, t.kind,
+                                      t.bb, t.geo, t.rad, t.vptr, t.verts, t.norms)
+        after = a._sonar_cast(starts, ends, sp.ray_radius, sp.rays_per_beam, t.kind, t.bb,
+                              t.geo, t.rad, t.vptr, t.verts, t.norms, a._no_dirs,
+                              a._cos_specular, a._roundish, sp.max_range)[0]
+        ties += int((shape == -2).sum())
+        settled += int(((shape == -2) & (after >= 0)).sum())
+        ra, _ = a.scan(x, y, th)
+        rb, _ = b.scan(x, y, th)
+        assert ra.tobytes() == rb.tobytes(), (x, y, th)
+        poses += 1
+    assert settled > 20 and ties > settled, (ties, settled)  # some left to Chipmunk

@@ -692,8 +692,61 @@ def sonar_cast(starts: np.ndarray, ends: np.ndarray, r2: float, m: int, kind: np
     """:func:`cast_first` over beams of ``m`` sub-rays, then :func:`beam_echoes`, in one
     call: (shape, res, readings, hand)."""
     shape, res = cast_first(starts, ends, r2, m, kind, bb, geo, rad, vptr, verts, norms)
+    tmp = np.empty(15)
+    for j in range(shape.shape[0]):
+        if shape[j] == -2:  # a tie: one answer whichever shape Chipmunk's tree picks?
+            shape[j] = tie_answer(starts[j, 0], starts[j, 1], ends[j, 0], ends[j, 1], r2,
+                                  kind, bb, geo, rad, vptr, verts, norms, roundish, res, j,
+                                  tmp)
     out, hand = beam_echoes(shape, res, starts, m, dirs, cos_spec, roundish, max_range)
     return shape, res, out, hand
+
+
+@_jit
+def tie_answer(ax: float, ay: float, bx: float, by: float, r2: float, kind: np.ndarray,
+               bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
+               verts: np.ndarray, norms: np.ndarray, roundish: np.ndarray, res: np.ndarray,
+               row: int, tmp: np.ndarray) -> int:
+    """For a ray :func:`cast_first` left to Chipmunk (-2; its best hit in ``res[row]``): a
+    shape whose answer is the reading's whichever shape Chipmunk returns, else -2 still.
+
+    Chipmunk returns the least alpha among the shapes its tree visits, and a shape is left
+    unvisited only once a hit no later than its box entry is found: its answer is a hit
+    within 2 SLACK of the best (rounding of the entries aside, far below SLACK), provided
+    the best's box lies before alpha = 1. When every shape hit that early (all shapes'
+    grown boxes, tested here) gives the best's alpha, point and normal to the bit and none
+    is round, the beam's reading (:func:`beam_echoes`: point, normal) is the same whichever
+    of them it is: one of them is returned. Seen in the warehouse map: pieces of a rack
+    that share a corner, a beam in 14 read by hand (with Chipmunk's queries, in Python)."""
+    best = res[row, 0]
+    if not best + 2.0 * SLACK < 1.0:
+        return -2
+    lx, hx = _fmin(ax, bx), _fmax(ax, bx)
+    ly, hy = _fmin(ay, by), _fmax(ay, by)
+    g = r2 + SLACK
+    answer = -2
+    for k in range(kind.shape[0]):
+        left, low, right, top = bb[k, 0] - r2, bb[k, 1] - r2, bb[k, 2] + r2, bb[k, 3] + r2
+        if left > hx or right < lx or low > hy or top < ly:
+            continue
+        if not bb_entry(left, low, right, top, ax, ay, bx, by) <= best + 3.0 * SLACK:
+            continue  # its hit, if any, lies beyond best + 2 SLACK
+        inside = (bb[k, 0] - g <= ax and ax <= bb[k, 2] + g and bb[k, 1] - g <= ay
+                  and ay <= bb[k, 3] + g)
+        if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ax, ay, bx, by, r2, inside,
+                         tmp, 10):
+            continue
+        if not tmp[10] <= best + 2.0 * SLACK:
+            continue
+        if roundish[k, 2] == roundish[k, 2]:  # a round shape echoes from elsewhere
+            return -2
+        for e in range(5):
+            if not (tmp[10 + e] == res[row, e]
+                    and math.copysign(1.0, tmp[10 + e]) == math.copysign(1.0, res[row, e])):
+                return -2
+        if answer < 0:
+            answer = k
+    return answer
 
 
 @_jit
