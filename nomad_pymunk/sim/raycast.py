@@ -597,40 +597,43 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
             continue
         t_bb = bb_entry(box[q, 0], box[q, 1], box[q, 2], box[q, 3], ax, ay, bx, by)
         if t_bb < 1.0 + SLACK:
-            entry[c], entry_k[c] = t_bb, near[q]
+            # the key: no hit of the shape lies before it. A polygon's faces often bound
+            # it far better than its box (the map's long rack pieces, the arena's large
+            # triangles), BOUND_SLACK below what they give (their rounding)
+            key, k = t_bb, near[q]
+            if kind[k] == POLY:
+                lb = poly_entry_bound(verts, norms, vptr[k], vptr[k + 1], rad[k], ax, ay,
+                                      bx, by, r2) - BOUND_SLACK
+                if lb > key:
+                    key = lb
+            entry[c], entry_k[c] = key, k
             c += 1
-    # ... then the shapes in order of entry, until the next entry lies beyond the
-    # second-best hit: a thick hit's centre lies in the grown box, so no hit nearer than
-    # that can come of it.
+    # ... then the shapes in order of key, until the next key lies beyond the second-best
+    # hit (no hit nearer than that can come of it), or beyond the best hit and its box
+    # entry by 2 SLACK: its hit, if any, lies beyond both by more than SLACK, so it
+    # neither beats the best nor decides ``safe`` below (a second hit there leaves it as
+    # it is). The order among the keys changes nothing but which of exactly tied hits
+    # is kept, and a tie is left to Chipmunk (or to :func:`tie_answer`) whichever it is.
     for _ in range(c):
         q = 0
         for p in range(1, c):
             if entry[p] < entry[q]:
                 q = p
-        t_bb, k = entry[q], entry_k[q]
-        if not t_bb < _fmin(1.0, second) + SLACK:
+        key, k = entry[q], entry_k[q]
+        if not key < _fmin(1.0, second) + SLACK:
             break
-        # Nor does a shape entered beyond the best hit (and its entry) by 2 SLACK change the
-        # answer: its hit, if any, lies beyond both by more than SLACK, so it neither beats
-        # the best nor decides ``safe`` below (a second hit there leaves it as it is). The
-        # shapes behind the first wall were most of a scan's hit tests (warehouse: 14
-        # entries a ray).
-        if t_bb > best + 2.0 * SLACK and t_bb > best_bb + 2.0 * SLACK:
+        if key > best + 2.0 * SLACK and key > best_bb + 2.0 * SLACK:
             break
         entry[q] = math.inf
         g = r2 + SLACK
         inside = (bb[k, 0] - g <= ax and ax <= bb[k, 2] + g and bb[k, 1] - g <= ay
                   and ay <= bb[k, 3] + g)
-        if best_k >= 0 and not inside and kind[k] == POLY:
-            # A polygon whose faces put its hit beyond the best by BOUND_SLACK changes
-            # nothing either (as above); its box is a loose bound (a rack's long pieces).
-            lb = poly_entry_bound(verts, norms, vptr[k], vptr[k + 1], rad[k], ax, ay, bx, by,
-                                  r2)
-            if lb > best + BOUND_SLACK and lb > best_bb + BOUND_SLACK:
-                continue
         if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ax, ay, bx, by, r2, inside,
                          tmp, 10):
             continue
+        # its grown box's entry, as above (``box`` holds bb grown by r2: the same floats)
+        t_bb = bb_entry(bb[k, 0] - r2, bb[k, 1] - r2, bb[k, 2] + r2, bb[k, 3] + r2, ax, ay,
+                        bx, by)
         a = tmp[10]
         if a < best:
             second, best, best_bb, best_k = best, a, t_bb, k
