@@ -331,3 +331,35 @@ def test_rays_on_shared_corners_read_what_chipmunk_reads() -> None:
         assert ra.tobytes() == rb.tobytes(), (x, y, th)
         poses += 1
     assert settled > 20 and ties > settled, (ties, settled)  # some left to Chipmunk
+
+
+@pytest.mark.parametrize(("seed", "r2"), [(0, 0.05), (1, 0.0), (2, 0.02)])
+def test_the_face_bound_is_below_every_polygon_hit(seed: int, r2: float) -> None:
+    """:func:`raycast.poly_entry_bound` never lies above a polygon's hit (faces or bevelled
+    corners, as :func:`raycast.poly_hit` computes it) by more than rounding: first_hit may
+    then order and skip the polygons by it (BOUND_SLACK, 1e-6, is its margin). Rays from
+    every side, near-grazing ones included (parallel to the axes: the boxes' faces)."""
+    t = raycast.shape_table(World(_random_world(seed, n=60)).space, SENSE_FILTER)
+    assert t is not None
+    starts, ends = _rays(seed, N_RAYS)
+    flat = np.repeat(starts, 2, axis=0)  # and an axis-parallel ray from each start
+    flat_ends = flat.copy()
+    flat_ends[0::2, 0] += 4.0
+    flat_ends[1::2, 1] -= 4.0
+    starts, ends = np.concatenate([starts, flat]), np.concatenate([ends, flat_ends])
+    buf = np.empty(15)
+    checked, worst = 0, -math.inf
+    for j in range(len(starts)):
+        (ax, ay), (bx, by) = starts[j].tolist(), ends[j].tolist()
+        for k in np.flatnonzero(t.kind == raycast.POLY).tolist():
+            lo, hi = int(t.vptr[k]), int(t.vptr[k + 1])
+            buf[10] = 1.0
+            if not raycast.poly_hit(t.verts, t.norms, lo, hi, float(t.rad[k]), ax, ay, bx, by,
+                                    r2, buf, 10, 0):
+                continue
+            lb = raycast.poly_entry_bound(t.verts, t.norms, lo, hi, float(t.rad[k]), ax, ay,
+                                          bx, by, r2)
+            worst = max(worst, lb - buf[10])
+            checked += 1
+    assert checked > 100
+    assert worst <= 1e-9, worst
