@@ -2,7 +2,7 @@
 
 :func:`kernels` is the one switch: the kernels module when numba is installed (the
 ``fast`` extra) and ``NOMAD_PYMUNK_JIT`` is not ``0``, else None, and the callers
-(:mod:`.echomap`, :mod:`.viapoints`, :mod:`.planner`, :mod:`.tracking`) then run
+(:mod:`.echomap`, :mod:`.viapoints`, :mod:`.planner`, :mod:`.tracking`, :mod:`.navigator`) then run
 their numpy / Python code. The results are the same bit for bit either way; only the
 speed differs (tests/test_kernels.py).
 """

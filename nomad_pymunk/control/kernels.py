@@ -2,8 +2,10 @@
 placement and the echo map's per-scan insertion and carving (:mod:`.echomap`), the via
 points' hulls and chain and the clusters' components (:mod:`.viapoints`), the planner's
 clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), the
-path follower's step, eq. (13) and (15) (:mod:`.tracking`), and the ring's avoidance sum,
-eq. (2)-(3), and forward gap (:mod:`.avoidance`).
+path follower's step, eq. (13) and (15) (:mod:`.tracking`), the ring's avoidance sum,
+eq. (2)-(3), and forward gap (:mod:`.avoidance`), and the navigator's per-tick passes over
+the ring: the beams its floor plan explains, the C_s guard's echo arcs and speed cap, the
+blind and nearest-echo tests (:mod:`.navigator`).
 
 These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
 numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost

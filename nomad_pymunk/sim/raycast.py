@@ -27,7 +27,13 @@ tests/test_raycast.py):
   answer whenever its entry lies before every other hit and before alpha = 1: then S is
   visited whatever the tree's order, and nothing beats it. Otherwise (two hits within a
   sweep radius of each other along the ray, a tie, or a decision within :data:`SLACK`)
-  the ray is flagged and the caller asks Chipmunk itself;
+  the ray is flagged and the caller asks Chipmunk itself, unless every shape hit that
+  early gives the same hit to the bit (pieces of a rasterised map sharing a corner): then
+  the reading is the same whichever Chipmunk returns (:func:`tie_answer`);
+* the shapes are tried in order of a lower bound on their hit, the later of the box
+  entry and, for a polygon, its grown face planes' (:func:`poly_entry_bound`), and no
+  more once that bound lies beyond the best hit: which shapes are tried changes no answer,
+  and the map's long pieces, whose boxes are loose, are not hit-tested behind a wall;
 * Python's ``math.hypot`` is not the C library's ``hypot``: :func:`py_hypot` is CPython's
   algorithm; numba's ``math.hypot``, ``cos`` and ``sin`` are the C library's, as numpy's
   ``hypot`` and Python's ``cos`` and ``sin`` are.
