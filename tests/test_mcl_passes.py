@@ -174,3 +174,24 @@ def test_the_simulator_hands_the_passes_in_with_its_kernels(
     k = _kernels()
     monkeypatch.setattr(jit, "kernels", lambda: k)
     assert Simulation(spec, 0, "fused").localizer.mcl.model.passes is mcl_passes
+
+
+def test_end_cells_are_numpys() -> None:
+    """The readings' end points in cells (float32) and the farthest one's distance: the
+    numpy code's floats."""
+    model = _model(4, 0.05)
+    f = model.field
+    rng = np.random.default_rng(4)
+    for _ in range(200):
+        beams = np.flatnonzero(rng.random(16) < 0.6)
+        if not beams.size:
+            continue
+        z = rng.uniform(0.1, 6.6, beams.size)
+        ex = (model._mount[beams, 0] + z * model._ux[beams].T) * f._inv
+        ey = (model._mount[beams, 1] + z * model._uy[beams].T) * f._inv
+        reach = float(np.sqrt(ex * ex + ey * ey).max())
+        out = [np.empty(ex.shape, np.float32) for _ in range(2)]
+        got = mcl_passes.end_cells(model._mount, model._ux, model._uy, beams, z, f._inv, *out)
+        assert got == reach
+        assert out[0].tobytes() == ex.astype(np.float32).tobytes()
+        assert out[1].tobytes() == ey.astype(np.float32).tobytes()

@@ -419,10 +419,14 @@ class SonarLikelihood:
         half = 0.5 * res
         compiled = self.compiled
         if compiled is not None:  # the same floats, each direction stopping on its own
+            # the mounts' column ((M, 1), as _cone_ends gives them: broadcast_to's wrapper
+            # cost 6 us a call)
+            mx, my = ((ox[:, 0], oy[:, 0]) if ox.shape == oy.shape == (ux.shape[0], 1)
+                      else (np.broadcast_to(ox, ux.shape)[:, 0],
+                            np.broadcast_to(oy, ux.shape)[:, 0]))
             return compiled.march(
                 f._flat, f._pw, f.bounds[0], f.bounds[1], f._inv, f.width + 1.0,
-                f.height + 1.0, np.ascontiguousarray(np.broadcast_to(ox, ux.shape)[:, 0]),
-                np.ascontiguousarray(np.broadcast_to(oy, ux.shape)[:, 0]),
+                f.height + 1.0, np.ascontiguousarray(mx), np.ascontiguousarray(my),
                 np.ascontiguousarray(ux), np.ascontiguousarray(uy), float(zmax), half, res,
                 self.params.march_steps)
         m, k = ux.shape
@@ -547,9 +551,16 @@ class SonarLikelihood:
             return np.zeros(n)
         f = self.field
         z = np.asarray(ranges, dtype=float)[beams]
-        ex = (self._mount[beams, 0] + z * self._ux[beams].T) * f._inv  # (K, M) cells
-        ey = (self._mount[beams, 1] + z * self._uy[beams].T) * f._inv
-        reach = float(np.sqrt(ex * ex + ey * ey).max())  # farthest end point, cells
+        if self.passes is not None:  # the same float32 end points and reach, one pass
+            ex = np.empty((self._k, beams.size), np.float32)
+            ey = np.empty((self._k, beams.size), np.float32)
+            reach = self.passes.end_cells(self._mount, self._ux, self._uy, beams, z, f._inv,
+                                          ex, ey)
+        else:
+            ex = (self._mount[beams, 0] + z * self._ux[beams].T) * f._inv  # (K, M) cells
+            ey = (self._mount[beams, 1] + z * self._uy[beams].T) * f._inv
+            reach = float(np.sqrt(ex * ex + ey * ey).max())  # farthest end point, cells
+            ex, ey = ex.astype(np.float32), ey.astype(np.float32)
         th = particles[:, 2]
         cos_th, sin_th = trig if trig is not None else (np.cos(th), np.sin(th))
         # Laid out (K, M, N): every elementwise pass runs along the particles (a long
@@ -572,9 +583,9 @@ class SonarLikelihood:
         compiled = self.compiled
         if compiled is not None:  # the same float32 end points and distances, one pass
             compiled.cone_min(f._flat, f._pw, f.width + 1.0, f.height + 1.0, inside, c, s,
-                              px, py, ex.astype(np.float32), ey.astype(np.float32), dmin)
+                              px, py, ex, ey, dmin)
             return self._score(dmin, a, z)
-        ex, ey = ex.astype(np.float32)[:, :, None], ey.astype(np.float32)[:, :, None]
+        ex, ey = ex[:, :, None], ey[:, :, None]
         gx, gy = g[0], g[1]  # (K, M, N) world end points in cells
         np.multiply(c, ex, out=gx)  # c ex - s ey + px, as float32, in this order
         np.multiply(s, ey, out=tmp)

@@ -5,7 +5,8 @@ localiser hands them in as its ``passes`` (with its kernels, when numba, the opt
 ``fast`` extra, is installed; the localisation package imports neither), instead of the
 dozens of numpy calls on arrays of 16 to 16 000 elements whose per-call cost was most of
 an update outside the gather (:func:`end_clearance`: the unexpected-obstacle gate's end
-points; :func:`particle_cells`: the cloud in raster cells; :func:`square_scale`,
+points; :func:`end_cells`: the readings' robot-frame end points in cells;
+:func:`particle_cells`: the cloud in raster cells; :func:`square_scale`,
 :func:`scale_shift` and :func:`tempered_row_sum`: the mixture around numpy's own ``exp``
 and ``log``, which stay numpy's, as numba's are the C library's and may differ in the
 last bit). Without numba these functions run as plain Python (how the tests check them
@@ -22,6 +23,8 @@ field (cell ``i`` spans ``[i, i + 1)``).
 """
 
 from __future__ import annotations
+
+import math
 
 import numpy as np
 
@@ -65,6 +68,29 @@ def end_clearance(flat: np.ndarray, pw: int, x0: float, y0: float, inv: float, h
             if d < best:
                 best = d
         clear[a] = best
+
+
+@_jit
+def end_cells(mount: np.ndarray, ux: np.ndarray, uy: np.ndarray, beams: np.ndarray,
+              z: np.ndarray, inv: float, ex: np.ndarray, ey: np.ndarray) -> float:
+    """The robot-frame end points of the readings ``z`` (M,; m) of ``beams`` in cells,
+    ``(mount[b] + z u[b, k]) * inv`` for the ring's mounts ``mount`` (n, 2; m) and cone
+    directions ``ux, uy`` (n, K), as :meth:`..localization.likelihood.SonarLikelihood.
+    beams_log_likelihood` computes them (K, M), rounded to float32 into ``ex, ey``;
+    returns the farthest end point's distance (cells, float64; numpy's ``max``: a nan
+    wins)."""
+    reach = -np.inf
+    for m in range(beams.size):
+        b = beams[m]
+        for a in range(ux.shape[1]):
+            vx = (mount[b, 0] + z[m] * ux[b, a]) * inv
+            vy = (mount[b, 1] + z[m] * uy[b, a]) * inv
+            ex[a, m], ey[a, m] = np.float32(vx), np.float32(vy)
+            r = math.sqrt(vx * vx + vy * vy)
+            if r > reach or r != r:
+                if reach == reach:
+                    reach = r
+    return reach
 
 
 @_jit
