@@ -2,8 +2,10 @@
 placement and the echo map's per-scan insertion and carving (:mod:`.echomap`), the via
 points' hulls and chain and the clusters' components (:mod:`.viapoints`), the planner's
 clearance of a candidate and the new echoes' distance to the path (:mod:`.planner`), the
-path follower's step, eq. (13) and (15) (:mod:`.tracking`), and the ring's avoidance sum,
-eq. (2)-(3), and forward gap (:mod:`.avoidance`).
+path follower's step, eq. (13) and (15) (:mod:`.tracking`), the ring's avoidance sum,
+eq. (2)-(3), and forward gap (:mod:`.avoidance`), and the navigator's per-tick passes over
+the ring: the beams its floor plan explains, the C_s guard's echo arcs and speed cap, the
+blind and nearest-echo tests (:mod:`.navigator`).
 
 These loops run over a few hundred cells and a dozen echoes, or a hundred hull points:
 numpy's per-call overhead or Python's per-step cost, not the arithmetic, is their cost
@@ -425,6 +427,127 @@ def forward_gap(r: np.ndarray, b: np.ndarray, turret: float, max_range: float, f
             if g < best:
                 best = g
     return best
+
+
+@_jit
+def hidden_beams(r: np.ndarray, b: np.ndarray, x: float, y: float, th: float, turret: float,
+                 max_range: float, off: np.ndarray, grid: np.ndarray, x0: float, y0: float,
+                 res: float, tol0: float, slack: float, hide: np.ndarray) -> int:
+    """The beams :meth:`.navigator.Navigator._hide_mapped` hides, into ``hide`` (bool, the
+    size of ``r``); returns how many. Ranges ``r`` (m) and bearings ``b`` (rad) at the pose
+    ``x, y`` (m), ``th`` (rad); ``off``: the arc's offsets across the cone (rad); ``grid``:
+    the route map's distance field (origin ``x0, y0``, cells of ``res``, m) read as
+    :meth:`.route.RouteMap.clearance_at` reads it (:func:`_bilinear_at`). A beam with an echo
+    is hidden when the least clearance over its arc points ``(x + (r + turret) cos(th + b +
+    o), ...)`` is below ``tol0 + slack (r + turret)``, numpy's ``min`` (a nan wins). The
+    numpy code's floats in its order, for a beam with no echo nothing (its row is masked
+    there)."""
+    no_echo = max_range - 1e-6
+    count = 0
+    for i in range(r.size):
+        hide[i] = False
+        if not r[i] < no_echo:
+            continue
+        d = r[i] + turret
+        base = th + b[i]
+        best = np.inf
+        for k in range(off.size):
+            a = base + off[k]
+            px = x + d * math.cos(a)
+            py = y + d * math.sin(a)
+            c = _bilinear_at(grid, (py - y0) / res - 0.5, (px - x0) / res - 0.5, -1.0)
+            if c < best or c != c:
+                best = c
+                if c != c:
+                    break
+        if best < tol0 + slack * d:
+            hide[i] = True
+            count += 1
+    return count
+
+
+@_jit
+def echo_arcs(r: np.ndarray, b: np.ndarray, fresh: np.ndarray, x: float, y: float,
+              th: float, turret: float, max_range: float, off: np.ndarray,
+              out: np.ndarray) -> int:
+    """:func:`.navigator.echo_arcs` into ``out`` ((n k, 2) for n beams and k offsets
+    ``off``, rad): the arc points of the fresh readings with an echo, in beam order, the
+    numpy code's floats; returns how many rows it wrote."""
+    no_echo = max_range - 1e-6
+    m = 0
+    for i in range(r.size):
+        if not (r[i] < no_echo and fresh[i]):
+            continue
+        d = r[i] + turret
+        base = th + b[i]
+        for k in range(off.size):
+            a = base + off[k]
+            out[m, 0] = x + d * math.cos(a)
+            out[m, 1] = y + d * math.sin(a)
+            m += 1
+    return m
+
+
+@_jit
+def keep_speed(points: np.ndarray, x: float, y: float, c: float, s: float, target: float,
+               floor: float, decel: float, rate: float) -> float:
+    """:func:`.navigator.keep_speed` over echo ``points`` ((k, 2), m) at the position ``x,
+    y`` (m) with the heading's cosine and sine ``c, s``: the same floats (the minimum of
+    each set as numpy's ``min``, a nan wins), m/s, inf when no point constrains."""
+    gap = np.inf
+    cap = np.inf
+    n_out = n_in = 0
+    for q in range(points.shape[0]):
+        dx, dy = points[q, 0] - x, points[q, 1] - y
+        a = c * dx + s * dy
+        lat = c * dy - s * dx
+        if not a > 0.0:
+            continue
+        r = math.hypot(a, lat)
+        if r >= target and abs(lat) < target:
+            g = a - math.sqrt(target * target - lat * lat)
+            if n_out == 0 or g < gap or g != g:
+                if gap == gap:
+                    gap = g
+            n_out += 1
+        elif r < target:
+            e = r - floor
+            if 0.0 >= e:  # numpy's maximum(0.0, e): 0.0 on ties, a nan passes
+                e = 0.0
+            v = rate * e * r / a
+            if n_in == 0 or v < cap or v != v:
+                if cap == cap:
+                    cap = v
+            n_in += 1
+    best = math.inf
+    if n_out:
+        best = math.sqrt(2.0 * decel * max(0.0, gap))
+    if n_in:
+        best = min(best, cap)
+    return best
+
+
+@_jit
+def nearest_echo(r: np.ndarray, max_range: float) -> float:
+    """The least of the ranges ``r`` (m) below ``max_range - 1e-6`` (an echo), inf when
+    none: :meth:`.navigator.Navigator._c_s_force`'s ``ranges[echo].min()``."""
+    no_echo = max_range - 1e-6
+    best = np.inf
+    for i in range(r.size):
+        if r[i] < no_echo and r[i] < best:
+            best = r[i]
+    return best
+
+
+@_jit
+def blind_ahead(r: np.ndarray, b: np.ndarray, lim: float, bearing: float) -> bool:
+    """:func:`.navigator.blind_ahead`: a range ``r`` (m) at most ``lim`` on a beam whose
+    bearing ``b`` (rad, wrapped as :func:`..geometry.wrap_angle`, Python's float %) is
+    within ``bearing`` of the heading."""
+    for i in range(r.size):
+        if r[i] <= lim and abs((b[i] + math.pi) % (2.0 * math.pi) - math.pi) <= bearing:
+            return True
+    return False
 
 
 @_jit

@@ -27,7 +27,13 @@ tests/test_raycast.py):
   answer whenever its entry lies before every other hit and before alpha = 1: then S is
   visited whatever the tree's order, and nothing beats it. Otherwise (two hits within a
   sweep radius of each other along the ray, a tie, or a decision within :data:`SLACK`)
-  the ray is flagged and the caller asks Chipmunk itself;
+  the ray is flagged and the caller asks Chipmunk itself, unless every shape hit that
+  early gives the same hit to the bit (pieces of a rasterised map sharing a corner): then
+  the reading is the same whichever Chipmunk returns (:func:`tie_answer`);
+* the shapes are tried in order of a lower bound on their hit, the later of the box
+  entry and, for a polygon, its grown face planes' (:func:`poly_entry_bound`), and no
+  more once that bound lies beyond the best hit: which shapes are tried changes no answer,
+  and the map's long pieces, whose boxes are loose, are not hit-tested behind a wall;
 * Python's ``math.hypot`` is not the C library's ``hypot``: :func:`py_hypot` is CPython's
   algorithm; numba's ``math.hypot``, ``cos`` and ``sin`` are the C library's, as numpy's
   ``hypot`` and Python's ``cos`` and ``sin`` are.
@@ -401,6 +407,39 @@ def poly_hit(verts: np.ndarray, norms: np.ndarray, lo: int, hi: int, pr: float, 
     return hit
 
 
+#: How far (in alpha) beyond the best hit :func:`poly_entry_bound` must put a polygon for
+#: :func:`first_hit` to skip it: far above the bound's rounding (1e-12 at the faces it
+#: reads) and a grazing corner hit's (1e-8).
+BOUND_SLACK = 1e-6
+#: The faces :func:`poly_entry_bound` reads: the ray approaching them at this fraction of
+#: its length or more (0.06 deg and up), so that their crossing is well conditioned.
+BOUND_MIN_APPROACH = 1e-3
+
+
+@_inl
+def poly_entry_bound(verts: np.ndarray, norms: np.ndarray, lo: int, hi: int, pr: float,
+                     ax: float, ay: float, bx: float, by: float, r2: float) -> float:
+    """A lower bound on the alpha at which the ray a -> b of sweep radius ``r2`` meets the
+    convex polygon ``verts[lo:hi]`` of radius ``pr`` (:func:`poly_hit`'s alpha, faces or
+    bevelled corners): the latest crossing of a face plane grown by ``pr + r2`` that a
+    starts outside of, over the faces it approaches at ``BOUND_MIN_APPROACH`` of its length
+    or more (the polygon grown by ``pr + r2``, corners and all, lies inside every such
+    plane); -inf when no face counts."""
+    rsum = pr + r2
+    dx, dy = bx - ax, by - ay
+    need = BOUND_MIN_APPROACH * math.sqrt(dx * dx + dy * dy)
+    lb = -math.inf
+    for v in range(lo, hi):
+        nx, ny = norms[v, 0], norms[v, 1]
+        d = (ax - verts[v, 0]) * nx + (ay - verts[v, 1]) * ny - rsum
+        den = -(dx * nx + dy * ny)
+        if d >= 0.0 and den >= need:
+            t = d / den
+            if t > lb:
+                lb = t
+    return lb
+
+
 @_inl
 def closest_on_segment(px: float, py: float, ax: float, ay: float, bx: float, by: float
                        ) -> tuple[float, float]:
@@ -564,18 +603,32 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
             continue
         t_bb = bb_entry(box[q, 0], box[q, 1], box[q, 2], box[q, 3], ax, ay, bx, by)
         if t_bb < 1.0 + SLACK:
-            entry[c], entry_k[c] = t_bb, near[q]
+            # the key: no hit of the shape lies before it. A polygon's faces often bound
+            # it far better than its box (the map's long rack pieces, the arena's large
+            # triangles), BOUND_SLACK below what they give (their rounding)
+            key, k = t_bb, near[q]
+            if kind[k] == POLY:
+                lb = poly_entry_bound(verts, norms, vptr[k], vptr[k + 1], rad[k], ax, ay,
+                                      bx, by, r2) - BOUND_SLACK
+                if lb > key:
+                    key = lb
+            entry[c], entry_k[c] = key, k
             c += 1
-    # ... then the shapes in order of entry, until the next entry lies beyond the
-    # second-best hit: a thick hit's centre lies in the grown box, so no hit nearer than
-    # that can come of it.
+    # ... then the shapes in order of key, until the next key lies beyond the second-best
+    # hit (no hit nearer than that can come of it), or beyond the best hit and its box
+    # entry by 2 SLACK: its hit, if any, lies beyond both by more than SLACK, so it
+    # neither beats the best nor decides ``safe`` below (a second hit there leaves it as
+    # it is). The order among the keys changes nothing but which of exactly tied hits
+    # is kept, and a tie is left to Chipmunk (or to :func:`tie_answer`) whichever it is.
     for _ in range(c):
         q = 0
         for p in range(1, c):
             if entry[p] < entry[q]:
                 q = p
-        t_bb, k = entry[q], entry_k[q]
-        if not t_bb < _fmin(1.0, second) + SLACK:
+        key, k = entry[q], entry_k[q]
+        if not key < _fmin(1.0, second) + SLACK:
+            break
+        if key > best + 2.0 * SLACK and key > best_bb + 2.0 * SLACK:
             break
         entry[q] = math.inf
         g = r2 + SLACK
@@ -584,6 +637,9 @@ def first_hit(ax: float, ay: float, bx: float, by: float, r2: float, mine: np.nd
         if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ax, ay, bx, by, r2, inside,
                          tmp, 10):
             continue
+        # its grown box's entry, as above (``box`` holds bb grown by r2: the same floats)
+        t_bb = bb_entry(bb[k, 0] - r2, bb[k, 1] - r2, bb[k, 2] + r2, bb[k, 3] + r2, ax, ay,
+                        bx, by)
         a = tmp[10]
         if a < best:
             second, best, best_bb, best_k = best, a, t_bb, k
@@ -645,8 +701,61 @@ def sonar_cast(starts: np.ndarray, ends: np.ndarray, r2: float, m: int, kind: np
     """:func:`cast_first` over beams of ``m`` sub-rays, then :func:`beam_echoes`, in one
     call: (shape, res, readings, hand)."""
     shape, res = cast_first(starts, ends, r2, m, kind, bb, geo, rad, vptr, verts, norms)
+    tmp = np.empty(15)
+    for j in range(shape.shape[0]):
+        if shape[j] == -2:  # a tie: one answer whichever shape Chipmunk's tree picks?
+            shape[j] = tie_answer(starts[j, 0], starts[j, 1], ends[j, 0], ends[j, 1], r2,
+                                  kind, bb, geo, rad, vptr, verts, norms, roundish, res, j,
+                                  tmp)
     out, hand = beam_echoes(shape, res, starts, m, dirs, cos_spec, roundish, max_range)
     return shape, res, out, hand
+
+
+@_jit
+def tie_answer(ax: float, ay: float, bx: float, by: float, r2: float, kind: np.ndarray,
+               bb: np.ndarray, geo: np.ndarray, rad: np.ndarray, vptr: np.ndarray,
+               verts: np.ndarray, norms: np.ndarray, roundish: np.ndarray, res: np.ndarray,
+               row: int, tmp: np.ndarray) -> int:
+    """For a ray :func:`cast_first` left to Chipmunk (-2; its best hit in ``res[row]``): a
+    shape whose answer is the reading's whichever shape Chipmunk returns, else -2 still.
+
+    Chipmunk returns the least alpha among the shapes its tree visits, and a shape is left
+    unvisited only once a hit no later than its box entry is found: its answer is a hit
+    within 2 SLACK of the best (rounding of the entries aside, far below SLACK), provided
+    the best's box lies before alpha = 1. When every shape hit that early (all shapes'
+    grown boxes, tested here) gives the best's alpha, point and normal to the bit and none
+    is round, the beam's reading (:func:`beam_echoes`: point, normal) is the same whichever
+    of them it is: one of them is returned. Seen in the warehouse map: pieces of a rack
+    that share a corner, a beam in 14 read by hand (with Chipmunk's queries, in Python)."""
+    best = res[row, 0]
+    if not best + 2.0 * SLACK < 1.0:
+        return -2
+    lx, hx = _fmin(ax, bx), _fmax(ax, bx)
+    ly, hy = _fmin(ay, by), _fmax(ay, by)
+    g = r2 + SLACK
+    answer = -2
+    for k in range(kind.shape[0]):
+        left, low, right, top = bb[k, 0] - r2, bb[k, 1] - r2, bb[k, 2] + r2, bb[k, 3] + r2
+        if left > hx or right < lx or low > hy or top < ly:
+            continue
+        if not bb_entry(left, low, right, top, ax, ay, bx, by) <= best + 3.0 * SLACK:
+            continue  # its hit, if any, lies beyond best + 2 SLACK
+        inside = (bb[k, 0] - g <= ax and ax <= bb[k, 2] + g and bb[k, 1] - g <= ay
+                  and ay <= bb[k, 3] + g)
+        if not shape_hit(k, kind, geo, rad, vptr, verts, norms, ax, ay, bx, by, r2, inside,
+                         tmp, 10):
+            continue
+        if not tmp[10] <= best + 2.0 * SLACK:
+            continue
+        if roundish[k, 2] == roundish[k, 2]:  # a round shape echoes from elsewhere
+            return -2
+        for e in range(5):
+            if not (tmp[10 + e] == res[row, e]
+                    and math.copysign(1.0, tmp[10 + e]) == math.copysign(1.0, res[row, e])):
+                return -2
+        if answer < 0:
+            answer = k
+    return answer
 
 
 @_jit
