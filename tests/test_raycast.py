@@ -349,17 +349,20 @@ def test_the_face_bound_is_below_every_polygon_hit(seed: int, r2: float) -> None
     starts, ends = np.concatenate([starts, flat]), np.concatenate([ends, flat_ends])
     buf = np.empty(15)
     checked, worst = 0, -math.inf
-    for j in range(len(starts)):
-        (ax, ay), (bx, by) = starts[j].tolist(), ends[j].tolist()
-        for k in np.flatnonzero(t.kind == raycast.POLY).tolist():
-            lo, hi = int(t.vptr[k]), int(t.vptr[k + 1])
-            buf[10] = 1.0
-            if not raycast.poly_hit(t.verts, t.norms, lo, hi, float(t.rad[k]), ax, ay, bx, by,
-                                    r2, buf, 10, 0):
-                continue
-            lb = raycast.poly_entry_bound(t.verts, t.norms, lo, hi, float(t.rad[k]), ax, ay,
-                                          bx, by, r2)
-            worst = max(worst, lb - buf[10])
-            checked += 1
+    # an axis-parallel ray divides by DBL_MIN in poly_hit, as Chipmunk does (inf: no hit);
+    # without numba numpy's float64 would say so in a warning
+    with np.errstate(over="ignore"):
+        for j in range(len(starts)):
+            (ax, ay), (bx, by) = starts[j].tolist(), ends[j].tolist()
+            for k in np.flatnonzero(t.kind == raycast.POLY).tolist():
+                lo, hi = int(t.vptr[k]), int(t.vptr[k + 1])
+                buf[10] = 1.0
+                if not raycast.poly_hit(t.verts, t.norms, lo, hi, float(t.rad[k]), ax, ay, bx, by,
+                                        r2, buf, 10, 0):
+                    continue
+                lb = raycast.poly_entry_bound(t.verts, t.norms, lo, hi, float(t.rad[k]), ax, ay,
+                                              bx, by, r2)
+                worst = max(worst, lb - buf[10])
+                checked += 1
     assert checked > 100
     assert worst <= 1e-9, worst
