@@ -9,7 +9,7 @@ import sys
 import pytest
 
 from nomad_pymunk.cli.main import main
-from nomad_pymunk.worldfile import shipped_worlds
+from nomad_pymunk.worldfile import resolve_world, shipped_worlds
 
 
 def nomad(*args: str, cwd=None) -> subprocess.CompletedProcess:
@@ -183,7 +183,7 @@ def test_safety_study_bad_arguments_exit_2(args, needle, tmp_path, capsys, monke
 
 
 @pytest.mark.parametrize("command", [["run", "box"], ["replay", "RUN"], ["sweep", "box"],
-                                     ["tune"]])
+                                     ["tune"], ["safety", "--out", "S"]])
 def test_every_long_command_takes_progress_and_no_progress(command):
     from nomad_pymunk.cli.main import build_parser
 
@@ -191,3 +191,16 @@ def test_every_long_command_takes_progress_and_no_progress(command):
     for flag, want in (("--progress", True), ("--no-progress", False)):
         assert parser.parse_args([*command, flag]).progress is want
     assert parser.parse_args(command).progress is None  # decided by the terminal later
+
+
+@pytest.mark.parametrize("flag, bar", [("--progress", True), ("--no-progress", False)])
+def test_safety_study_shows_its_sweep_bar_only_when_asked(flag, bar, tmp_path, capsys):
+    """The study's sweep draws tqdm's bar on stderr with --progress, none with
+    --no-progress (it used to take neither flag and never drew one)."""
+    args = ["safety", "--out", str(tmp_path / "S"), "--kinds", "", "--worlds",
+            str(resolve_world("box")), "--seeds", "1", "--controllers", "go-to-goal",
+            "--worst", "0", flag]
+    assert main(args) == 0
+    err = capsys.readouterr().err
+    assert ("100%|" in err) is bar, err
+    assert "sweep done: 1 runs" in err

@@ -304,16 +304,17 @@ class WorstKeeper:
 def run_study(worlds: Sequence[Path | str], seeds: int, controllers: Sequence[str],
               out: Path, workers: int = 2, master_seed: int = 0,
               sets: Sequence[str] = NOISE_SETS,
-              keeper: WorstKeeper | None = None) -> list[RunRow]:
+              keeper: WorstKeeper | None = None, progress: bool = False) -> list[RunRow]:
     """Run the worlds x seeds x controllers through the sweep machinery into
     ``out/sweep`` (resuming what is there) and return the parsed rows in index order.
-    ``keeper``: hold the worst runs' records in it (see :class:`WorstKeeper`)."""
+    ``keeper``: hold the worst runs' records in it (see :class:`WorstKeeper`);
+    ``progress``: the sweep's bar on stderr."""
     from . import sweep
 
     plan = sweep.plan_sweep([str(w) for w in worlds], seeds, (), list(controllers),
                             list(sets), master_seed,
                             runner=recording_runner if keeper is not None else None)
-    outcome = sweep.run_sweep(plan, out / "sweep", workers=workers, progress=False,
+    outcome = sweep.run_sweep(plan, out / "sweep", workers=workers, progress=progress,
                               log=lambda m: print(m, file=sys.stderr), on_row=keeper)
     if outcome.interrupted:
         raise KeyboardInterrupt
@@ -537,7 +538,7 @@ def cmd_safety(args: Any) -> int:
         raise UsageError("no worlds: give --kinds, --worlds or --shipped")
     keeper = WorstKeeper(args.worst)
     rows = run_study(worlds, args.seeds, controllers, args.out, args.workers, args.master_seed,
-                     sets, keeper)
+                     sets, keeper, bool(getattr(args, "progress", False)))
     worst = [r for c in controllers
              for r in worst_runs([x for x in rows if x.controller == c], args.worst)]
     pictures = draw_worst(worst, args.out, sets, args.workers, keeper.recorded)

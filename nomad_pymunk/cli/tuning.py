@@ -70,4 +70,5 @@ def add_commands(subparsers: Any, lazy: Callable[[str, str], Any]) -> None:
     s.add_argument("--c-oa", type=argtypes.nonnegative_float, default=None, metavar="C",
                    help="C_OA for every run, e.g. the smallest safe weight `nomad-sim tune` "
                         "found (default: each world's, i.e. the default 0.9)")
+    argtypes.add_progress(s, "the sweep's progress bar")
     s.set_defaults(func=lazy("batch.safety", "cmd_safety"))
