@@ -489,3 +489,31 @@ def _obs20() -> Observation:
     return Observation(20.0, np.full(n, 6.5), np.arange(n) * 2 * math.pi / n,
                        math.radians(30.0), 0.15, 6.5, 0.225, np.ones(n, bool),
                        (4.0, 5.0, 0.0), (9.0, 5.0), 0.1)
+
+
+def _tb3_run(**nav: float) -> tuple[dict, list[dict]]:
+    """tb3-sandbox, seed 0, with ``[controller.navigation]`` values ``nav``: the summary
+    and every event."""
+    from nomad_pymunk.worldfile import load, resolve_world
+
+    sets = {f"controller.navigation.{k}": v for k, v in nav.items()}
+    _, s, events = _run_gap_room(load(resolve_world("tb3-sandbox"), sets))
+    return s, events
+
+
+def test_an_escape_that_stands_still_ends_early():
+    """tb3-sandbox, seed 0: no progress at 8.8 s starts a wall-following escape, whose guards
+    hold it turning in place beside a pillar. It ends after ``escape_stall`` (3 s) without
+    moving ``stall_distance`` ("escape stalled"), and the leg is driven at once: the goal at
+    28.7 s. With ``escape_stall = 0`` it stood the whole ``escape_time`` (15 s) and arrived
+    at 40.4 s."""
+    s, events = _tb3_run()
+    ends = [e for e in events if e["type"] == "escape_end"]
+    began = [e["t"] for e in events if e["type"] == "recovery" and
+             e["action"].startswith("wall_follow")]
+    assert [e["reason"] for e in ends] == ["escape stalled"], ends
+    assert ends[0]["t"] - began[0] < 4.0
+    assert s["arrived"] and s["time_s"] < 32.0, s["time_s"]
+    s0, events0 = _tb3_run(escape_stall=0.0)
+    assert [e["reason"] for e in events0 if e["type"] == "escape_end"] == ["escape time spent"]
+    assert s0["time_s"] > s["time_s"] + 8.0

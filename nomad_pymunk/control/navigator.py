@@ -329,6 +329,8 @@ class NavParams:
     loop_radius: float = 0.5  # m
     loop_travel: float = 1.0  # m
     escape_time: float = 15.0  # longest wall-following escape, s
+    # an escape that has not moved stall_distance for this long ends (0: never), s
+    escape_stall: float = 3.0
     max_recoveries: int = 4  # recoveries before giving up
     progress_reset: float = 1.0  # route shrunk this much since the last recovery: count reset, m
     lag_restart: float = 0.8  # reference point this far (rho, m) for lag_time: leg restarted
@@ -1117,7 +1119,7 @@ class Navigator:
             else:
                 self._escape = {"sign": 1 if step.endswith("right") else -1, "t0": obs.t,
                                 "d0": math.dist(pose, self.legs[self.leg].end),
-                                "follow": None}
+                                "follow": None, "moved_at": (pose, obs.t)}
                 return [ev]
         self.gave_up = True
         return [{"type": "give_up", "t": t, "reason": f"{why}; recoveries spent "
@@ -1135,9 +1137,11 @@ class Navigator:
         goal_dir = math.atan2(end[1] - y, end[0] - x)
         free = gap_toward(obs, goal_dir, half) >= min(1.0, d_end)
         t = round(obs.t, 4)
-        if (free and d_end < esc["d0"] - 0.3) or obs.t - esc["t0"] > self.p.escape_time:
+        stalled = self._escape_stalled(esc, (x, y), obs.t)
+        if (free and d_end < esc["d0"] - 0.3) or obs.t - esc["t0"] > self.p.escape_time \
+                or stalled:
             self._escape = None
-            why = "leg clear" if free else "escape time spent"
+            why = "leg clear" if free else "escape stalled" if stalled else "escape time spent"
             self._hist.clear()
             evs = [{"type": "escape_end", "t": t, "reason": why}]
             evs += self._plan((x, y), "reroute", f"after the escape ({why})", obs.t) \
@@ -1162,6 +1166,19 @@ class Navigator:
                                  0.5 * self.limits.max_accel))
         v, omega = saturate(v, omega, self.limits)
         return Action(v, omega), []
+
+    def _escape_stalled(self, esc: dict[str, Any], pose: Point, t: float) -> bool:
+        """Whether the escape has not moved ``stall_distance`` (m) from where it last had for
+        ``escape_stall`` s (its guards can hold it still beside a pillar for the whole
+        ``escape_time``: seen, tb3-sandbox seed 0 stood 15 s turning in place, then drove
+        its leg at once)."""
+        if self.p.escape_stall <= 0.0:
+            return False
+        at, t_at = esc["moved_at"]
+        if math.dist(at, pose) >= self.p.stall_distance:
+            esc["moved_at"] = (pose, t)
+            return False
+        return t - t_at > self.p.escape_stall
 
     # ------------------------------------------------------------------ the tick
 

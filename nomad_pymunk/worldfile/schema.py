@@ -103,6 +103,8 @@ class NavigationSpec(_Spec):
     loop_radius: PositiveM = Field(0.5, description="Loop: back within this, m.")
     loop_travel: PositiveM = Field(1.0, description="Loop: at least this driven, m.")
     escape_time: PositiveM = Field(15.0, description="Longest wall-following escape, s.")
+    escape_stall: float = Field(3.0, ge=0.0, description="A wall-following escape that has "
+                                "not moved stall_distance for this long ends, s (0: never).")
     max_recoveries: int = Field(4, ge=0, le=100, description="Recoveries before giving up.")
     progress_reset: PositiveM = Field(1.0, description="Route shrunk this much since the last "
                                       "recovery: the recovery count resets, m.")
