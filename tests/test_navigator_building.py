@@ -517,3 +517,23 @@ def test_an_escape_that_stands_still_ends_early():
     s0, events0 = _tb3_run(escape_stall=0.0)
     assert [e["reason"] for e in events0 if e["type"] == "escape_end"] == ["escape time spent"]
     assert s0["time_s"] > s["time_s"] + 8.0
+
+
+def test_an_escape_end_names_what_ended_it():
+    """Generated maze-lite world 1, seed 3: the first escape (begun 29.8 s) ends when it has
+    stood ``escape_stall``, the second (39.0 s) when its ``escape_time`` is spent. Both
+    saw a free gap toward the leg's end without having gained the 0.3 m that makes a leg
+    clear, and both used to be reported "leg clear"."""
+    from nomad_pymunk.authoring.generate import generate
+
+    sim = Simulation(generate("maze-lite", 0, 1), 3)
+    events: list[dict] = []
+    while sim.end_reason is None:
+        sim.tick()
+        events += sim.events
+        sim.events.clear()
+    began = [e["t"] for e in events if e["type"] == "recovery"
+             and e["action"].startswith("wall_follow")]
+    ends = [(e["t"], e["reason"]) for e in events if e["type"] == "escape_end"]
+    assert [why for _, why in ends] == ["escape stalled", "escape time spent"], ends
+    assert ends[0][0] - began[0] < 4.0 and ends[1][0] - began[1] > 15.0

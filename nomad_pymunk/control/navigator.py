@@ -1138,10 +1138,10 @@ class Navigator:
         free = gap_toward(obs, goal_dir, half) >= min(1.0, d_end)
         t = round(obs.t, 4)
         stalled = self._escape_stalled(esc, (x, y), obs.t)
-        if (free and d_end < esc["d0"] - 0.3) or obs.t - esc["t0"] > self.p.escape_time \
-                or stalled:
+        clear = free and d_end < esc["d0"] - 0.3
+        if clear or obs.t - esc["t0"] > self.p.escape_time or stalled:
             self._escape = None
-            why = "leg clear" if free else "escape stalled" if stalled else "escape time spent"
+            why = "leg clear" if clear else "escape stalled" if stalled else "escape time spent"
             self._hist.clear()
             evs = [{"type": "escape_end", "t": t, "reason": why}]
             evs += self._plan((x, y), "reroute", f"after the escape ({why})", obs.t) \
