@@ -42,9 +42,9 @@ def test_a_set_reaches_every_run():
         import bench_navigation
     finally:
         sys.path.remove(str(ROOT / "tools"))
-    spec = bench_navigation.run_spec("scattered", "", {"controller.safety_distance": 0.45})
+    spec = bench_navigation.run_spec("scattered", {"controller.safety_distance": 0.45})
     assert spec.controller.safety_distance == 0.45
-    assert bench_navigation.run_spec("scattered", "", {}).controller.safety_distance == 0.5
+    assert bench_navigation.run_spec("scattered", {}).controller.safety_distance == 0.5
 
 
 def test_a_no_op_set_gives_the_same_run():
@@ -61,7 +61,7 @@ def test_a_no_op_set_gives_the_same_run():
 
     poses = []
     for sets in ({}, {"controller.navigation.stall_time": 6.0}):
-        sim = Simulation(bench_navigation.run_spec("scattered", "", sets), 0)
+        sim = Simulation(bench_navigation.run_spec("scattered", sets), 0)
         track = []
         while sim.t < 30.0 and sim.end_reason is None:
             sim.tick()

@@ -75,15 +75,18 @@ def test_compiled_likelihood_is_numpys(seed: int, res: float) -> None:
 
 
 def test_the_simulator_puts_its_filter_on_the_switch(monkeypatch: pytest.MonkeyPatch) -> None:
-    """The simulator's filter runs the kernels exactly when :func:`jit.kernels` gives them
-    (numba there, ``NOMAD_PYMUNK_JIT`` not 0); the localisation package itself imports
-    no sibling module to find out."""
+    """The simulator's filter runs the kernels, and the per-update passes
+    (``sim/mcl_passes.py``) with them, exactly when :func:`jit.kernels` gives them (numba
+    there, ``NOMAD_PYMUNK_JIT`` not 0); the localisation package itself imports no
+    sibling module to find out."""
     from nomad_pymunk import worldfile
-    from nomad_pymunk.sim import Simulation
+    from nomad_pymunk.sim import Simulation, mcl_passes
 
     spec = worldfile.load(worldfile.resolve_world("office"))
     monkeypatch.setattr(jit, "kernels", lambda: None)
-    assert Simulation(spec, 0, "fused").localizer.mcl.model.compiled is None
+    model = Simulation(spec, 0, "fused").localizer.mcl.model
+    assert model.compiled is None and model.passes is None
     k = _compiled()
     monkeypatch.setattr(jit, "kernels", lambda: k)
-    assert Simulation(spec, 0, "fused").localizer.mcl.model.compiled is k
+    model = Simulation(spec, 0, "fused").localizer.mcl.model
+    assert model.compiled is k and model.passes is mcl_passes

@@ -161,21 +161,6 @@ def test_end_clearance_rounds_as_numpy_at_cell_edges() -> None:
     assert edges > 1000
 
 
-def test_the_simulator_hands_the_passes_in_with_its_kernels(
-        monkeypatch: pytest.MonkeyPatch) -> None:
-    """The filter runs the passes exactly when :func:`jit.kernels` gives the kernels."""
-    from nomad_pymunk import worldfile
-    from nomad_pymunk.control import jit
-    from nomad_pymunk.sim import Simulation
-
-    spec = worldfile.load(worldfile.resolve_world("office"))
-    monkeypatch.setattr(jit, "kernels", lambda: None)
-    assert Simulation(spec, 0, "fused").localizer.mcl.model.passes is None
-    k = _kernels()
-    monkeypatch.setattr(jit, "kernels", lambda: k)
-    assert Simulation(spec, 0, "fused").localizer.mcl.model.passes is mcl_passes
-
-
 def test_end_cells_are_numpys() -> None:
     """The readings' end points in cells (float32) and the farthest one's distance: the
     numpy code's floats."""

@@ -331,9 +331,9 @@ def _gap_room(**nav: float):
                  controller={"navigation": nav})
 
 
-def _run_gap_room(spec) -> tuple[Simulation, dict, list[dict]]:
-    """Run ``spec`` with seed 0 to its end: the simulation, its summary and every event."""
-    sim = Simulation(spec, 0)
+def _run_gap_room(spec, seed: int = 0) -> tuple[Simulation, dict, list[dict]]:
+    """Run ``spec`` with ``seed`` to its end: the simulation, its summary and every event."""
+    sim = Simulation(spec, seed)
     events: list[dict] = []
     while sim.end_reason is None:
         sim.tick()
@@ -526,12 +526,7 @@ def test_an_escape_end_names_what_ended_it():
     clear, and both used to be reported "leg clear"."""
     from nomad_pymunk.authoring.generate import generate
 
-    sim = Simulation(generate("maze-lite", 0, 1), 3)
-    events: list[dict] = []
-    while sim.end_reason is None:
-        sim.tick()
-        events += sim.events
-        sim.events.clear()
+    _, _, events = _run_gap_room(generate("maze-lite", 0, 1), 3)
     began = [e["t"] for e in events if e["type"] == "recovery"
              and e["action"].startswith("wall_follow")]
     ends = [(e["t"], e["reason"]) for e in events if e["type"] == "escape_end"]

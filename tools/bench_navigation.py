@@ -33,12 +33,12 @@ from nomad_pymunk.errors import UsageError  # noqa: E402
 from nomad_pymunk.sim import Simulation  # noqa: E402
 
 
-def run_spec(kind: str, file: str, sets: dict, index: int = 0) -> worldfile.WorldSpec:
-    """World ``index`` of generator ``kind`` (or, when ``kind`` is empty, the world file
-    ``file``) with the ``--set`` overrides ``sets`` (WorldFileError on a bad one)."""
-    if not kind:
-        return worldfile.load(file, sets)
-    spec = generate(kind, 0, index)
+def run_spec(what: str, sets: dict, index: int = 0) -> worldfile.WorldSpec:
+    """The world file ``what`` (a ``.toml`` path), or world ``index`` of generator kind
+    ``what``, with the ``--set`` overrides ``sets`` (WorldFileError on a bad one)."""
+    if what.endswith(".toml"):
+        return worldfile.load(what, sets)
+    spec = generate(what, 0, index)
     if not sets:
         return spec
     # only the keys the generator set: a key written out is one the world "sets" (the
@@ -50,8 +50,7 @@ def run_spec(kind: str, file: str, sets: dict, index: int = 0) -> worldfile.Worl
 def run_one(job: tuple[str, str, int, int, dict]) -> dict:
     """One run: (family, kind-or-file, index, seed, --set overrides) -> figures."""
     family, what, index, seed, sets = job
-    toml = what.endswith(".toml")
-    spec = run_spec("" if toml else what, what if toml else "", sets, index)
+    spec = run_spec(what, sets, index)
     sim = Simulation(spec, seed)
     route_len = None
     t0 = time.perf_counter()
@@ -127,9 +126,9 @@ def main() -> int:
     missing = [f for f in a.files if not Path(f).is_file()]
     if missing:
         ap.error(f"--files: no such world file {', '.join(missing)}")
-    if sets:  # a bad key or value is a usage error here, not a traceback in a worker
+    if sets and (kinds or a.files):  # a bad key or value: a usage error, not a worker's
         try:
-            run_spec(kinds[0] if kinds else "", a.files[0] if a.files else "", sets)
+            run_spec(kinds[0] if kinds else a.files[0], sets)
         except worldfile.WorldFileError as e:
             ap.error(f"--set: {e}")
     seeds = range(a.first_seed, a.first_seed + a.seeds)

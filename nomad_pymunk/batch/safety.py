@@ -538,7 +538,7 @@ def cmd_safety(args: Any) -> int:
         raise UsageError("no worlds: give --kinds, --worlds or --shipped")
     keeper = WorstKeeper(args.worst)
     rows = run_study(worlds, args.seeds, controllers, args.out, args.workers, args.master_seed,
-                     sets, keeper, bool(getattr(args, "progress", False)))
+                     sets, keeper, args.progress)
     worst = [r for c in controllers
              for r in worst_runs([x for x in rows if x.controller == c], args.worst)]
     pictures = draw_worst(worst, args.out, sets, args.workers, keeper.recorded)
