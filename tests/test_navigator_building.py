@@ -519,16 +519,60 @@ def test_an_escape_that_stands_still_ends_early():
     assert s0["time_s"] > s["time_s"] + 8.0
 
 
-def test_an_escape_end_names_what_ended_it():
-    """Generated maze-lite world 1, seed 3: the first escape (begun 29.8 s) ends when it has
-    stood ``escape_stall``, the second (39.0 s) when its ``escape_time`` is spent. Both
-    saw a free gap toward the leg's end without having gained the 0.3 m that makes a leg
-    clear, and both used to be reported "leg clear"."""
-    from nomad_pymunk.authoring.generate import generate
+def _escape_obs(t: float, pose: tuple[float, float]) -> Observation:
+    """A scan at ``t`` (s) from ``pose`` (m, heading 0) in which every beam reads nothing
+    (the way toward the goal (9, 3) is free)."""
+    n = 16
+    return Observation(t, np.full(n, 6.5), np.arange(n) * 2 * math.pi / n,
+                       math.radians(30.0), 0.15, 6.5, 0.225, np.ones(n, bool),
+                       (*pose, 0.0), (9.0, 3.0), 0.1)
 
-    _, _, events = _run_gap_room(generate("maze-lite", 0, 1), 3)
-    began = [e["t"] for e in events if e["type"] == "recovery"
-             and e["action"].startswith("wall_follow")]
-    ends = [(e["t"], e["reason"]) for e in events if e["type"] == "escape_end"]
-    assert [why for _, why in ends] == ["escape stalled", "escape time spent"], ends
-    assert ends[0][0] - began[0] < 4.0 and ends[1][0] - began[1] > 15.0
+
+@pytest.mark.parametrize("t, gained, moved_at, why", [
+    (20.0, 0.0, 19.0, "escape time spent"),  # free ahead, but nothing gained in 15 s
+    (5.0, 0.0, 0.0, "escape stalled"),  # has not moved for 5 s > escape_stall
+    (5.0, 0.5, 4.0, "leg clear"),  # free ahead and 0.5 m nearer the leg's end
+    (5.0, 0.2, 4.0, None),  # free ahead, 0.2 m gained: it goes on
+])
+def test_an_escape_end_names_what_ended_it(t, gained, moved_at, why):
+    """An escape ends "leg clear" only when the gap toward the leg's end is free and 0.3 m
+    were gained; "escape stalled" after ``escape_stall`` (3 s) without moving
+    ``stall_distance``; "escape time spent" after ``escape_time`` (15 s). A stalled or
+    timed-out escape with a free gap ahead used to be reported "leg clear" (generated
+    maze-lite 1, seed 3)."""
+    spec = world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    nav, _ = _first_route(spec)
+    pose = (3.0, 3.0)
+    d_end = math.dist(pose, nav.legs[nav.leg].end)
+    nav._escape = {"sign": 1, "t0": 0.0, "d0": d_end + gained, "follow": None,
+                   "moved_at": (pose, moved_at)}
+    act, events = nav._escape_act(_escape_obs(t, pose))
+    ends = [e["reason"] for e in events if e["type"] == "escape_end"]
+    assert ends == ([why] if why else []), events
+    assert (act is None) == (why is not None)
+
+
+def test_the_route_after_an_escape_keeps_clear_of_the_furniture_heard_meanwhile():
+    """An escape that ends re-plans the route from where it stopped, clear of all the
+    furniture the echo map holds, as every re-route does: a row of unmapped echoes across
+    a 10 x 6 m room (x = 5, y 1.5-4.5) heard during the escape. With the furniture of the
+    last re-route instead (none here: this is the run's first), the new route ran straight
+    through it (scattered 18: a disc heard during the escape, seeds 5-9 circling)."""
+    spec = world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    nav, route = _first_route(spec)
+    assert len(route["waypoints"]) == 2  # straight across the empty room
+    ys = np.arange(1.5, 4.55, 0.1)
+    row = np.column_stack([np.full(len(ys), 5.0), ys])
+    em = nav.inner.echo_map
+    assert em is not None
+    em.add(row, np.full(len(row), 1.0), (4.0, 3.0))
+    pose = (3.0, 3.0)
+    nav._escape = {"sign": 1, "t0": 0.0, "d0": 6.0, "follow": None, "moved_at": (pose, 0.0)}
+    act, events = nav._escape_act(_escape_obs(20.0, pose))  # not moved for 20 s: it ends
+    assert act is None and nav._escape is None
+    rer = next(e for e in events if e["type"] == "reroute")
+    assert rer["reason"] == "after the escape (escape stalled)"
+    line = shapely.LineString(rer["waypoints"])
+    assert line.distance(shapely.MultiPoint(row)) >= nav.radius, rer["waypoints"]

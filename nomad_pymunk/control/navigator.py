@@ -963,6 +963,15 @@ class Navigator:
         self.reroutes += 1
         return self._plan(pose, "reroute", reason, t)
 
+    def _replan_route(self, pose: Point, reason: str, t: float) -> list[dict[str, Any]]:
+        """Plan the route again from the pose, blocking nothing new but keeping clear of all
+        the furniture seen so far, as every re-route does (:meth:`_furniture`): with the
+        furniture of the last re-route instead, the route after an escape ran through a
+        piece of furniture heard since, and the robot circled in front of it (seen:
+        scattered 18, seeds 5-9, through a disc heard during the escape)."""
+        self.furniture = self._furniture(pose)
+        return self._plan(pose, "reroute", reason, t)
+
     def _refresh_passages(self, pose: Point, t: float) -> list[dict[str, Any]]:
         """The remaining route's legs cut again around the furniture heard since it was
         planned (every unmapped echo of the echo map, :meth:`_furniture`, with the blocked
@@ -1144,7 +1153,7 @@ class Navigator:
             why = "leg clear" if clear else "escape stalled" if stalled else "escape time spent"
             self._hist.clear()
             evs = [{"type": "escape_end", "t": t, "reason": why}]
-            evs += self._plan((x, y), "reroute", f"after the escape ({why})", obs.t) \
+            evs += self._replan_route((x, y), f"after the escape ({why})", obs.t) \
                 if self.map is not None else []
             return None, evs
         sign = esc["sign"]
@@ -1307,8 +1316,8 @@ class Navigator:
               "reason": f"reference point {rho:.2f} m away", "rho": round(rho, 4)}
         if self.map is not None and \
                 self.map.leg_clearance(pose, self.legs[self.leg].end) < self.map.inflation:
-            evs = self._plan(pose, "reroute", "reference point lost; the leg's end is not in "
-                             "sight on the map", obs.t)
+            evs = self._replan_route(pose, "reference point lost; the leg's end is not in "
+                                     "sight on the map", obs.t)
             return [ev, *evs] if self.failed else [ev, *evs, *self._begin_leg(obs)]
         return [ev, *self._restart_leg(obs)]
 
