@@ -576,3 +576,67 @@ def test_the_route_after_an_escape_keeps_clear_of_the_furniture_heard_meanwhile(
     assert rer["reason"] == "after the escape (escape stalled)"
     line = shapely.LineString(rer["waypoints"])
     assert line.distance(shapely.MultiPoint(row)) >= nav.radius, rer["waypoints"]
+
+
+def _room_nav():
+    """The navigator of an empty mapped 10 x 6 m room from (1, 3) to (9, 3) after its first
+    tick (its route planned)."""
+    spec = world(robot={"start": [1.0, 3.0], "goal": [9.0, 3.0]},
+                 bounds={"min": [0.0, 0.0], "max": [10.0, 6.0], "mapped": True})
+    return _first_route(spec)[0]
+
+
+def test_leaving_a_passage_by_a_re_route_ends_the_passage():
+    """A passage leg, then a re-route whose first leg is not narrow: the passage ends
+    (``passage_end``). It was judged from the previous leg's index, 0 after a re-route, so
+    leaving a doorway by a re-route never said so (5 of 9 passage exits on generated
+    scattered worlds)."""
+    from nomad_pymunk.control.navigator import Leg
+
+    nav = _room_nav()
+    obs = _escape_obs(5.0, (2.0, 3.0))
+    nav.legs, nav.leg = [Leg((3.0, 3.0), False, c_s=0.4, width=0.8, slow=True),
+                         Leg((9.0, 3.0), True)], 0
+    assert [e["type"] for e in nav._begin_leg(obs)] == ["leg", "passage"]
+    nav.legs, nav.leg = [Leg((9.0, 3.0), True)], 0  # what a re-route leaves
+    assert [e["type"] for e in nav._begin_leg(obs)] == ["leg", "passage_end"]
+    assert [e["type"] for e in nav._begin_leg(obs)] == ["leg"]  # ended once
+
+
+def test_an_escape_on_a_passage_leg_keeps_the_passage_speed():
+    """The wall-following escape drives up to 0.25 m/s; on a slow (passage) leg the
+    passage speed (0.2 m/s) caps it, as it caps the leg's own driving."""
+    nav = _room_nav()
+    pose = (3.0, 3.0)
+    nav.legs[nav.leg] = dataclasses.replace(nav.legs[nav.leg], width=0.8, slow=True)
+    d_end = math.dist(pose, nav.legs[nav.leg].end)
+    nav._escape = {"sign": 1, "t0": 4.0, "d0": d_end, "follow": None, "moved_at": (pose, 4.9)}
+    act = nav.act(_escape_obs(5.0, pose))
+    assert nav._escape is not None  # still escaping: free ahead, but nothing gained yet
+    assert 0.0 < act.v <= nav.p.passage_speed + 1e-12, act.v
+
+
+def test_an_escape_judges_the_leg_it_is_on():
+    """A leg passed during an escape: its "leg clear" test measures from there to the new
+    leg's end. With the old leg's distance kept, an escape carried past a waypoint needed
+    to come within (old distance - 0.3 m) of the next, far, waypoint and ran its whole
+    ``escape_time`` (scattered 7 seed 0)."""
+    from nomad_pymunk.control.navigator import Leg
+
+    nav = _room_nav()
+    nav.legs, nav.leg, nav._leg_started = [Leg((3.0, 3.0), False), Leg((9.0, 3.0), True)], 0, True
+    pose = (3.05, 3.0)  # past the first leg's end
+    nav._escape = {"sign": 1, "t0": 4.0, "d0": 0.8, "follow": None, "moved_at": (pose, 4.9)}
+    nav.act(_escape_obs(5.0, pose))
+    assert nav.leg == 1
+    assert nav._escape is not None and nav._escape["d0"] == pytest.approx(5.95)
+
+
+def test_a_route_planned_again_after_an_escape_counts_as_a_re_route():
+    """``_replan_route`` (after an escape, after a lost reference point) starts the 2 s
+    guard every re-route starts: without it another re-route could follow in the same
+    tick (maze-lite 23 seed 1: "after the escape" then "no feasible side" at 46.6 s)."""
+    nav = _room_nav()
+    before = nav.reroutes
+    nav._replan_route((2.0, 3.0), "test", 12.0)
+    assert nav._last_reroute_t == 12.0 and nav.reroutes == before + 1

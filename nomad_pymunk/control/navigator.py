@@ -476,6 +476,7 @@ class Navigator:
         self.route: list[Point] = []
         self.inner = HybridController(kind, ctx.paper, ctx.limits, ctx.start, ctx.goal)
         self._leg_started = False
+        self._in_passage = False  # the leg begun last was narrow (a passage event was due)
         self.blocked: list[shapely.Geometry] = []
         self.furniture: shapely.Geometry | None = None
         self.failed = False
@@ -799,7 +800,9 @@ class Navigator:
     def _begin_leg(self, obs: Observation) -> list[dict[str, Any]]:
         leg = self.legs[self.leg]
         old = self.inner.echo_map
-        prev_passage = self.leg > 0 and self.legs[self.leg - 1].narrow
+        # whether the robot was on a narrow leg (not the previous leg's index: a re-route
+        # starts its legs at 0, and several legs can pass in one tick)
+        prev_passage, self._in_passage = self._in_passage, leg.narrow
         self.inner = self._leg_controller(leg)
         self.inner.start_leg(self._leg_obs(obs), old)
         self._leg_started = True
@@ -970,6 +973,8 @@ class Navigator:
         piece of furniture heard since, and the robot circled in front of it (seen:
         scattered 18, seeds 5-9, through a disc heard during the escape)."""
         self.furniture = self._furniture(pose)
+        self._last_reroute_t = t  # as every re-route: the next waits 2 s
+        self.reroutes += 1
         return self._plan(pose, "reroute", reason, t)
 
     def _refresh_passages(self, pose: Point, t: float) -> list[dict[str, Any]]:
@@ -1221,6 +1226,8 @@ class Navigator:
             self._mark_stop(self.legs[self.leg].end, obs.t, events)
             self.leg += 1
             self._leg_started = False
+            if self._escape is not None:  # "leg clear" is judged on the leg now driven
+                self._escape["d0"] = math.dist(pose, self.legs[self.leg].end)
         if not self._leg_started:
             events += self._begin_leg(obs)
         why = self._note_motion(obs)
@@ -1235,7 +1242,13 @@ class Navigator:
             events += evs
             if act is not None:
                 c_s = self._c_s_force(obs)
-                v = 0.0 if blind_ahead(obs) else min(act.v, self._keep_speed(obs, c_s))
+                # the caps of the legs' path below: the passage speed, a blind scan, the
+                # C_s guard (which also keeps this scan's arcs for the next ones)
+                v = min(act.v, self._keep_speed(obs, c_s))
+                if self.legs[self.leg].slow:
+                    v = min(v, self.p.passage_speed)
+                if blind_ahead(obs):
+                    v = 0.0
                 self._v_prev = v
                 return dataclasses.replace(act, v=v, events=tuple(events),
                                            safety_distance=self._commit_c_s(c_s))
