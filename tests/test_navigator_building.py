@@ -640,3 +640,27 @@ def test_a_route_planned_again_after_an_escape_counts_as_a_re_route():
     before = nav.reroutes
     nav._replan_route((2.0, 3.0), "test", 12.0)
     assert nav._last_reroute_t == 12.0 and nav.reroutes == before + 1
+
+
+def test_the_recovery_count_resets_on_progress_along_the_route_in_force():
+    """The count of recoveries is restored once the remaining route has shrunk by
+    ``progress_reset`` (1 m) since the last recovery, measured on the route that recovery
+    left. A re-route recovery round a row of echoes makes the route longer; 1.1 m along
+    the new route the next recovery starts the ladder again (a re-route, the first step
+    that applies), not the escape that comes third. Measured before on the old route, the
+    robot had to gain the whole detour first (scattered 17 seed 0 gave up 1.66 m into it)."""
+    nav = _room_nav()
+    ys = np.arange(1.0, 5.05, 0.1)
+    row = np.column_stack([np.full(len(ys), 4.0), ys])
+    nav.inner.echo_map.add(row, np.full(len(row), 1.0), (3.0, 3.0))
+    pose = (3.0, 3.0)
+    first = nav._recover(_escape_obs(5.0, pose), "stalled")
+    rec = next(e for e in first if e["type"] == "recovery")
+    assert rec["action"] == "reroute", first
+    route = next(e for e in first if e["type"] == "reroute")["waypoints"]
+    assert polyline_length(route) > 6.0 + 1.1  # longer than the 6 m left before
+    on = _at(route, 1.1)
+    assert math.dist(on, route[1]) > 0.1  # still on the first leg
+    nav._escape = None
+    second = nav._recover(_escape_obs(9.0, on), "stalled")
+    assert next(e for e in second if e["type"] == "recovery")["action"] == "reroute", second

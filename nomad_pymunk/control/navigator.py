@@ -1095,12 +1095,21 @@ class Navigator:
         return None
 
     def _recover(self, obs: Observation, why: str) -> list[dict[str, Any]]:
+        """The next recovery (module docstring); the count is restored first when the
+        remaining route has shrunk by ``progress_reset`` since the last recovery, measured
+        on the route in force once that recovery had acted (a re-route makes it longer: the
+        shortest length seen on the old route, the reference before, could need the robot
+        to gain more than ``progress_reset`` of the new one)."""
+        pose = (obs.pose[0], obs.pose[1])
+        if self._remaining(pose) < self._remaining_at_recovery - self.p.progress_reset:
+            self.recoveries = 0
+        out = self._recover_step(obs, why)
+        self._remaining_at_recovery = self._remaining(pose)
+        return out
+
+    def _recover_step(self, obs: Observation, why: str) -> list[dict[str, Any]]:
         pose = (obs.pose[0], obs.pose[1])
         self._hist.clear()
-        remaining = self._remaining(pose)
-        if remaining < self._remaining_at_recovery - self.p.progress_reset:
-            self.recoveries = 0
-        self._remaining_at_recovery = min(remaining, self._remaining_at_recovery)
         t = round(obs.t, 4)
         if self.p.passage_refresh and self.map is not None:
             # first, a gap the furniture heard since the route was planned makes narrow:
@@ -1160,6 +1169,7 @@ class Navigator:
             evs = [{"type": "escape_end", "t": t, "reason": why}]
             evs += self._replan_route((x, y), f"after the escape ({why})", obs.t) \
                 if self.map is not None else []
+            self._remaining_at_recovery = self._remaining((x, y))  # the escape has acted
             return None, evs
         sign = esc["sign"]
         d_b, psi = nearest_boundary(obs, sign)
