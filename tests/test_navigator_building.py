@@ -664,3 +664,20 @@ def test_the_recovery_count_resets_on_progress_along_the_route_in_force():
     nav._escape = None
     second = nav._recover(_escape_obs(9.0, on), "stalled")
     assert next(e for e in second if e["type"] == "recovery")["action"] == "reroute", second
+
+
+@pytest.mark.parametrize("hz", [10.0, 6.25])
+def test_a_stall_is_seen_at_any_control_rate(hz):
+    """A robot that does not move is "stalled" once ``stall_time`` (6 s) has passed, at
+    10 Hz and at 6.25 Hz, whose ticks are 0.16 s apart (ages 5.92 and 6.08 s: the 0.06 s
+    match the window had missed both, and the stall was never seen)."""
+    nav = _room_nav()
+    seen = None
+    for k in range(80):
+        t = 1.0 + k / hz
+        why = nav._note_motion(_escape_obs(t, (3.0, 3.0)))
+        if why is not None:
+            seen = (why, t - 1.0)
+            break
+    assert seen is not None and seen[0] == "stalled"
+    assert nav.p.stall_time - 1e-9 <= seen[1] < nav.p.stall_time + 1.0 / hz + 1e-9, seen

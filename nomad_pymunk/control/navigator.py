@@ -1073,11 +1073,18 @@ class Navigator:
         p = self.p
         rest = h[-1][4]
         stall_time, loop_time = p.stall_time, p.loop_time
+        # the entry nearest each window's age: within half a control period (at least
+        # 0.06 s, the 10 Hz figure); a fixed 0.06 s missed every window that is not a whole
+        # number of periods below 8.3 Hz (6 s at 6.25 Hz: ages 5.92 and 6.08 s)
+        tol = max(0.06, 0.5 * (t - h[-2][0]) + 1e-6) if len(h) > 1 else 0.06
+        # entries younger than both windows (less the part of tol beyond 0.06 s: at 10 Hz
+        # exactly the windows' ages, as before) cannot match
+        cut = min(stall_time, loop_time) - (tol - 0.06) - 1e-9
         for t0, x0, y0, d0, rest0 in h:
             age = t - t0
-            if age < stall_time - 1e-9:
+            if age < cut:
                 break
-            at_stall, at_loop = abs(age - stall_time) < 0.06, abs(age - loop_time) < 0.06
+            at_stall, at_loop = abs(age - stall_time) < tol, abs(age - loop_time) < tol
             if not (at_stall or at_loop):  # no test below can pass (~20 entries a tick)
                 continue
             moved, drove = math.hypot(x - x0, y - y0), self._driven - d0
