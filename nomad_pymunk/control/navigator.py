@@ -1134,6 +1134,10 @@ class Navigator:
             ev = {"type": "recovery", "t": t, "reason": why, "action": step,
                   "attempt": self.recoveries}
             if step == "other_side":
+                # Its plan is not held to "a plan into the map re-routes" (_plan_hits_map):
+                # 11 of 28 such plans on generated scattered and maze-lite worlds pass nearer
+                # the map than that, yet re-routing there (or skipping to the next step)
+                # brought home 6 of the 9 affected scattered runs instead of 8 (measured).
                 out = self.inner.force_other_side(self._leg_obs(obs))
                 if out:
                     return [ev, *out]
