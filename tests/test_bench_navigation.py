@@ -26,6 +26,9 @@ def _bench(*args: str) -> subprocess.CompletedProcess:
      "controller.navigation.nope: unknown key"),
     (["--families", "scattered", "--set", "controller.navigation.stall_time=-1"],
      "controller.navigation.stall_time"),
+    (["--families", "scattered", "--seeds", "0"], "--seeds: 0; at least 1"),
+    (["--families", "scattered", "--workers", "0"], "--workers: 0; at least 1"),
+    (["--kinds"], "nothing to run"),
 ])
 def test_bad_input_exits_2_before_any_run(args, says):
     p = _bench(*args)

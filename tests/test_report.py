@@ -230,3 +230,56 @@ def test_report_of_a_sweep_of_a_world_with_500_polygons(tmp_path: Path, capsys) 
     capsys.readouterr()
     assert main(["report", str(out)]) == 0
     assert "1 runs in" in capsys.readouterr().out
+
+
+def test_below_c_s_counts_against_the_c_s_in_force(results: Path) -> None:
+    """A run that came 0.35 m from an obstacle while a doorway lowered its C_s to 0.3 m
+    (``min_safety_margin_m`` +0.05, in the ``extra`` cell) kept its C_s; one 0.05 m inside
+    the lowered C_s did not. The share below C_s compared the clearance with the world's
+    C_s (1.3 m here) and counted both."""
+    res = load_results(results)
+    rows = [dict(r) for r in res.rows if r["controller.safety_distance"] == "1.3"]
+    for r, margin in zip(rows, (0.05, 0.05, 0.05, -0.05), strict=True):
+        extra = json.loads(r["extra"] or "{}")
+        r["min_clearance_m"] = "0.35"
+        r["extra"] = json.dumps({**extra, "min_safety_margin_m": margin})
+    res.rows[:] = rows
+    (g,) = group_stats(res)
+    assert g.below_cs == 0.25
+    # a sweep written before the margin was kept: clearance against the world's C_s
+    for r in rows:
+        extra = json.loads(r["extra"])
+        del extra["min_safety_margin_m"]
+        r["extra"] = json.dumps(extra)
+    (g,) = group_stats(res)
+    assert g.below_cs == 1.0
+
+
+def test_time_to_goal_is_over_the_runs_that_truly_arrived(results: Path) -> None:
+    """A run that stopped at its goal estimate 5 m from the goal (reached, not arrived)
+    counts in ``goal n`` (the belief, so labelled) but not in the time to goal."""
+    res = load_results(results)
+    rows = [dict(r) for r in res.rows if r["controller.safety_distance"] == "0.4"]
+    assert all(r["reached_goal"] == "true" for r in rows)
+    extra = json.loads(rows[0]["extra"] or "{}")
+    rows[0]["extra"] = json.dumps({**extra, "arrived": False})
+    rows[0]["time_to_goal_s"] = "0.1"
+    res.rows[:] = rows
+    (g,) = group_stats(res)
+    assert g.n_goal == 4 and g.success == 0.75
+    times = [float(r["time_to_goal_s"]) for r in rows[1:]]
+    assert g.time_to_goal == pytest.approx(sum(times) / 3)
+
+
+def test_report_json_keeps_a_label_that_says_nan(results: Path, tmp_path: Path,
+                                                 capsys) -> None:
+    """JSON has no NaN: the report writes null for the values, and only for them (it
+    replaced the text "NaN" everywhere, so a label "NaN-check" came out "null-check")."""
+    world = tmp_path / "tiny.toml"
+    world.write_text(WORLD, encoding="utf-8")
+    out = tmp_path / "nan"
+    _sweep(world, out, "--label", "NaN-check")
+    capsys.readouterr()
+    assert main(["report", str(out), "--json"]) == 0
+    (g,) = json.loads(capsys.readouterr().out)
+    assert g["label"] == "NaN-check go-to-goal" and g["tag"] == "NaN-check"

@@ -177,3 +177,15 @@ def test_the_worst_keeper_holds_exactly_the_worst_runs() -> None:
             for r in study.worst_runs([x for x in rows if x.controller == c], 3)}
     assert set(keeper.recorded) == want and 7 not in want
     assert study.WorstKeeper(0).recorded == {}
+
+
+def test_every_generator_kind_is_its_own_family():
+    """A generated office world is the office family, not "shipped" (the families were
+    four names written out, without office)."""
+    from nomad_pymunk.authoring import GENERATOR_KINDS
+    from nomad_pymunk.authoring.generate import generate
+    from nomad_pymunk.batch.safety import family_of
+
+    for kind in GENERATOR_KINDS:
+        assert family_of(generate(kind, 0, 3).name) == kind
+    assert family_of("several") == family_of("warehouse") == "shipped"

@@ -203,3 +203,23 @@ def test_fused_runs_are_byte_identical_too(tmp_path):
         run_world(spec, 5, "fused", out_dir=tmp_path / d)
     for name in ("trajectory.csv", "events.jsonl"):
         assert (tmp_path / "a" / name).read_bytes() == (tmp_path / "b" / name).read_bytes()
+
+
+def test_time_to_goal_is_the_truths():
+    """A controller that declares its goal reached at once, 5 m short: the run ends
+    ``goal`` (the belief) but did not arrive, so it has no time to goal; one that truly
+    arrives has its time."""
+    from nomad_pymunk.control.base import Action
+
+    class Liar:
+        name = "liar"
+
+        def act(self, obs):
+            return Action(0.0, 0.0, done=True)
+
+    spec = world(robot={"start": [0.0, 0.0], "goal": [5.0, 0.0]})
+    s = Simulation(spec, 0, Liar()).run()
+    assert s["end_reason"] == "goal" and s["reached_goal"] and not s["arrived"]
+    assert s["time_to_goal_s"] is None
+    s = Simulation(spec, 0, "go-to-goal").run()
+    assert s["arrived"] and s["time_to_goal_s"] == s["time_s"] > 10.0

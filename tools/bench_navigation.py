@@ -16,6 +16,7 @@ route length / v0 (arrived runs; the route length is the first route event's).
 from __future__ import annotations
 
 import argparse
+import math
 import sys
 import time
 from collections import Counter
@@ -54,8 +55,9 @@ def run_one(job: tuple[str, str, int, int, dict]) -> dict:
     sim = Simulation(spec, seed)
     route_len = None
     t0 = time.perf_counter()
+    rec = None
     while sim.end_reason is None:
-        sim.tick()
+        rec = sim.tick()
         if route_len is None:
             ev = next((e for e in sim.events if e.get("type") == "route"), None)
             if ev is not None:
@@ -70,6 +72,8 @@ def run_one(job: tuple[str, str, int, int, dict]) -> dict:
             "loc_p95": s.get("localization_error_p95_m"),
             "time": s["time_s"], "route": route_len, "v0": v0,
             "err_true": s["final_goal_error_true_m"], "err_odom": s["final_goal_error_odom_m"],
+            # the pose the controller was handed last (the MCL estimate where there is one)
+            "err_belief": math.dist((rec.est_x, rec.est_y), spec.robot.goal) if rec else math.nan,
             "controller": type(sim.controller).__name__, "wall": s["wall_time_s"]}
 
 
@@ -131,6 +135,11 @@ def main() -> int:
             run_spec(kinds[0] if kinds else a.files[0], sets)
         except worldfile.WorldFileError as e:
             ap.error(f"--set: {e}")
+    for name in ("worlds", "seeds", "workers"):
+        if getattr(a, name) < 1:
+            ap.error(f"--{name}: {getattr(a, name)}; at least 1")
+    if not kinds and not a.files:
+        ap.error("nothing to run: --kinds with no value needs --files")
     seeds = range(a.first_seed, a.first_seed + a.seeds)
     jobs = [(k, k, i, s, sets) for k in kinds
             for i in range(a.first_world, a.first_world + a.worlds) for s in seeds]
@@ -146,7 +155,7 @@ def main() -> int:
             if not r["arrived"] or r["collisions"] or r["margin"] < -0.05:
                 print(f"  {r['world']} seed {r['seed']}: {r['end']} t={r['time']:.0f} s "
                       f"collisions {r['collisions']} margin {r['margin']:.3f} goal error "
-                      f"true {r['err_true']:.2f} m, believed {r['err_odom']:.2f} m, "
+                      f"true {r['err_true']:.2f} m, believed {r['err_belief']:.2f} m, "
                       f"localisation error p95 {r['loc_p95'] or float('nan'):.2f} m")
         drift = [r for r in rows if r["end"] == "goal" and not r["arrived"]]
         print(f"drift (goal believed reached, true error > arrival tolerance): {len(drift)} of "

@@ -13,7 +13,7 @@ import statistics
 from dataclasses import dataclass
 from typing import Any
 
-from .results import Results, cell_bool, cell_number, cell_value, row_arrived
+from .results import Results, cell_bool, cell_number, cell_value, row_arrived, row_margin
 from .stats import mcnemar, mean_ci, positive_mean_ci, wilson
 from .sweep import RUNS_CSV
 
@@ -65,13 +65,14 @@ def group_stats(res: Results, per_world: bool = False) -> list[GroupStats]:
     for rows in groups.values():
         ok = [r for r in rows if r["status"] == "ok"]
         n = len(ok)
-        goal = [cell_bool(r, "reached_goal", where) for r in ok]
         arrived = [row_arrived(r, where) for r in ok]
         clear = np.array([cell_number(r, "min_clearance_m", where) for r in ok], dtype=float)
-        cs = np.array([cell_number(r, "safety_distance_m", where) for r in ok], dtype=float)
-        below = int(np.sum(clear < cs))
-        hits = [r for r, g in zip(ok, goal, strict=True) if g]
-        k, n_arrived = sum(goal), sum(arrived)
+        # judged against the C_s in force (a doorway lowers it), as the summary does
+        below = int(sum(row_margin(r, where) < 0.0 for r in ok))
+        # time to goal and curvature of the runs that truly arrived (not the belief)
+        hits = [r for r, a in zip(ok, arrived, strict=True) if a]
+        n_arrived = sum(arrived)
+        k = sum(cell_bool(r, "reached_goal", where) for r in ok)  # the belief, labelled so
         t_mean, t_ci = mean_ci([cell_number(r, "time_to_goal_s", where) for r in hits])
         c_mean, c_ci = positive_mean_ci([cell_number(r, "curvature_cost", where) for r in hits])
         fin = clear[np.isfinite(clear)]

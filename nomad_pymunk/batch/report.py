@@ -11,11 +11,12 @@ its label names. Per group, over the runs with ``status=ok``:
   counts ``reached_goal``); 95% Wilson score interval
   (``scipy.stats.binomtest(k, n).proportion_ci(method="wilson")``).
 - min clearance (true robot centre to obstacle surface, minimum over the run): median,
-  5th percentile (linear interpolation), and the share of runs below C_s
-  (``min_clearance_m < safety_distance_m``) with its 95% Wilson interval.
-- time to goal, over the runs that reached the goal: mean and a 95% Student-t interval on
+  5th percentile (linear interpolation), and the share of runs below the C_s in force at
+  some instant (``min_safety_margin_m < 0``: a doorway lowers it; a sweep older than that
+  key, ``min_clearance_m < safety_distance_m``) with its 95% Wilson interval.
+- time to goal, over the runs that arrived: mean and a 95% Student-t interval on
   the mean (mean +- t_{0.975, n-1} s / sqrt(n); none for n < 2).
-- curvature cost (a non-negative quantity, 1/m), over the runs that reached the goal: mean
+- curvature cost (a non-negative quantity, 1/m), over the runs that arrived: mean
   and a 95% bootstrap percentile interval of the mean (``scipy.stats.bootstrap``, 9999
   resamples, seed 0: the same rows give the same interval). It lies within [min, max] of
   the data, so never below 0, where a t interval on a skewed sample goes negative.
@@ -67,6 +68,20 @@ def clean(x: Any) -> Any:
     return x
 
 
+def _finite(x: Any) -> Any:
+    """:func:`clean`, with NaN and infinities as None (JSON's null), in lists, tuples and
+    dicts: the values themselves, not a text replacement that would also rewrite a label
+    or a swept value containing "NaN"."""
+    x = clean(x)
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, dict):
+        return {k: _finite(v) for k, v in x.items()}
+    if isinstance(x, list | tuple):
+        return [_finite(v) for v in x]
+    return x
+
+
 def _f(x: float, fmt: str = ".3f") -> str:
     return "-" if not math.isfinite(x) else format(clean(float(x)), fmt)
 
@@ -96,8 +111,9 @@ def format_table(stats: list[GroupStats], res: Results) -> str:
     foot = (f"{done} runs in {res.name}{status}. success: arrived (the true final position "
             "within robot.arrival_tolerance of the goal; Wilson 95% CI); goal n: runs that "
             "stopped at their goal estimate; "
-            "clearance: min over a run, m, median and 5th percentile; <C_s: share below the "
-            "safety distance; t_goal and curvature cost over runs that reached the goal, mean "
+            "clearance: min over a run, m, median and 5th percentile; <C_s: share that came "
+            "below the safety distance in force; t_goal and curvature cost over runs that "
+            "arrived, mean "
             "with Student-t 95% CI (t_goal) and bootstrap percentile 95% CI (curvature).")
     text = "\n".join([*lines, "", foot])
     pairs = format_paired(paired(res)) if res.rows else ""
@@ -212,8 +228,8 @@ def cmd_report(args: Any) -> int:
         raise UsageError(f"{res.name}: no runs yet")
     stats = group_stats(res, per_world=args.per_world)
     if args.json:
-        text = json.dumps([clean({**asdict(g), "label": g.label}) for g in stats], indent=2,
-                          default=str).replace("NaN", "null")
+        text = json.dumps([_finite({**asdict(g), "label": g.label}) for g in stats],
+                          indent=2, default=str, allow_nan=False)
     else:
         text = format_table(stats, res)
     try:

@@ -147,6 +147,28 @@ def row_arrived(row: dict[str, str], where: str) -> bool:
     return arrived if isinstance(arrived, bool) else cell_bool(row, "reached_goal", where)
 
 
+def row_margin(row: dict[str, str], where: str) -> float:
+    """The run's smallest true clearance less the C_s in force at that instant, m
+    (``min_safety_margin_m``, in its column or the ``extra`` cell: a doorway lowers the C_s
+    in force); for a sweep written before the summary had it, min clearance - C_s."""
+    v = row.get("min_safety_margin_m", "")
+    if v == "":
+        try:
+            extra = json.loads(row.get("extra") or "{}")
+        except ValueError:
+            extra = {}
+        m = extra.get("min_safety_margin_m") if isinstance(extra, dict) else None
+        v = "" if m is None else str(m)
+    if v != "":
+        try:
+            return float(v)
+        except ValueError:
+            raise SweepError(f"{where}: run {row['index']}: min_safety_margin_m is not a "
+                             f"number: {v!r}") from None
+    return cell_number(row, "min_clearance_m", where) - cell_number(row, "safety_distance_m",
+                                                                    where)
+
+
 def cell_value(text: str) -> Any:
     """A swept cell's value: its JSON, or the text itself."""
     try:

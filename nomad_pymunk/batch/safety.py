@@ -118,8 +118,11 @@ def _i(x: str) -> int:
 
 
 def family_of(world: str) -> str:
-    """``paper-random-s3-007`` -> ``paper-random``; a shipped world is ``shipped``."""
-    for kind in ("paper-random", "scattered", "corridor", "maze-lite"):
+    """``paper-random-s3-007`` -> ``paper-random`` (any generator kind, ``office`` too); a
+    shipped world is ``shipped``."""
+    from ..authoring import GENERATOR_KINDS
+
+    for kind in GENERATOR_KINDS:
         if world.startswith(kind + "-s"):
             return kind
     return "shipped"

@@ -223,6 +223,7 @@ class Simulation:
         spec = self.spec
         reached = self.end_reason == "goal"
         true_error = self.goal_error()
+        arrived = reached and true_error <= spec.robot.arrival_tolerance
         # the map's polygons are in params["obstacle"] already (mapped = true), so that the
         # summary alone rebuilds the world (replay, plot); [map] is kept beside it
         params = spec.model_dump(mode="json", exclude={"name", "description", "map"})
@@ -233,9 +234,9 @@ class Simulation:
             "complete": complete,
             "end_reason": self.end_reason,
             "reached_goal": reached,
-            "arrived": reached and true_error <= spec.robot.arrival_tolerance,
+            "arrived": arrived,
             "time_s": round(self.t, 6),
-            "time_to_goal_s": round(self.t, 6) if reached else None,
+            "time_to_goal_s": round(self.t, 6) if arrived else None,  # the truth's
             "wall_time_s": round(wall_time_s, 4),
             "min_clearance_m": self.min_clearance,
             "J_s": self.min_clearance**2 if self.min_clearance > 0 else 0.0,  # eq. (5)
