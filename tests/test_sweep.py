@@ -167,6 +167,24 @@ def failing_runner(spec, seed, controller, out_dir):  # noqa: ANN001 (pool-side 
     return run_world(spec, seed, controller, out_dir)
 
 
+def nan_runner(spec, seed, controller, out_dir):  # noqa: ANN001 (pool-side test hook)
+    """For C_OA = 0.5 a run whose controller returns a non-finite command at 1 s."""
+    from nomad_pymunk.control.base import Action
+    from nomad_pymunk.sim import Simulation
+
+    class Broken:
+        name = "broken"
+
+        def act(self, obs):  # noqa: ANN001
+            return Action(float("nan") if obs.t >= 1.0 else 0.2, 0.0)
+
+    if spec.controller.C_OA == 0.5:
+        return Simulation(spec, seed, Broken()).run(out_dir)
+    from nomad_pymunk.sim import run_world
+
+    return run_world(spec, seed, controller, out_dir)
+
+
 def dying_runner(spec, seed, controller, out_dir):  # noqa: ANN001
     """Kills its worker process for C_OA = 0.5 (like an OOM kill)."""
     if spec.controller.C_OA == 0.5:
@@ -388,3 +406,16 @@ def test_what_a_runner_keeps_reaches_on_row_and_not_the_file(world: Path,
     assert strip(rows_of(tmp_path / "kept")) == strip(rows_of(tmp_path / "plain"))
     header = (tmp_path / "kept" / "runs.csv").read_text(encoding="utf-8").splitlines()[0]
     assert "_kept" not in header
+
+
+def test_a_run_its_controller_ended_says_why(world: Path, tmp_path: Path) -> None:
+    """A controller's non-finite command ends its run (end_reason "error"): the row's error
+    is the run's own message, not "run interrupted before its end"."""
+    plan = sweep.plan_sweep([str(world)], seeds=1, grid=["controller.C_OA=0.4,0.5"],
+                            controllers=["go-to-goal"], runner=nan_runner)
+    out = tmp_path / "out"
+    res = sweep.run_sweep(plan, out, workers=1, progress=False, log=lambda m: None)
+    assert res.complete and res.errors == 1
+    bad = [r for r in rows_of(out) if r["status"] == "error"]
+    assert len(bad) == 1 and bad[0]["end_reason"] == "error"
+    assert "returned a non-finite command" in bad[0]["error"], bad[0]["error"]

@@ -54,7 +54,8 @@ def execute(task: RunTask) -> dict[str, Any]:
     complete = summary.get("complete", True)
     row.update(
         status="ok" if complete else "error",
-        error="" if complete else "run interrupted before its end",
+        # a run the controller ended (a non-finite command) says why; else it was cut short
+        error="" if complete else cell(summary.get("error") or "run interrupted before its end"),
         **{k: cell(row_params(summary.get(k)) if k == "params" else summary.get(k))
            for k in SUMMARY_FIELDS},
         extra=cell(extra) if extra else "",
