@@ -424,3 +424,43 @@ def test_environment_is_untouched_by_a_run(tmp_path: Path) -> None:
               tmp_path / "r")
     assert dict(os.environ) == env
     assert set(os.listdir(".")) == cwd_before
+
+
+def test_ctrl_c_in_the_tick_that_ends_the_run_keeps_its_end(tmp_path: Path) -> None:
+    """Ctrl-C during the tick in which the controller declares its goal: that tick ends
+    the run, which stays a goal reached (complete), not "interrupted"."""
+    from helpers import world
+
+    from nomad_pymunk.control.base import Action
+
+    class DoneAtOnce:
+        name = "done-at-once"
+
+        def act(self, obs):  # noqa: ANN001
+            if obs.t >= 0.5:
+                os.kill(os.getpid(), signal.SIGINT)
+                return Action(0.0, 0.0, done=True)
+            return Action(0.1, 0.0)
+
+    summary = Simulation(world(), 0, DoneAtOnce()).run(tmp_path / "run")
+    assert summary["end_reason"] == "goal" and summary["complete"] is True
+    assert read_run(tmp_path / "run").summary["end_reason"] == "goal"
+
+
+def test_a_controller_exception_leaves_a_run_directory_that_says_why(tmp_path: Path) -> None:
+    """A controller that raises: the exception goes on up, and the run directory is whole
+    and says why (the summary's ``error``, an ``error`` event); both were empty."""
+    from helpers import world
+
+    class Raises:
+        name = "raises"
+
+        def act(self, obs):  # noqa: ANN001
+            raise ValueError("no idea where I am")
+
+    with pytest.raises(ValueError, match="no idea"):
+        Simulation(world(), 0, Raises()).run(tmp_path / "run")
+    run = read_run(tmp_path / "run")
+    assert run.summary["end_reason"] == "error" and run.summary["complete"] is False
+    assert run.summary["error"] == "ValueError: no idea where I am"
+    assert [e for e in run.events if e["type"] == "error"][0]["message"] == run.summary["error"]

@@ -285,7 +285,9 @@ class Simulation:
                     if on_record is not None:
                         on_record(rec, self.events)
                     self.events.clear()
-            if stop:  # a deferred Ctrl-C ends the run the way an immediate one does
+            # a deferred Ctrl-C ends the run the way an immediate one does, unless the tick
+            # it came in ended the run anyway (it stays a goal, a time limit, ...)
+            if stop and self.end_reason is None:
                 raise KeyboardInterrupt
         except KeyboardInterrupt:
             self.end_reason, complete = "interrupted", False
@@ -297,9 +299,11 @@ class Simulation:
                 for ev in self.events:
                     writer.event(ev)
             self.events.clear()
-        except BaseException:
+        except BaseException as e:  # files whole and saying why, then the error goes on up
             self.end_reason, complete = "error", False
+            self.error = f"{type(e).__name__}: {e}"
             if writer is not None:
+                writer.event({"type": "error", "t": self.t, "message": self.error})
                 writer.finish(self.summary(time.perf_counter() - t0, complete))
             raise
         summary = self.summary(time.perf_counter() - t0, complete)
