@@ -70,3 +70,25 @@ def test_circle_robot_rounds_a_pole_it_is_pushed_along():
     sim, worst = drive(world([circle(1.5, 0.1, 0.05)]), 0.3, seconds=10.0)
     assert worst > -0.002
     assert sim.collisions >= 1
+
+
+def test_one_contact_with_a_concave_obstacle_is_one_collision():
+    """Driving into the inner corner of an L-shaped obstacle (two convex pieces in the
+    physics) is one collision: the body touches both pieces of the one obstacle. Each
+    piece's contact counted as one, so it was two; two separate boxes in the same two
+    places are still two."""
+    from nomad_pymunk.sim import Simulation
+
+    ell = [(1.5, 0.3), (2.7, 0.3), (2.7, -1.5), (3.0, -1.5), (3.0, 0.6), (1.5, 0.6)]
+    robot = {"start": [1.5, -0.9], "goal": [9.0, 3.0], "heading_deg": 45.0}
+    sim = Simulation(world([{"polygon": ell}], robot=robot, sim={"time_limit": 8.0}), 0,
+                     Scripted(0.3))
+    pieces = set(sim.world.obstacle_shapes[0])
+    assert len(pieces) >= 2
+    s = sim.run()
+    touched = {q.shape for q in sim.world.space.shape_query(sim.robot.shape)} & pieces
+    assert len(touched) >= 2  # wedged in the corner, against pieces of both arms
+    assert s["collisions"] == 1
+    apart = [box(1.5, 0.3, 2.7, 0.6), box(2.7, -1.5, 3.0, 0.6)]
+    s = Simulation(world(apart, robot=robot, sim={"time_limit": 8.0}), 0, Scripted(0.3)).run()
+    assert s["collisions"] == 2

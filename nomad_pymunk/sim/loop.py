@@ -80,7 +80,14 @@ class Simulation:
         self.ticks = 0
         self.collisions = 0
         self.events: list[dict[str, Any]] = []  # drained by the caller each tick
-        self.world.space.on_collision(ROBOT_TYPE, OBSTACLE_TYPE, begin=self._on_contact)
+        # A collision is a contact with an obstacle that the body was not touching: its
+        # convex pieces (a concave outline's) are one obstacle, so a slide across a seam is
+        # not two. The walls of the bounds are each their own.
+        self._obstacle_of = {id(sh): k for k, shapes in enumerate(self.world.obstacle_shapes)
+                             for sh in shapes}
+        self._touching: dict[int, int] = {}  # obstacle -> pieces in contact
+        self.world.space.on_collision(ROBOT_TYPE, OBSTACLE_TYPE, begin=self._on_contact,
+                                      separate=self._on_separate)
         self.min_clearance = self.world.clearance(*self.robot.pose[:2])
         # the clearance judged against the C_s in force (lowered in doorways), m
         self.min_margin = self.min_clearance - spec.controller.safety_distance
@@ -193,10 +200,28 @@ class Simulation:
         self.curvature.add(p.x, p.y)
         self._no_progress = self._progress.add(p.x, p.y, self.path_length.value)
 
+    def _obstacle_key(self, arbiter: Any) -> int:
+        """The obstacle of the contact's other shape (its index; a wall: its own id)."""
+        other = next(sh for sh in arbiter.shapes if sh.collision_type == OBSTACLE_TYPE)
+        return self._obstacle_of.get(id(other), -1 - id(other))
+
     def _on_contact(self, arbiter: Any, space: Any, data: Any) -> None:
+        key = self._obstacle_key(arbiter)
+        n = self._touching.get(key, 0)
+        self._touching[key] = n + 1
+        if n:  # another piece of an obstacle already in contact
+            return
         self.collisions += 1
         x, y, _ = self.robot.pose
         self.events.append({"type": "collision", "t": self.t, "x": x, "y": y})
+
+    def _on_separate(self, arbiter: Any, space: Any, data: Any) -> None:
+        key = self._obstacle_key(arbiter)
+        n = self._touching.get(key, 0) - 1
+        if n > 0:
+            self._touching[key] = n
+        else:
+            self._touching.pop(key, None)
 
     def _note_events(self, action: Action) -> None:
         for ev in action.events:
