@@ -237,3 +237,18 @@ def test_grid_map_from_occupancy_routes_through_the_door():
     with pytest.raises(RouteError) as e:
         g.plan((-2.0, 0.0), (2.0, 2.0))
     assert e.value.obstacle is not None and e.value.obstacle[0] == "grid"
+
+
+def test_a_start_in_the_band_is_not_snapped_through_a_wall():
+    """A start in the corner between a shelf and a 0.1 m partition (0.01 m from both) is
+    connected to the nearest free cell it reaches without crossing a surface: in its own
+    room. The nearest free cell outright lies 0.435 m away through the wall, and the route
+    ran from there through the next room and back through the door (3.83 m, not 2.26)."""
+    wall, door_post = box(3.0, 0.0, 3.1, 2.0), box(3.0, 2.8, 3.1, 3.0)
+    shelf = box(2.0, 1.0, 3.0, 1.5)
+    m = RouteMap([wall, door_post, shelf], ((0.0, 0.0), (6.0, 3.0)))
+    r = m.plan((2.99, 1.51), (1.0, 2.5))
+    first = shapely.LineString(r.waypoints[:2])
+    assert not first.intersects(shapely.Polygon(wall)), r.waypoints
+    assert all(x < 3.0 for x, _ in r.waypoints), r.waypoints  # never in the other room
+    assert r.length < 2.5 and "connected to the nearest free cell" in r.notes[0]

@@ -453,9 +453,21 @@ class RouteMap:
             )
         cx = self._x0 + (jj + j0 + 0.5) * self.resolution
         cy = self._y0 + (ii + i0 + 0.5) * self.resolution
-        k = int(np.argmin(np.hypot(cx - p[0], cy - p[1])))
-        cell = (int(ii[k] + i0), int(jj[k] + j0))
-        c = self.centre_of(*cell)
+        # the nearest free cell that the straight step from the point reaches without
+        # crossing a mapped surface or a blocked region (the nearest alone could lie on the
+        # far side of a thin wall: a start in a corner by a partition was routed through it)
+        for k in np.argsort(np.hypot(cx - p[0], cy - p[1]), kind="stable").tolist():
+            cell = (int(ii[k] + i0), int(jj[k] + j0))
+            c = self.centre_of(*cell)
+            if self._step_is_clear(p, c, blocked):
+                break
+        else:
+            raise RouteError(
+                f"{which} {p} is {self.leg_clearance(p, p):.3f} m from a mapped surface and "
+                f"no free cell within {reach:.3f} m is reached without crossing one",
+                p,
+                which,
+            )
         note = (
             f"{which} {p} lies within the inflation band ({self.inflation:.3f} m; "
             f"{self.leg_clearance(p, p):.3f} m from a mapped surface): connected to the "
@@ -581,6 +593,22 @@ class RouteMap:
             out = length * (np.add.reduceat(c, first) - 0.5 * ends) / (n - 1)
         out[~np.logical_and.reduceat(good, first)] = np.inf
         return out
+
+    def _step_is_clear(self, a: Point, b: Point, blocked: Sequence[shapely.Geometry]) -> bool:
+        """Whether the straight step a -> b (m) crosses no mapped surface and no blocked
+        region: shapely on the polygons, or on a raster map the occupied cells sampled every
+        half cell along it."""
+        seg = shapely.LineString([a, b]) if a != b else shapely.Point(a)
+        if any(g.intersects(seg) for g in blocked):
+            return False
+        if self._tree is not None:
+            return not len(self._tree.query(seg, "intersects"))
+        n = max(2, int(math.ceil(2.0 * math.dist(a, b) / self.resolution)) + 1)
+        for u in np.linspace(0.0, 1.0, n).tolist():
+            i, j = self.cell_of((a[0] + u * (b[0] - a[0]), a[1] + u * (b[1] - a[1])))
+            if self.occupied[i, j]:
+                return False
+        return True
 
     def _leg_is_clear(self, a: Point, b: Point, blocked: Sequence[shapely.Geometry]) -> bool:
         """Exact check (shapely): the leg keeps ``r_i - res/2`` from every mapped polygon
