@@ -633,12 +633,15 @@ def test_an_escape_judges_the_leg_it_is_on():
 
 
 def test_a_route_planned_again_after_an_escape_counts_as_a_re_route():
-    """``_replan_route`` (after an escape, after a lost reference point) starts the 2 s
-    guard every re-route starts: without it another re-route could follow in the same
-    tick (maze-lite 23 seed 1: "after the escape" then "no feasible side" at 46.6 s)."""
+    """The re-plan after an escape (and after a lost reference point) starts the 2 s guard
+    every re-route starts: without it another re-route could follow in the same tick
+    (maze-lite 23 seed 1: "after the escape" then "no feasible side" at 46.6 s)."""
     nav = _room_nav()
     before = nav.reroutes
-    nav._replan_route((2.0, 3.0), "test", 12.0)
+    pose = (2.0, 3.0)
+    nav._escape = {"sign": 1, "t0": 0.0, "d0": 7.0, "follow": None, "moved_at": (pose, 0.0)}
+    act, events = nav._escape_act(_escape_obs(12.0, pose))  # stalled: it ends, re-plans
+    assert act is None and any(e["type"] == "reroute" for e in events)
     assert nav._last_reroute_t == 12.0 and nav.reroutes == before + 1
 
 

@@ -71,7 +71,7 @@ def run_one(job: tuple[str, str, int, int, dict]) -> dict:
             "loc_med": s.get("localization_error_median_m"),
             "loc_p95": s.get("localization_error_p95_m"),
             "time": s["time_s"], "route": route_len, "v0": v0,
-            "err_true": s["final_goal_error_true_m"], "err_odom": s["final_goal_error_odom_m"],
+            "err_true": s["final_goal_error_true_m"],
             # the pose the controller was handed last (the MCL estimate where there is one)
             "err_belief": math.dist((rec.est_x, rec.est_y), spec.robot.goal) if rec else math.nan,
             "controller": type(sim.controller).__name__, "wall": s["wall_time_s"]}

@@ -72,9 +72,8 @@ def _finite(x: Any) -> Any:
     """:func:`clean`, with NaN and infinities as None (JSON's null), in lists, tuples and
     dicts: the values themselves, not a text replacement that would also rewrite a label
     or a swept value containing "NaN"."""
-    x = clean(x)
     if isinstance(x, float):
-        return x if math.isfinite(x) else None
+        return clean(x) if math.isfinite(x) else None
     if isinstance(x, dict):
         return {k: _finite(v) for k, v in x.items()}
     if isinstance(x, list | tuple):

@@ -136,14 +136,20 @@ def cell_bool(row: dict[str, str], col: str, where: str) -> bool:
     return v == "true"
 
 
-def row_arrived(row: dict[str, str], where: str) -> bool:
-    """The run's ``arrived`` (kept in the ``extra`` cell), or ``reached_goal`` for a sweep
-    written before the summary had it."""
+def row_extra(row: dict[str, str]) -> dict[str, Any]:
+    """The run's ``extra`` cell (the summary's fields without a column), {} if empty or not
+    a JSON object."""
     try:
         extra = json.loads(row.get("extra") or "{}")
     except ValueError:
-        extra = {}
-    arrived = extra.get("arrived") if isinstance(extra, dict) else None
+        return {}
+    return extra if isinstance(extra, dict) else {}
+
+
+def row_arrived(row: dict[str, str], where: str) -> bool:
+    """The run's ``arrived`` (kept in the ``extra`` cell), or ``reached_goal`` for a sweep
+    written before the summary had it."""
+    arrived = row_extra(row).get("arrived")
     return arrived if isinstance(arrived, bool) else cell_bool(row, "reached_goal", where)
 
 
@@ -153,11 +159,7 @@ def row_margin(row: dict[str, str], where: str) -> float:
     in force); for a sweep written before the summary had it, min clearance - C_s."""
     v = row.get("min_safety_margin_m", "")
     if v == "":
-        try:
-            extra = json.loads(row.get("extra") or "{}")
-        except ValueError:
-            extra = {}
-        m = extra.get("min_safety_margin_m") if isinstance(extra, dict) else None
+        m = row_extra(row).get("min_safety_margin_m")
         v = "" if m is None else str(m)
     if v != "":
         try:

@@ -132,6 +132,8 @@ def parse_rows(rows: Iterable[dict[str, str]]) -> list[RunRow]:
     """runs.csv rows (strings) -> RunRow."""
     import json
 
+    from .results import row_extra
+
     out = []
     for r in rows:
         try:
@@ -139,12 +141,9 @@ def parse_rows(rows: Iterable[dict[str, str]]) -> list[RunRow]:
         except ValueError:
             params = {}
         c_oa = _f(str(params.get("controller", {}).get("C_OA", "nan")))
-        try:
-            extra = json.loads(r.get("extra") or "{}")
-        except ValueError:
-            extra = {}
+        extra = row_extra(r)
         reached = r.get("reached_goal") == "true"
-        arrived = extra.get("arrived") if isinstance(extra, dict) else None
+        arrived = extra.get("arrived")
         out.append(RunRow(
             index=int(r["index"]), world=r["world"], world_file=r["world_file"],
             family=family_of(r["world"]), seed=int(r["seed"]), controller=r["controller"],
@@ -155,8 +154,7 @@ def parse_rows(rows: Iterable[dict[str, str]]) -> list[RunRow]:
             collisions=_i(r.get("collisions", "")), c_oa=c_oa,
             arrived=arrived if isinstance(arrived, bool) else reached,
             safety_margin_m=_f(str(r.get("min_safety_margin_m",
-                                         extra.get("min_safety_margin_m", "")
-                                         if isinstance(extra, dict) else ""))),
+                                         extra.get("min_safety_margin_m", "")))),
         ))
     return out
 

@@ -165,6 +165,8 @@ DETOUR_RATIO = 1.25
 DETOUR_SLACK = 1.0  # m
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
+#: No echoes to block: a re-route that only plans again (:meth:`Navigator._reroute`).
+_NO_ECHOES = np.zeros((0, 2))
 
 
 def blind_ahead(obs: Observation, bearing: float = BLIND_BEARING) -> bool:
@@ -956,24 +958,16 @@ class Navigator:
 
     def _reroute(self, pose: Point, echoes: np.ndarray, reason: str, t: float
                  ) -> list[dict[str, Any]]:
-        """Block ``echoes`` (m, world) and plan the route again from the pose, keeping clear
-        of all the furniture seen so far (:meth:`_furniture`, replaced at each re-route)."""
+        """Block ``echoes`` (m, world; none: :data:`_NO_ECHOES`) and plan the route again from
+        the pose, keeping clear of all the furniture seen so far (:meth:`_furniture`,
+        replaced at each re-route). The re-plans after an escape and after a lost reference
+        point are re-routes too: with the last re-route's furniture, the route after an
+        escape ran through a disc heard during it (scattered 18, seeds 5-9, circling)."""
         if len(echoes):
             self.blocked.append(shapely.MultiPoint([tuple(p) for p in echoes.tolist()])
                                 .buffer(0.05))
         self.furniture = self._furniture(pose)
         self._last_reroute_t = t
-        self.reroutes += 1
-        return self._plan(pose, "reroute", reason, t)
-
-    def _replan_route(self, pose: Point, reason: str, t: float) -> list[dict[str, Any]]:
-        """Plan the route again from the pose, blocking nothing new but keeping clear of all
-        the furniture seen so far, as every re-route does (:meth:`_furniture`): with the
-        furniture of the last re-route instead, the route after an escape ran through a
-        piece of furniture heard since, and the robot circled in front of it (seen:
-        scattered 18, seeds 5-9, through a disc heard during the escape)."""
-        self.furniture = self._furniture(pose)
-        self._last_reroute_t = t  # as every re-route: the next waits 2 s
         self.reroutes += 1
         return self._plan(pose, "reroute", reason, t)
 
@@ -1178,7 +1172,7 @@ class Navigator:
             why = "leg clear" if clear else "escape stalled" if stalled else "escape time spent"
             self._hist.clear()
             evs = [{"type": "escape_end", "t": t, "reason": why}]
-            evs += self._replan_route((x, y), f"after the escape ({why})", obs.t) \
+            evs += self._reroute((x, y), _NO_ECHOES, f"after the escape ({why})", obs.t) \
                 if self.map is not None else []
             self._remaining_at_recovery = self._remaining((x, y))  # the escape has acted
             return None, evs
@@ -1263,13 +1257,7 @@ class Navigator:
             events += evs
             if act is not None:
                 c_s = self._c_s_force(obs)
-                # the caps of the legs' path below: the passage speed, a blind scan, the
-                # C_s guard (which also keeps this scan's arcs for the next ones)
-                v = min(act.v, self._keep_speed(obs, c_s))
-                if self.legs[self.leg].slow:
-                    v = min(v, self.p.passage_speed)
-                if blind_ahead(obs):
-                    v = 0.0
+                v = self._capped(obs, act.v, c_s)
                 self._v_prev = v
                 return dataclasses.replace(act, v=v, events=tuple(events),
                                            safety_distance=self._commit_c_s(c_s))
@@ -1313,15 +1301,10 @@ class Navigator:
                 events += act.events
         leg = self.legs[self.leg]
         done = act.done and leg.final
-        v = act.v
-        if leg.slow:
-            v = min(v, self.p.passage_speed)
-        if v > 0.0 and blind_ahead(obs):
-            v = 0.0
         # the C_s in force this tick, before a leg ends below: the speed cap and the
         # report are both the leg's that this action was made on
         c_s = self._c_s_force(obs)
-        v = min(v, self._keep_speed(obs, c_s))
+        v = self._capped(obs, act.v, c_s)
         if act.done and not leg.final:  # reached an intermediate point exactly: next leg
             self.leg += 1
             self._leg_started = False
@@ -1350,8 +1333,8 @@ class Navigator:
               "reason": f"reference point {rho:.2f} m away", "rho": round(rho, 4)}
         if self.map is not None and \
                 self.map.leg_clearance(pose, self.legs[self.leg].end) < self.map.inflation:
-            evs = self._replan_route(pose, "reference point lost; the leg's end is not in "
-                                     "sight on the map", obs.t)
+            evs = self._reroute(pose, _NO_ECHOES, "reference point lost; the leg's end is "
+                                "not in sight on the map", obs.t)
             return [ev, *evs] if self.failed else [ev, *evs, *self._begin_leg(obs)]
         return [ev, *self._restart_leg(obs)]
 
@@ -1360,6 +1343,16 @@ class Navigator:
         self.inner = self._leg_controller(self.legs[self.leg])
         self.inner.start_leg(self._leg_obs(obs), old)
         return []
+
+    def _capped(self, obs: Observation, v: float, c_s: float) -> float:
+        """The speed ``v`` (m/s) under the caps every drive keeps, the leg's and an escape's
+        alike: the passage speed on a slow leg, 0 on a blind scan, the C_s guard for the C_s
+        in force ``c_s`` (m; it also keeps this scan's arcs for the next ticks)."""
+        if self.legs[self.leg].slow:
+            v = min(v, self.p.passage_speed)
+        if v > 0.0 and blind_ahead(obs):
+            v = 0.0
+        return min(v, self._keep_speed(obs, c_s))
 
     def _keep_speed(self, obs: Observation, c_s: float) -> float:
         """The C_s guard's speed cap (m/s): the braking curve of the hybrid controller's
