@@ -1131,7 +1131,8 @@ class Navigator:
                 # Its plan is not held to "a plan into the map re-routes" (_plan_hits_map):
                 # 11 of 28 such plans on generated scattered and maze-lite worlds pass nearer
                 # the map than that, yet re-routing there (or skipping to the next step)
-                # brought home 6 of the 9 affected scattered runs instead of 8 (measured).
+                # brought home 6 of the 9 affected scattered runs instead of 8 (measured in the
+                # audit of 2026-12-25 on scattered worlds 0-49, seeds 0-1).
                 out = self.inner.force_other_side(self._leg_obs(obs))
                 if out:
                     return [ev, *out]
