@@ -224,6 +224,19 @@ def test_start_in_the_inflation_band_is_connected_to_the_nearest_free_cell():
     assert_legs_clear(r.waypoints[1:], walls)
 
 
+def test_the_band_note_names_what_is_near_the_start():
+    """A start 0.1 m from a blocked region, metres from every wall: its note gives that
+    region and that distance (it gave the distance to the nearest wall, 1.8 m, as the
+    reason the start was in a 0.325 m band); beside a wall it names the mapped surface."""
+    walls = wall_with_doors([0.0])
+    m = RouteMap(walls, ROOMS, R, MARGIN, RES)
+    blocker = shapely.box(-2.1, -2.5, -1.9, -2.3)
+    r = m.plan((-2.0, -2.2), (2.0, 2.0), blocked=[blocker])
+    assert "0.100 m from blocked region 0" in r.notes[0], r.notes
+    r = m.plan((-2.0, 0.2), (2.0, 2.0))
+    assert "0.150 m from a mapped surface" in r.notes[0], r.notes
+
+
 def test_grid_map_from_occupancy_routes_through_the_door():
     # the same two rooms as a pixel grid (row 0 at the bottom), 0.05 m, origin (-5, -4)
     occ = np.zeros((160, 200), dtype=bool)

@@ -393,6 +393,18 @@ class RouteMap:
             return float(dist[0]) if len(dist) else math.inf
         return float(self.clearance_at(samples(a, b, 0.25 * self.resolution)).min())
 
+    def _nearest_surface(self, pt: shapely.Point, blocked: Sequence[shapely.Geometry]) -> str:
+        """What of the map and the blocked regions lies nearest ``pt``, and how far (m), as
+        a note's words: the band a point lies in is a blocked region's as often as the
+        map's (a start beside furniture the sonar found, metres from any wall)."""
+        p = (pt.x, pt.y)
+        mapped = self.leg_clearance(p, p)
+        near = min(((float(g.distance(pt)), k) for k, g in enumerate(blocked)),
+                   default=(math.inf, -1))
+        if near[0] < mapped:
+            return f"{near[0]:.3f} m from blocked region {near[1]}"
+        return f"{mapped:.3f} m from a mapped surface"
+
     def _blocked_mask(self, blocked: Sequence[shapely.Geometry]) -> np.ndarray:
         mask = np.zeros(self._shape, dtype=bool)
         for g in blocked:
@@ -470,7 +482,7 @@ class RouteMap:
             )
         note = (
             f"{which} {p} lies within the inflation band ({self.inflation:.3f} m; "
-            f"{self.leg_clearance(p, p):.3f} m from a mapped surface): connected to the "
+            f"{self._nearest_surface(pt, blocked)}): connected to the "
             f"nearest free cell ({c[0]:.3f}, {c[1]:.3f}), "
             f"{math.hypot(c[0] - p[0], c[1] - p[1]):.3f} m away"
         )
