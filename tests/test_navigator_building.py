@@ -505,8 +505,8 @@ def test_an_escape_that_stands_still_ends_early():
     """tb3-sandbox, seed 0: no progress at 8.8 s starts a wall-following escape, whose guards
     hold it turning in place beside a pillar. It ends after ``escape_stall`` (3 s) without
     moving ``stall_distance`` ("escape stalled"), and the leg is driven at once: the goal at
-    28.7 s. With ``escape_stall = 0`` it stood the whole ``escape_time`` (15 s) and arrived
-    at 40.4 s."""
+    26.4 s. With ``escape_stall = 0`` it stood the whole ``escape_time`` (15 s) and arrived
+    at 38.1 s."""
     s, events = _tb3_run()
     ends = [e for e in events if e["type"] == "escape_end"]
     began = [e["t"] for e in events if e["type"] == "recovery" and
@@ -684,3 +684,66 @@ def test_a_stall_is_seen_at_any_control_rate(hz):
             break
     assert seen is not None and seen[0] == "stalled"
     assert nav.p.stall_time - 1e-9 <= seen[1] < nav.p.stall_time + 1.0 / hz + 1e-9, seen
+
+
+def _ladder(nav: Navigator, pose: tuple[float, float]) -> list[str]:
+    """The recoveries a robot that gains nothing at ``pose`` takes, one every 6 s, until it
+    gives up (each escape ended at once): their actions, then "give_up"."""
+    taken: list[str] = []
+    for k in range(20):
+        nav._escape = None
+        events = nav._recover(_escape_obs(5.0 + 6.0 * k, pose), "stalled")
+        taken += [e["action"] for e in events if e["type"] == "recovery"]
+        if any(e["type"] == "give_up" for e in events):
+            return [*taken, "give_up"]
+    return taken
+
+
+def test_the_recovery_ladder_is_climbed_twice_before_giving_up():
+    """With echoes across the way (a row at x = 4 m), a robot that gains nothing takes the
+    four recoveries (a re-route, then wall following right and left; no side to swap on a
+    straight leg), then the same again from what the first round heard and blocked, and only
+    then gives up: ``max_recoveries`` = 8. Once through the ladder gave up after the fourth
+    (scattered, the bench's two sets: 44 and 45 of 50 arrived, twice through 45 and 46)."""
+    def navigator(**p: object) -> Navigator:
+        nav = _room_nav()
+        nav.p = dataclasses.replace(nav.p, **p)
+        ys = np.arange(1.0, 5.05, 0.1)
+        row = np.column_stack([np.full(len(ys), 4.0), ys])
+        nav.inner.echo_map.add(row, np.full(len(row), 1.0), (3.0, 3.0))
+        return nav
+
+    once = ["reroute", "wall_follow_right", "wall_follow_left"]
+    assert _ladder(navigator(), (3.0, 3.0)) == [*once, *once, "give_up"]
+    assert _ladder(navigator(max_recoveries=4), (3.0, 3.0)) == [*once, "give_up"]
+
+
+def _speed_at_leg_change(second_end: tuple[float, float]) -> tuple[float, float]:
+    """A robot driven (pose by pose, 0.03 m a tick at 10 Hz) along a leg from (1, 3) to
+    (3, 3) whose next leg ends at ``second_end``: the speed commanded on the last tick of
+    the first leg and on the first tick of the second (m/s)."""
+    from nomad_pymunk.control.navigator import Leg
+
+    nav = _room_nav()
+    nav.legs = [Leg((3.0, 3.0), False), Leg(second_end, True)]
+    nav.leg, nav._leg_started = 0, False
+    speeds: list[tuple[int, float]] = []
+    for k in range(80):
+        act = nav.act(_escape_obs(1.0 + 0.1 * k, (1.0 + 0.03 * k, 3.0)))
+        speeds.append((nav.leg, act.v))
+        if nav.leg == 1:
+            break
+    assert speeds[-1][0] == 1 and speeds[-2][0] == 0, speeds
+    return speeds[-2][1], speeds[-1][1]
+
+
+def test_a_leg_that_runs_straight_on_keeps_the_reference_points_lead():
+    """Past a waypoint where the route runs straight on, the next leg's reference point of
+    eq. (13) starts as far ahead as the passed leg's was, and the robot keeps its speed;
+    it started at the robot, where eq. (15) gives v = 0: tb3-sandbox's lane, a leg end every
+    0.05-0.6 m, took 2.14 x route / v0 (1.97 now). Where the route turns by more than
+    20 deg the point starts at the robot again: the robot slows for the corner."""
+    before, after = _speed_at_leg_change((9.0, 3.0))
+    assert before > 0.15 and after > 0.8 * before, (before, after)
+    before, after = _speed_at_leg_change((4.0, 5.5))  # a 68 deg turn
+    assert before > 0.15 and after < 0.05, (before, after)

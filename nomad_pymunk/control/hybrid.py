@@ -268,13 +268,18 @@ class HybridController:
         """rho of eq. (13): robot to reference point at the last tick, m (0 before)."""
         return self._rho
 
-    def start_leg(self, obs: Observation, echo_map: EchoMap | None = None) -> None:
+    def start_leg(self, obs: Observation, echo_map: EchoMap | None = None,
+                  lead: float = 0.0) -> None:
         """Begin a leg toward ``obs.goal`` (m, odometry frame) from ``obs.pose``: a straight
         path in a fresh start-goal frame, keeping the echoes of ``echo_map`` (the previous
-        leg's) and planning around them at the next tick."""
+        leg's) and planning around them at the next tick. The reference point of eq. (13)
+        starts ``lead`` m along the leg (at most the steady lag of eqs. (13) and (15), as a
+        replan keeps it), else at the robot, where eq. (15) gives v = 0."""
         self._done = False
         self._init(obs)
-        assert self._planner is not None
+        assert self._planner is not None and self._tracker is not None
+        if lead > 0.0:
+            self._tracker.reset(self._tracker.path, min(lead, self._lag))
         if echo_map is not None and len(echo_map):
             self._planner.echo_map = echo_map
             self._planner.pending = "new leg"

@@ -100,9 +100,11 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   Recoveries, in turn: the other side of the obstacle (the inner planner's other candidate),
   a route avoiding the blocked leg (the unmapped echoes near the robot blocked), a
   wall-following escape (the pieces of :mod:`.bug2`: obstacle on the right, then on the left)
-  until the leg is clear or ``escape_time`` has passed. Each is an event ``recovery``; the
-  count is restored when the remaining route has shrunk by ``progress_reset`` since the last
-  one. When all are spent: an event ``give_up`` and the robot stops.
+  until the leg is clear or ``escape_time`` has passed; then the same four again, up to
+  ``max_recoveries`` (8: a second round starts from what the first one heard and blocked).
+  Each is an event ``recovery``; the count is restored when the remaining route has shrunk
+  by ``progress_reset`` since the last one. When all are spent: an event ``give_up`` and the
+  robot stops.
 
 Navigation parameters are the world's ``[controller.navigation]`` table
 (:meth:`NavParams.from_paper`; documented in the schema). One concept, a leg-by-leg state
@@ -163,6 +165,14 @@ BLOCK_NARROW = 0.02
 #: narrowest route's length plus ``DETOUR_SLACK`` (:meth:`Navigator._plan_wide`).
 DETOUR_RATIO = 1.25
 DETOUR_SLACK = 1.0  # m
+#: A leg begun where the route turns by at most this (rad) starts its reference point as far
+#: ahead as the passed leg's was (:meth:`Navigator._begin_leg`); at a sharper corner it
+#: starts at the robot, which slows for the turn. Measured (bench's two sets, scattered of
+#: 50; shipped worlds' time / (route / v0)): never 45 / 46, tb3-sandbox 2.14; 10 deg 45 /
+#: 46; 15 deg 45 / 47; 20 deg 46 / 48, tb3-sandbox 1.99, every family 4-6% faster; 30 deg
+#: 45 / 46. At every corner (a previous session): tb3-sandbox 1.97, but an office run
+#: touched a door jamb.
+CARRY_TURN = math.radians(20.0)
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
 #: No echoes to block: a re-route that only plans again (:meth:`Navigator._reroute`).
@@ -333,7 +343,9 @@ class NavParams:
     escape_time: float = 15.0  # longest wall-following escape, s
     # an escape that has not moved stall_distance for this long ends (0: never), s
     escape_stall: float = 3.0
-    max_recoveries: int = 4  # recoveries before giving up
+    # recoveries before giving up: the ladder of four, taken twice (one round: scattered
+    # arrived 44 and 45 of 50 on the bench's two sets, two rounds 45 and 46; three, the same)
+    max_recoveries: int = 8
     progress_reset: float = 1.0  # route shrunk this much since the last recovery: count reset, m
     lag_restart: float = 0.8  # reference point this far (rho, m) for lag_time: leg restarted
     lag_time: float = 1.0  # s
@@ -478,6 +490,8 @@ class Navigator:
         self.route: list[Point] = []
         self.inner = HybridController(kind, ctx.paper, ctx.limits, ctx.start, ctx.goal)
         self._leg_started = False
+        self._lead = 0.0  # rho of the leg passed this tick, m (0: none passed)
+        self._leg_from: Point | None = None  # where the current leg began, m, world
         self._in_passage = False  # the leg begun last was narrow (a passage event was due)
         self.blocked: list[shapely.Geometry] = []
         self.furniture: shapely.Geometry | None = None
@@ -806,7 +820,8 @@ class Navigator:
         # starts its legs at 0, and several legs can pass in one tick)
         prev_passage, self._in_passage = self._in_passage, leg.narrow
         self.inner = self._leg_controller(leg)
-        self.inner.start_leg(self._leg_obs(obs), old)
+        self.inner.start_leg(self._leg_obs(obs), old, self._carried_lead())
+        self._lead, self._leg_from = 0.0, (obs.pose[0], obs.pose[1])
         self._leg_started = True
         ev: list[dict[str, Any]] = [{"type": "leg", "t": round(obs.t, 4), "index": self.leg,
                                      "end": [round(leg.end[0], 4), round(leg.end[1], 4)],
@@ -822,6 +837,21 @@ class Navigator:
             ev.append({"type": "passage_end", "t": round(obs.t, 4),
                        "safety_distance": self.c_s, "activation_distance": self.d_oa})
         return ev
+
+    def _carried_lead(self) -> float:
+        """The reference lead (m) the leg about to begin starts with: the passed leg's rho
+        where the route runs on within :data:`CARRY_TURN` (from where that leg began, over
+        its end, to the new leg's end), else 0. A route of short legs (tb3-sandbox's lane
+        between pillars: a leg end every 0.05-0.6 m) otherwise stopped the robot at every
+        one: eq. (15)'s v = gamma rho is 0 with the point at the robot."""
+        if self._lead <= 0.0 or self.leg == 0 or self._leg_from is None:
+            return 0.0
+        a, b, c = self._leg_from, self.legs[self.leg - 1].end, self.legs[self.leg].end
+        if math.dist(a, b) < 1e-6 or math.dist(b, c) < 1e-6:
+            return 0.0
+        turn = wrap_angle(math.atan2(c[1] - b[1], c[0] - b[0])
+                          - math.atan2(b[1] - a[1], b[0] - a[0]))
+        return self._lead if abs(turn) <= CARRY_TURN else 0.0
 
     def _leg_obs(self, obs: Observation) -> Observation:
         leg = self.legs[self.leg]
@@ -1121,8 +1151,8 @@ class Navigator:
                 return [{"type": "recovery", "t": t, "reason": why, "action": "passage",
                          "attempt": self.recoveries}, *out]
         ladder = ["other_side", "reroute", "wall_follow_right", "wall_follow_left"]
-        while self.recoveries < min(self.p.max_recoveries, len(ladder)):
-            step = ladder[self.recoveries]
+        while self.recoveries < self.p.max_recoveries:
+            step = ladder[self.recoveries % len(ladder)]
             self.recoveries += 1
             self._recovery_t = obs.t
             ev = {"type": "recovery", "t": t, "reason": why, "action": step,
@@ -1242,6 +1272,7 @@ class Navigator:
             self._mark_stop(self.legs[self.leg].end, obs.t, events)
             self.leg += 1
             self._leg_started = False
+            self._lead = self.inner.reference_distance
             if self._escape is not None:  # "leg clear" is judged on the leg now driven
                 self._escape["d0"] = math.dist(pose, self.legs[self.leg].end)
         if not self._leg_started:
@@ -1343,6 +1374,7 @@ class Navigator:
         old = self.inner.echo_map
         self.inner = self._leg_controller(self.legs[self.leg])
         self.inner.start_leg(self._leg_obs(obs), old)
+        self._leg_from = (obs.pose[0], obs.pose[1])
         return []
 
     def _capped(self, obs: Observation, v: float, c_s: float) -> float:

@@ -105,7 +105,9 @@ class NavigationSpec(_Spec):
     escape_time: PositiveM = Field(15.0, description="Longest wall-following escape, s.")
     escape_stall: float = Field(3.0, ge=0.0, description="A wall-following escape that has "
                                 "not moved stall_distance for this long ends, s (0: never).")
-    max_recoveries: int = Field(4, ge=0, le=100, description="Recoveries before giving up.")
+    max_recoveries: int = Field(8, ge=0, le=100, description=(
+        "Recoveries before giving up; the ladder (other side, re-route, wall-following "
+        "right, then left) repeats."))
     progress_reset: PositiveM = Field(1.0, description="Route shrunk this much since the last "
                                       "recovery: the recovery count resets, m.")
     lag_restart: PositiveM = Field(0.8, description="Reference point this far ahead (rho) for "
