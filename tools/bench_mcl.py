@@ -14,7 +14,9 @@ import: the floor plan vectorised), ``Simulation(spec, 0, "fused")`` (the set-up
 imports of the controller's modules count here) and ``run()`` (the loop). Printed: the
 set-up split into the likelihood field, the route grid, the walls (the pymunk world), the
 sonar ring and the rest; the real-time factor of the loop alone, of set-up + loop, and of
-world file + set-up + loop (the figure with the target >= 50x), all from the same run; and
+world file + set-up + loop (the figure with the target >= 50x), all from the same run; then
+the same run once more in that process (set-up + loop: what each run of a sweep's worker or
+of the Python API costs once numba and the package are loaded); and
 the whole command as a user types it, ``nomad-sim run WORLD --out DIR`` in its own process
 from the interpreter's start to the run directory written (the package's imports, about
 0.5 s of numpy, scipy, shapely, pydantic and pymunk, are in this one only). This tree is
@@ -88,9 +90,14 @@ sim = Simulation(spec, int(sys.argv[2]), "fused")
 t2, c2 = wall(), cpu()
 sim.run()
 t3, c3 = wall(), cpu()
+first = dict(parts)
+again = Simulation(spec, int(sys.argv[2]), "fused")  # the same run once more, this process
+again.run()
+t4, c4 = wall(), cpu()
 print(json.dumps({"load": t1 - t0, "load_cpu": c1 - c0, "setup": t2 - t1, "run": t3 - t2,
                   "setup_cpu": c2 - c1, "run_cpu": c3 - c2, "sim_t": sim.t,
-                  "end": sim.end_reason, **parts}))
+                  "end": sim.end_reason, "again": t4 - t3, "again_cpu": c4 - c3,
+                  "again_t": again.t, **first}))
 """
 
 
@@ -217,6 +224,10 @@ def describe(label: str, r: dict) -> tuple[float, float]:
         print(f"    real-time factor by {clock} time: loop {loop_x:.0f}x, set-up + loop "
               f"{whole_x:.0f}x, world file + set-up + loop {file_x:.0f}x (/ loop "
               f"{file_x / loop_x:.2f}; / the {TARGET_RTF:.0f}x target {file_x / TARGET_RTF:.2f})")
+    print(f"    the same run again in that process (set-up + loop; what a sweep's worker or "
+          f"the Python API pays a run once numba and the package are loaded): "
+          f"{r['again_t'] / r['again_cpu']:.0f}x by CPU time ({r['again_cpu']:.3f} s), "
+          f"{r['again_t'] / r['again']:.0f}x by wall time")
     if math.isfinite(r.get("cli_cpu", math.inf)):
         print(f"    the whole command (nomad-sim run {label.split(',')[0]} --out DIR, a fresh "
               f"process: interpreter, imports, map import, set-up, loop, files): "
