@@ -502,19 +502,19 @@ def _tb3_run(**nav: float) -> tuple[dict, list[dict]]:
 
 
 def test_an_escape_that_stands_still_ends_early():
-    """tb3-sandbox, seed 0: no progress at 8.8 s starts a wall-following escape, whose guards
-    hold it turning in place beside a pillar. It ends after ``escape_stall`` (3 s) without
-    moving ``stall_distance`` ("escape stalled"), and the leg is driven at once: the goal at
-    26.4 s. With ``escape_stall = 0`` it stood the whole ``escape_time`` (15 s) and arrived
-    at 38.1 s."""
-    s, events = _tb3_run()
+    """tb3-sandbox, seed 0, its turns unbraked (``steer_brake = 0``): no progress at 8.8 s
+    starts a wall-following escape, whose guards hold it turning in place beside a pillar. It
+    ends after ``escape_stall`` (3 s) without moving ``stall_distance`` ("escape stalled"),
+    and the leg is driven at once: the goal at 26.4 s. With ``escape_stall = 0`` it stood the
+    whole ``escape_time`` (15 s) and arrived at 38.1 s."""
+    s, events = _tb3_run(steer_brake=0.0)
     ends = [e for e in events if e["type"] == "escape_end"]
     began = [e["t"] for e in events if e["type"] == "recovery" and
              e["action"].startswith("wall_follow")]
     assert [e["reason"] for e in ends] == ["escape stalled"], ends
     assert ends[0]["t"] - began[0] < 4.0
     assert s["arrived"] and s["time_s"] < 32.0, s["time_s"]
-    s0, events0 = _tb3_run(escape_stall=0.0)
+    s0, events0 = _tb3_run(escape_stall=0.0, steer_brake=0.0)
     assert [e["reason"] for e in events0 if e["type"] == "escape_end"] == ["escape time spent"]
     assert s0["time_s"] > s["time_s"] + 8.0
 
@@ -718,10 +718,12 @@ def test_the_recovery_ladder_is_climbed_twice_before_giving_up():
     assert _ladder(navigator(max_recoveries=4), (3.0, 3.0)) == [*once, "give_up"]
 
 
-def _speed_at_leg_change(second_end: tuple[float, float]) -> tuple[float, float]:
+def _speed_at_leg_change(second_end: tuple[float, float], post: bool = False
+                         ) -> tuple[float, float]:
     """A robot driven (pose by pose, 0.03 m a tick at 10 Hz) along a leg from (1, 3) to
     (3, 3) whose next leg ends at ``second_end``: the speed commanded on the last tick of
-    the first leg and on the first tick of the second (m/s)."""
+    the first leg and on the first tick of the second (m/s). ``post``: an unmapped post at
+    (4.25, 3) heard dead ahead, so the new leg begins with a plan around it."""
     from nomad_pymunk.control.navigator import Leg
 
     nav = _room_nav()
@@ -729,7 +731,13 @@ def _speed_at_leg_change(second_end: tuple[float, float]) -> tuple[float, float]
     nav.leg, nav._leg_started = 0, False
     speeds: list[tuple[int, float]] = []
     for k in range(80):
-        act = nav.act(_escape_obs(1.0 + 0.1 * k, (1.0 + 0.03 * k, 3.0)))
+        x = 1.0 + 0.03 * k
+        obs = _escape_obs(1.0 + 0.1 * k, (x, 3.0))
+        if post:
+            ranges = obs.ranges.copy()
+            ranges[0] = 4.25 - x - 0.225 - 0.05  # the beam on the heading
+            obs = dataclasses.replace(obs, ranges=ranges)
+        act = nav.act(obs)
         speeds.append((nav.leg, act.v))
         if nav.leg == 1:
             break
@@ -745,5 +753,46 @@ def test_a_leg_that_runs_straight_on_keeps_the_reference_points_lead():
     20 deg the point starts at the robot again: the robot slows for the corner."""
     before, after = _speed_at_leg_change((9.0, 3.0))
     assert before > 0.15 and after > 0.8 * before, (before, after)
+    # echoes ahead: the new leg's first plan keeps the lead too (it restarted the point at
+    # the robot: v 0.254 -> 0)
+    before, after = _speed_at_leg_change((9.0, 3.0), post=True)
+    assert before > 0.15 and after > 0.8 * before, (before, after)
     before, after = _speed_at_leg_change((4.0, 5.5))  # a 68 deg turn
     assert before > 0.15 and after < 0.05, (before, after)
+
+
+def test_the_turn_toward_the_reference_is_braked_to_what_the_steering_can_stop_in():
+    """braked_turn against hand values: toward a heading 0.2 rad away with the steering
+    slowing at 0.5 rad/s^2 the rate is at most sqrt(2 * 0.5 * 0.2) = 0.4472 rad/s; below
+    that, or turning away, the rate is kept. On tb3-sandbox (seed 0) the first legs' 50 and
+    25 deg turns are then taken without the overshoot (to 97 deg) that cost 6 s of no
+    progress and an escape: no recovery, the goal at 25.1 s (26.4 s unbraked)."""
+    from nomad_pymunk.control.navigator import braked_turn
+
+    assert braked_turn(0.785, 0.2, 0.5) == pytest.approx(math.sqrt(0.2))
+    assert braked_turn(-0.785, -0.2, 0.5) == pytest.approx(-math.sqrt(0.2))
+    assert braked_turn(0.3, 0.2, 0.5) == 0.3
+    assert braked_turn(-0.785, 0.2, 0.5) == -0.785  # turning away: not braked
+    s, events = _tb3_run()
+    assert s["arrived"] and s["time_s"] < 25.5, s["time_s"]
+    assert not [e for e in events if e["type"] == "recovery"], events
+    s0, events0 = _tb3_run(steer_brake=0.0)
+    assert [e["action"] for e in events0 if e["type"] == "recovery"] == ["wall_follow_right"]
+    assert s0["time_s"] > s["time_s"] + 1.0
+
+
+def test_the_turn_is_not_braked_while_the_reference_point_is_at_the_robot():
+    """On a leg's first tick the reference point is the pose itself: no heading to it, and
+    within 0.1 m the tracker steers by the path's tangent. The brake then leaves the turn
+    alone; it read atan2(0, 0) = 0 as the heading to reach, so a robot heading -0.05 rad
+    turning 1.6 rad toward a leg due north was held to 0.2 rad/s instead of 0.785."""
+    from nomad_pymunk.control.navigator import Leg
+
+    def first_turn(brake: float) -> float:
+        nav = _room_nav()
+        nav.p = dataclasses.replace(nav.p, steer_brake=brake)
+        nav.legs, nav.leg, nav._leg_started = [Leg((1.0, 5.5), True)], 0, False
+        obs = _escape_obs(1.0, (1.0, 3.0))
+        return nav.act(dataclasses.replace(obs, pose=(1.0, 3.0, -0.05))).omega
+
+    assert first_turn(0.8) == first_turn(0.0) > 0.7

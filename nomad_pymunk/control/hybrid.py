@@ -279,7 +279,10 @@ class HybridController:
         self._init(obs)
         assert self._planner is not None and self._tracker is not None
         if lead > 0.0:
-            self._tracker.reset(self._tracker.path, min(lead, self._lag))
+            # rho too: a first plan on this leg (echoes ahead) restarts the point at
+            # min(rho, lag) on its path, which would be the robot again
+            self._rho = min(lead, self._lag)
+            self._tracker.reset(self._tracker.path, self._rho)
         if echo_map is not None and len(echo_map):
             self._planner.echo_map = echo_map
             self._planner.pending = "new leg"

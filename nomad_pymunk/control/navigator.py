@@ -58,6 +58,10 @@ pose (the world frame at t = 0). Metres, seconds, radians. The controller never 
   slow legs), at most the body's top speed (:func:`leg_v0`). Each leg also uses the hybrid
   controller's tangential bound and near-speed cap (:data:`LEG_DEPARTURES`) unless the world
   sets those keys: without them robots circled in front of corridor bumps and door jambs.
+  Where the route runs on within ``carry_turn_deg`` (20 deg) past a waypoint, the next leg's
+  reference point starts as far ahead as the passed leg's was (at the robot eq. (15) gives
+  v = 0); while tracking leads (s(d) < 0.5) the turn toward the reference point is braked to
+  what the steering can stop in (:func:`braked_turn`).
 * **Lost reference point**: when rho has been above ``lag_restart`` for ``lag_time`` (eq. (13)
   all but stops the point once the avoidance has pushed the robot past or off it), the leg
   restarts from the pose (``leg_restart``), or the route is planned again when the leg's end
@@ -165,14 +169,6 @@ BLOCK_NARROW = 0.02
 #: narrowest route's length plus ``DETOUR_SLACK`` (:meth:`Navigator._plan_wide`).
 DETOUR_RATIO = 1.25
 DETOUR_SLACK = 1.0  # m
-#: A leg begun where the route turns by at most this (rad) starts its reference point as far
-#: ahead as the passed leg's was (:meth:`Navigator._begin_leg`); at a sharper corner it
-#: starts at the robot, which slows for the turn. Measured (bench's two sets, scattered of
-#: 50; shipped worlds' time / (route / v0)): never 45 / 46, tb3-sandbox 2.14; 10 deg 45 /
-#: 46; 15 deg 45 / 47; 20 deg 46 / 48, tb3-sandbox 1.99, every family 4-6% faster; 30 deg
-#: 45 / 46. At every corner (a previous session): tb3-sandbox 1.97, but an office run
-#: touched a door jamb.
-CARRY_TURN = math.radians(20.0)
 #: Smallest pass radius near a narrow leg (:meth:`Navigator._axis_radius`), m.
 AXIS_RADIUS_MIN = 0.15
 #: No echoes to block: a re-route that only plans again (:meth:`Navigator._reroute`).
@@ -312,6 +308,24 @@ def leg_v0(speed: float, c: float, alpha: float, gamma: float, max_speed: float)
 _STEP_REACH = 1.0
 
 
+def braked_turn(omega: float, e_phi: float, accel: float) -> float:
+    """The turn rate (rad/s) ``omega`` toward a heading ``e_phi`` rad away, capped where the
+    steering, slowing at ``accel`` rad/s^2, could not stop by that heading: at most
+    sqrt(2 accel |e_phi|) while turning toward it; a turn away is left as it is.
+
+    The paper's tracking law (eq. (15)) asks for a turn rate in proportion to the heading
+    error, which a synchro-drive that steers at 45 deg/s and accelerates its steering at
+    30 deg/s^2 cannot follow: it overshoots. tb3-sandbox's first legs turn 50 and 25 deg
+    within 0.6 m; the robot swung to 97 deg, made no progress for 6 s and spent 3 s in an
+    escape (seed 0: 26.4 s; braked at 0.8 of the steering acceleration, 25.1 s and no
+    recovery). Navigator only: the paper's worlds keep the paper's law.
+    """
+    if omega * e_phi <= 0.0:
+        return omega
+    cap = math.sqrt(2.0 * accel * abs(e_phi))
+    return math.copysign(cap, omega) if abs(omega) > cap else omega
+
+
 @dataclass(frozen=True)
 class NavParams:
     """The navigation parameters (m, s, m/s unless noted); names as in ``[controller]``."""
@@ -356,6 +370,16 @@ class NavParams:
     keep_floor: float = 0.045  # ... and never deeper than C_s in force - this, m
     keep_rate: float = 2.0  # ... approaching an echo within it at most this x the depth left, 1/s
     keep_memory: float = 0.5  # the C_s guard also keeps the echoes of this many s, s
+    # a leg begun where the route turns by at most this keeps the passed leg's reference lead
+    # (:meth:`Navigator._carried_lead`); at a sharper corner the point starts at the robot,
+    # which slows for the turn; deg, < 0: never. Measured (bench's two sets, scattered of 50;
+    # time / (route / v0)): never 45 / 46, tb3-sandbox 2.14; 10 deg 45 / 46; 15 deg 45 / 47;
+    # 20 deg 46 / 48, tb3-sandbox 1.99, every family 4-6% faster; 30 deg 45 / 46. At every
+    # corner (a previous session): tb3-sandbox 1.97, but an office run touched a door jamb
+    carry_turn_deg: float = 20.0
+    # share of the steering acceleration the turn toward the reference point is braked with
+    # (:func:`braked_turn`); 0: off
+    steer_brake: float = 0.8
     # the first recovery: the remaining route's passages re-judged with the furniture heard
     # since it was planned (:meth:`Navigator._refresh_passages`). Off by default: measured,
     # scattered 44 -> 44 of 50 (set 1) but maze-lite 49 -> 46 (world 1 looped); at every
@@ -840,7 +864,7 @@ class Navigator:
 
     def _carried_lead(self) -> float:
         """The reference lead (m) the leg about to begin starts with: the passed leg's rho
-        where the route runs on within :data:`CARRY_TURN` (from where that leg began, over
+        where the route runs on within ``carry_turn_deg`` (from where that leg began, over
         its end, to the new leg's end), else 0. A route of short legs (tb3-sandbox's lane
         between pillars: a leg end every 0.05-0.6 m) otherwise stopped the robot at every
         one: eq. (15)'s v = gamma rho is 0 with the point at the robot."""
@@ -851,7 +875,7 @@ class Navigator:
             return 0.0
         turn = wrap_angle(math.atan2(c[1] - b[1], c[0] - b[0])
                           - math.atan2(b[1] - a[1], b[0] - a[0]))
-        return self._lead if abs(turn) <= CARRY_TURN else 0.0
+        return self._lead if abs(turn) <= math.radians(self.p.carry_turn_deg) else 0.0
 
     def _leg_obs(self, obs: Observation) -> Observation:
         leg = self.legs[self.leg]
@@ -1341,7 +1365,16 @@ class Navigator:
             self.leg += 1
             self._leg_started = False
         self._v_prev = v
-        return Action(v, act.omega, s_d=act.s_d, ref=act.ref, d=act.d, done=done,
+        omega = act.omega
+        if self.p.steer_brake > 0.0 and act.ref is not None and not act.s_d >= 0.5:
+            # tracking leads (s_d nan: no fusion); within the tracker's blend (0.1 m) its
+            # heading leans to the path's tangent, not to the point (tracking.py)
+            x, y, th = obs.pose
+            if math.hypot(act.ref[0] - x, act.ref[1] - y) >= 0.1:
+                e_phi = wrap_angle(math.atan2(act.ref[1] - y, act.ref[0] - x) - th)
+                omega = braked_turn(omega, e_phi,
+                                    self.p.steer_brake * self.limits.max_steer_accel)
+        return Action(v, omega, s_d=act.s_d, ref=act.ref, d=act.d, done=done,
                       events=tuple(events), safety_distance=self._commit_c_s(c_s))
 
     def _check_lag(self, obs: Observation) -> list[dict[str, Any]]:

@@ -129,6 +129,16 @@ class NavigationSpec(_Spec):
         0.5, ge=0.0, description="The C_s guard also keeps the echoes of the last this many "
         "seconds (a reading lost to a dropout or a grazing face still counts), s."
     )
+    carry_turn_deg: float = Field(
+        20.0, le=180.0, description="A leg begun where the route turns by at most this starts "
+        "its reference point as far ahead as the passed leg's was (else at the robot, where "
+        "eq. (15) gives v = 0), deg; negative: never."
+    )
+    steer_brake: float = Field(
+        0.8, ge=0.0, le=1.0, description="While tracking leads (s(d) < 0.5) the turn toward "
+        "the reference point is capped at sqrt(2 a |e_phi|), a = this x the body's steering "
+        "acceleration, so that the steering can stop by that heading; 0: off."
+    )
 
 
 class ControllerSpec(_Spec):
