@@ -116,7 +116,7 @@ def main() -> int:
     ap.add_argument("--failures", action="store_true", help="list the runs that did not arrive")
     ap.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                     help="override a world key in every run, as nomad-sim run --set, e.g. "
-                    "controller.navigation.probe_distance=1.2")
+                    "controller.navigation.leg_map_range=2.0")
     a = ap.parse_args()
     try:
         sets = worldfile.parse_sets(a.set)
