@@ -36,7 +36,7 @@ def test_the_readme_example_runs(tmp_path: Path) -> None:
     blocks = python_blocks(api_section())
     assert blocks and "Simulation" in blocks[0] and "def act" in blocks[0]
     script = tmp_path / "example.py"
-    script.write_text("\n\n".join(blocks), encoding="utf-8")
+    script.write_text(blocks[0], encoding="utf-8")
     r = subprocess.run([sys.executable, str(script)], cwd=tmp_path, capture_output=True,
                        text=True, env=clean_env(), timeout=300)
     assert r.returncode == 0, r.stderr
@@ -50,6 +50,18 @@ def test_the_readme_example_runs(tmp_path: Path) -> None:
     assert re.fullmatch(r"\w+ t=\d+\.\d s true x=-?\d+\.\d\d m, odometry x=-?\d+\.\d\d m",
                         lines[2])
     assert (tmp_path / "pole-run" / "summary.json").exists()
+    # and exactly what the README says it prints (it said 275 ticks and t=42.6 s for a
+    # tree that printed 271 and 45.5 s)
+    assert lines == shown_output(), (lines, shown_output())
+
+
+def shown_output() -> list[str]:
+    """The three lines the README says the example prints: the backquoted parts of its
+    "It prints ..." sentence after the API section's first block."""
+    text = README.read_text(encoding="utf-8")
+    said = text[text.index("It prints `box "):]
+    said = said[:said.index(")")]
+    return re.findall(r"`([^`]+)`", said)
 
 
 def ticks(run_dir: Path) -> int:
@@ -79,3 +91,28 @@ def test_public_names_import_from_the_top_and_stay_lazy() -> None:
                        env=clean_env(), timeout=120)
     assert r.returncode == 0, r.stderr
     assert r.stdout.strip() == "True"
+
+
+def test_the_readme_controller_package_runs_by_import_path(tmp_path: Path) -> None:
+    """The README's ``mypkg`` as a user lays it out: the example's SonarGoToGoal saved as
+    mypkg/sonar.py, the second block as mypkg/ctl.py, an empty __init__.py; then its first
+    command, ``nomad-sim run box --controller mypkg.ctl:Careful``, with the parameter set.
+    (The example's blocks were run as one script, where ctl.py's base class came from the
+    block before it; pasted as its own file it raised NameError.)"""
+    blocks = python_blocks(api_section())
+    first = blocks[0]
+    cls = first[first.index("class SonarGoToGoal"):first.index("\n\n\n", first.index(
+        "class SonarGoToGoal"))]
+    pkg = tmp_path / "mypkg"
+    pkg.mkdir()
+    (pkg / "__init__.py").write_text("", encoding="utf-8")
+    header = first[:first.index("class SonarGoToGoal")]
+    (pkg / "sonar.py").write_text(header + cls + "\n", encoding="utf-8")
+    (pkg / "ctl.py").write_text(blocks[1], encoding="utf-8")
+    env = dict(clean_env(), PYTHONPATH=str(tmp_path))
+    r = subprocess.run([sys.executable, "-m", "nomad_pymunk.cli.main", "run", "box",
+                        "--controller", "mypkg.ctl:Careful",
+                        "--set", "controller.params.avoid=0.8", "--out", str(tmp_path / "r")],
+                       cwd=tmp_path, capture_output=True, text=True, env=env, timeout=300)
+    assert r.returncode in (0, 3), r.stderr  # 3: ran, did not arrive (documented)
+    assert "Careful" in (tmp_path / "r" / "summary.json").read_text()

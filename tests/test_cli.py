@@ -87,6 +87,7 @@ def test_schema_is_json_schema_of_world_files():
     (["replay", "NOT_A_RUN", "--video", "V.mp4"], "not a finished run directory"),
     (["plot", "RUN", "-o", "p.xyz"], "unknown figure format"),
     (["plot", "RUN", "-o", "p.png", "--dpi", "0"], "must be at least 1"),
+    (["plot", "missing.csv", "-o", "p.png"], "missing.csv: no such file or directory"),
     (["render", "box", "-o", "/proc/nomad-w.png"], "/proc/"),
     (["generate", "--seed", "-1", "--out", "G"], "a seed must be >= 0"),
     (["generate", "--count", "1", "--clearance", "100", "--out", "G"], "no acceptable world"),

@@ -4,9 +4,10 @@ Three maps, each 30 x 50 m:
 
 * ``synthetic``: outer walls, 13 rows of racks (long thin rectangles with cross-aisles),
   pillars, about 400 polygons, rasterised by :class:`RouteMap` at 0.05 m;
-* ``warehouse@0.03``: the real Nav2 warehouse map (/work/shared/maps/warehouse.pgm, ROS
-  map_server format) read here, pixel grid used as is (occupied = not free: a pixel is free
-  when its occupancy (255 - v) / 255 is below ``free_thresh``; unknown counts as occupied);
+* ``warehouse@0.03``: the real Nav2 warehouse map (the package's
+  ``worlds/maps/warehouse.pgm``, ROS map_server format; ``--maps DIR`` for another) read
+  here, pixel grid used as is (occupied = not free: a pixel is free when its occupancy
+  (255 - v) / 255 is below ``free_thresh``; unknown counts as occupied);
 * ``warehouse@0.06``: the same, 2 x 2 pixels per cell (occupied if any pixel is);
 * ``warehouse-poly@0.05``: the same map vectorised into polygons (contours), planned with
   exact shapely leg checks, as a map import would hand it over.
@@ -15,11 +16,12 @@ Then a sweep: is a 0.8 m door passable at each grid resolution, wherever it fall
 
 For each: the map build time (once per map), the time of a route across the whole floor,
 and of a re-route with a 1.2 m box across its first long leg. Target: a route < 1 s.
-Run: ``PYTHONPATH=$PWD python tools/bench_route.py``.
+Run: ``PYTHONPATH=$PWD python tools/bench_route.py [--maps DIR]``.
 """
 
 from __future__ import annotations
 
+import argparse
 import math
 import time
 from pathlib import Path
@@ -30,7 +32,8 @@ from PIL import Image
 
 from nomad_pymunk.control.route import NoRoute, RouteMap
 
-MAPS = Path("/work/shared/maps")
+#: The maps shipped with the package (the warehouse is read from here by default).
+MAPS = Path(__file__).resolve().parent.parent / "nomad_pymunk" / "worlds" / "maps"
 
 
 def box(x0: float, y0: float, x1: float, y1: float) -> list[tuple[float, float]]:
@@ -170,11 +173,15 @@ def run(name: str, build) -> None:
 
 
 def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--maps", type=Path, default=MAPS,
+                    help="folder holding warehouse.yaml and its image (default: the shipped maps)")
+    maps = ap.parse_args().maps
     polys = synthetic_warehouse()
     print(f"synthetic warehouse: {len(polys)} polygons")
     run("synthetic@0.05", lambda: RouteMap(polys, ((0, 0), (30, 50)), resolution=0.05))
-    if (MAPS / "warehouse.yaml").exists():
-        occ, res, origin = load_pgm_free(MAPS / "warehouse.yaml")
+    if (maps / "warehouse.yaml").exists():
+        occ, res, origin = load_pgm_free(maps / "warehouse.yaml")
         print(f"warehouse.pgm: {occ.shape[1]}x{occ.shape[0]} px at {res} m, "
               f"{occ.mean():.1%} not free")
         run("warehouse@0.03", lambda: RouteMap.from_occupancy(occ, res, origin))
@@ -188,7 +195,7 @@ def main() -> None:
               f"{sum(len(shapely.get_coordinates(p)) for p in wpolys)} vertices ({t_vec:.2f} s)")
         run("warehouse-poly@0.05", lambda: RouteMap(wpolys, wb, resolution=0.05))
     else:
-        print("no /work/shared/maps/warehouse.yaml: real-map rows skipped")
+        print(f"no {maps / 'warehouse.yaml'}: real-map rows skipped")
     door_sweep()
 
 

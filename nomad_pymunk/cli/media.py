@@ -179,6 +179,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
         if not rows:
             raise UsageError(f"{src}: no rows")
         fig = tuning_figure(rows, args.safety_distance)
+    elif not src.exists():
+        raise UsageError(f"{src}: no such file or directory (expected a run directory or a "
+                         "tuning .csv file)")
     else:
         raise UsageError(f"{src}: expected a run directory or a tuning .csv file")
     save(fig, args.output, args.dpi)
