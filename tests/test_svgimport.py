@@ -299,3 +299,26 @@ def test_bad_sizes_and_malformed_paths_are_reported():
     imp = import_svg('<svg><path id="cut" d="M 0 0 L 4 0 L 4 4 L 2"/></svg>', 1.0)
     assert same(imp.obstacles[0]["polygon"], [(0, 0), (4, 0), (4, 4)])
     assert "malformed path data" in {n.element: n.message for n in imp.notes}["path#cut"]
+
+
+def test_output_file_is_written_whole_or_not_at_all(tmp_path, capsys):
+    """``-o FILE`` writes the same world as stdout, atomically; an import that fails (no
+    start and goal, a bowtie polygon) leaves no file, where the README's ``> d.toml`` left
+    an empty one; a missing folder is named before any work."""
+    svg = tmp_path / "d.svg"
+    svg.write_text('<svg viewBox="0 0 100 50"><rect x="10" y="10" width="20" height="10"/></svg>')
+    args = ["import-svg", str(svg), "--scale", "0.1", "--robot-start=0.5,0.5", "--goal=9,4"]
+    assert cli.main(args) == 0
+    stdout_world = capsys.readouterr().out
+    out = tmp_path / "d.toml"
+    assert cli.main([*args, "-o", str(out)]) == 0
+    assert out.read_text() == stdout_world and f"written to {out}" in capsys.readouterr().err
+    bad = tmp_path / "bad.toml"
+    assert cli.main(["import-svg", str(svg), "--scale", "0.1", "-o", str(bad)]) == 2
+    bow = tmp_path / "bow.svg"
+    bow.write_text('<svg><polygon id="bow" points="0,0 10,10 10,0 0,10"/></svg>')
+    assert cli.main(["import-svg", str(bow), "--scale", "1", "--robot-start=-5,-5",
+                     "--goal=20,20", "-o", str(bad)]) == 2
+    assert not bad.exists() and not list(tmp_path.glob(".*.tmp"))
+    assert cli.main([*args, "-o", str(tmp_path / "nope" / "x.toml")]) == 2
+    assert "folder" in capsys.readouterr().err

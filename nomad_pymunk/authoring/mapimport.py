@@ -217,6 +217,17 @@ def summary_lines(source: str, world: MapWorld, fill: bool, where: str) -> list[
     return lines
 
 
+def output_path(arg: str | None) -> Path | None:
+    """The ``-o FILE`` of an import command, checked before any work (None: stdout): not a
+    folder, and in a folder that exists."""
+    out = Path(arg) if arg else None
+    if out is not None and out.is_dir():
+        raise UsageError(f"{out}: -o: is a folder; give a file name such as {out / 'world.toml'}")
+    if out is not None and not out.parent.resolve().is_dir():
+        raise UsageError(f"{out}: -o: folder {out.parent} does not exist")
+    return out
+
+
 def write_atomic(path: Path, text: str) -> None:
     """Write ``text`` to ``path`` through a temporary file in the same folder."""
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
@@ -258,11 +269,7 @@ def cmd_import_map(args: argparse.Namespace) -> int:
     origin = parse_pair(args.origin, "--origin", source) if args.origin else (0.0, 0.0)
     if not (args.tolerance >= 0 and math.isfinite(args.tolerance)):
         raise UsageError(f"{source}: --tolerance: {args.tolerance} m; must be >= 0")
-    out = Path(args.output) if args.output else None
-    if out is not None and out.is_dir():
-        raise UsageError(f"{out}: -o: is a folder; give a file name such as {out / 'world.toml'}")
-    if out is not None and not out.parent.resolve().is_dir():
-        raise UsageError(f"{out}: -o: folder {out.parent} does not exist")
+    out = output_path(args.output)
     try:
         grid = read_grid(args.map, args.image, size, args.resolution, origin)
         reference = reference_path(Path(args.map), out) if args.reference else None

@@ -242,10 +242,13 @@ def _pair(text: str, option: str) -> Point:
 
 
 def cmd_import_svg(args: argparse.Namespace) -> int:
-    """``nomad-sim import-svg``: the world TOML on stdout, notes on stderr."""
+    """``nomad-sim import-svg``: the world TOML on stdout or ``-o FILE``, notes on stderr."""
     from .. import worldfile
     from ..errors import UsageError
     from ..worldfile import load_world
+    from .mapimport import output_path, write_atomic
+
+    out = output_path(args.output)
 
     try:
         text = Path(args.svg).read_text(encoding="utf-8")
@@ -287,8 +290,12 @@ def cmd_import_svg(args: argparse.Namespace) -> int:
     except worldfile.WorldFileError as e:
         raise worldfile.WorldFileError(e.file, [_blame(p, imp.sources, first)
                                                 for p in e.problems]) from None
-    print(worldfile.to_toml(spec), end="")
-    print(f"{args.svg}: {len(imp.obstacles)} obstacle(s) imported", file=sys.stderr)
+    if out is None:
+        print(worldfile.to_toml(spec), end="")
+    else:
+        write_atomic(out, worldfile.to_toml(spec))
+    print(f"{args.svg}: {len(imp.obstacles)} obstacle(s) imported"
+          + (f", world written to {out}" if out is not None else ""), file=sys.stderr)
     return 0
 
 

@@ -48,7 +48,8 @@ def add_commands(sub: Any, lazy: Lazy) -> None:
                    help="snap grid, m")
     e.set_defaults(func=lazy("authoring.editor", "cmd_edit"))
 
-    s = sub.add_parser("import-svg", help="obstacles from an SVG drawing -> world TOML on stdout")
+    s = sub.add_parser("import-svg", help="obstacles from an SVG drawing -> world TOML on stdout "
+                       "or -o FILE")
     s.add_argument("svg", metavar="FILE.svg")
     s.add_argument("--scale", type=float, required=True, metavar="M_PER_UNIT",
                    help="metres per SVG user unit of the root <svg> (a viewBox unit; px "
@@ -74,6 +75,9 @@ def add_commands(sub: Any, lazy: Lazy) -> None:
                    "farther than this from the curve, m in the world (default 0.01)")
     s.add_argument("--allow-empty", action="store_true",
                    help="write the world even if nothing in the drawing could be imported")
+    s.add_argument("-o", "--output", metavar="FILE",
+                   help="write the world here (atomically: nothing is written when the import "
+                        "fails) instead of stdout")
     s.set_defaults(func=lazy("authoring.svgimport", "cmd_import_svg"))
 
     m = sub.add_parser("import-map", help="mapped obstacles from an occupancy map (ROS "
