@@ -83,12 +83,17 @@ def test_schema_is_json_schema_of_world_files():
     (["replay", "RUN", "--fps", "nan"], "not a finite number"),
     (["replay", "RUN", "--follow", "-1"], "must be > 0"),
     (["replay", "RUN", "--preset", "bogus"], "invalid choice"),
-    (["replay", "RUN", "--video", "/proc/nomad-x.mp4"], "/proc/"),
+    (["replay", "RUN", "--video", "/proc/nomad-x.mp4"], "/proc/nomad-x.mp4: "),
     (["replay", "NOT_A_RUN", "--video", "V.mp4"], "not a finished run directory"),
     (["plot", "RUN", "-o", "p.xyz"], "unknown figure format"),
     (["plot", "RUN", "-o", "p.png", "--dpi", "0"], "must be at least 1"),
     (["plot", "missing.csv", "-o", "p.png"], "missing.csv: no such file or directory"),
-    (["render", "box", "-o", "/proc/nomad-w.png"], "/proc/"),
+    (["plot", "RUN", "-o", "p.png", "--dpi", "100000"], "--dpi 100000: at most 1200"),
+    (["replay", "RUN", "--video", "V.mp4", "--frames", "F", "--follow", "0.01"],
+     "(--follow) is too small"),
+    (["generate", "--count", "1", "--kind", "paper-random", "--clearance", "50", "--out", "G"],
+     "--clearance 50.0: grid capped"),
+    (["render", "box", "-o", "/proc/nomad-w.png"], "/proc/nomad-w.png: "),  # not its .tmp
     (["generate", "--seed", "-1", "--out", "G"], "a seed must be >= 0"),
     (["generate", "--count", "1", "--clearance", "100", "--out", "G"], "no acceptable world"),
     (["sweep", "box", "--seeds", "0"], "must be at least 1"),
@@ -119,6 +124,7 @@ def test_bad_arguments_exit_2_with_a_message(args, needle, tmp_path, capsys):
     err = capsys.readouterr().err
     assert needle in err and "Traceback" not in err
     assert not list(tmp_path.glob("**/*.tmp*"))  # nothing half-written left behind
+    assert not (tmp_path / "f").exists() and not (tmp_path / "v.mp4").exists()
 
 
 def test_python_dash_m_reports_lazy_commands_errors_as_usage_errors(tmp_path):
@@ -205,3 +211,52 @@ def test_safety_study_shows_its_sweep_bar_only_when_asked(flag, bar, tmp_path, c
     err = capsys.readouterr().err
     assert ("100%|" in err) is bar, err
     assert "sweep done: 1 runs" in err
+
+
+def test_a_tuning_csv_with_a_word_for_a_number_names_its_row(tmp_path, capsys):
+    """A C_OA that is not a number: exit 2 naming the file, the row and the column (it ended
+    in a TypeError from sorting str against float)."""
+    bad = tmp_path / "t.csv"
+    bad.write_text("C_OA,min_clearance_m\n0.5,0.4\nx,y\n")
+    assert main(["plot", str(bad), "-o", str(tmp_path / "p.png")]) == 2
+    err = capsys.readouterr().err
+    assert "row 3: C_OA = 'x'; expected a number" in err and "Traceback" not in err
+    assert not (tmp_path / "p.png").exists()
+
+
+def test_report_does_not_overwrite_the_sweeps_own_csv(tmp_path, capsys):
+    """``report SWEEP --sorted-csv SWEEP/runs.csv`` is refused: it replaced the sweep's
+    runs.csv with another layout, after which neither report nor a resumed sweep could read
+    the folder."""
+    out = tmp_path / "sw"
+    assert main(["sweep", "box", "--seeds", "1", "--set", "sim.time_limit=2", "--out",
+                 str(out), "--no-progress"]) == 0
+    before = (out / "runs.csv").read_bytes()
+    capsys.readouterr()
+    assert main(["report", str(out), "--sorted-csv", str(out / "runs.csv")]) == 2
+    assert "would overwrite runs.csv" in capsys.readouterr().err
+    assert (out / "runs.csv").read_bytes() == before
+    assert main(["report", str(out)]) == 0
+
+
+@pytest.mark.parametrize("tmp, shown", [
+    ("/proc/.x.png.26875.tmp", "/proc/x.png"),  # encoders, rundir: .NAME.PID.tmp
+    ("/proc/.a.12345.tmp.gif", "/proc/a.gif"),  # videos: .STEM.PID.tmp.EXT
+    ("d/.w.toml.ab12cd_9.tmp", "d/w.toml"),  # mkstemp: .NAME.XXXXXXXX.tmp
+    ("g/.x.toml.tmp", "g/x.toml"),  # generate: .NAME.tmp
+    ("/proc/x.png", "/proc/x.png"), (".hidden", ".hidden"),
+])
+def test_an_error_on_a_temporary_file_names_the_users_file(tmp, shown):
+    from nomad_pymunk.cli.main import user_path
+
+    assert user_path(tmp) == shown
+
+
+def test_safety_checks_the_given_worlds_before_writing_generated_ones(tmp_path, capsys):
+    """A bad ``--worlds`` file exits 2 before ``--kinds`` writes a world: OUT/worlds held a
+    generated world after the error."""
+    out = tmp_path / "study"
+    assert main(["safety", "--out", str(out), "--kinds", "scattered", "--count", "1",
+                 "--seeds", "1", "--worlds", str(tmp_path / "none.toml")]) == 2
+    assert "none.toml" in capsys.readouterr().err
+    assert not list(tmp_path.glob("study/**/*.toml"))

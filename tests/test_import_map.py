@@ -345,3 +345,20 @@ def test_safety_study_keeps_to_the_paper_worlds():
     assert not names & set(BUILDINGS)
     assert {"fig5-worst-case", "box", "several"} <= names
     assert all(safety.building_world(worldfile.shipped_worlds()[n]) for n in BUILDINGS)
+
+
+@pytest.mark.parametrize("res", ["1e300", "nan", "11"])
+def test_a_resolution_no_floor_plan_has_is_an_error(tmp_path, capsys, res):
+    """m per pixel above 10 (or not a number) exits 2 naming it; 1e300 ended in an
+    OverflowError while vectorising. A map YAML saying so is refused the same way."""
+    Image.fromarray(room_image(), "L").save(tmp_path / "plan.png")
+    out = tmp_path / "w.toml"
+    code, _, err = import_map(capsys, "--image", str(tmp_path / "plan.png"), "--resolution",
+                              res, "--robot-start", START, "--goal", GOAL, "-o", str(out))
+    assert code == 2 and "resolution" in err and "at most 10" in err and not out.exists()
+    (tmp_path / "plan.yaml").write_text(f"image: plan.png\nresolution: {res}\n"
+                                        "origin: [0, 0, 0]\nnegate: 0\noccupied_thresh: 0.65\n"
+                                        "free_thresh: 0.196\n")
+    code, _, err = import_map(capsys, str(tmp_path / "plan.yaml"), "--robot-start", START,
+                              "--goal", GOAL, "-o", str(out))
+    assert code == 2 and "resolution" in err and not out.exists()

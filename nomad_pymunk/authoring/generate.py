@@ -346,6 +346,8 @@ def cmd_generate(args: argparse.Namespace) -> int:
                              args.force)
     except FileExistsError as e:
         raise UsageError(str(e)) from None
+    except ValueError as e:  # a clearance the passage check cannot test (passage.py)
+        raise UsageError(f"--clearance {args.clearance}: {e}") from None
     for p in paths:
         print(p)
     print(f"{len(paths)} {args.kind} world(s), seed {args.seed}, in {args.out}", file=sys.stderr)

@@ -198,6 +198,16 @@ def plot(stats: list[GroupStats], res: Results, path: str | Path) -> None:
     plt.close(fig)
 
 
+def _not_a_sweep_file(out: Path, dirs: list[str]) -> None:
+    """UsageError if ``out`` would overwrite a file of a sweep being read: its runs.csv (the
+    sweep could then no longer be read or resumed) or anything else in its folder."""
+    target = out.resolve()
+    for d in dirs:
+        if target.parent == Path(d).resolve() and target.exists():
+            raise UsageError(f"--sorted-csv {out}: would overwrite {target.name} of the sweep "
+                             f"{d}; write it elsewhere, e.g. {Path(d).name}-sorted.csv")
+
+
 def write_sorted_csv(res: Results, path: str | Path) -> None:
     """runs.csv in index order without the nondeterministic columns (for diffs)."""
     import csv
@@ -222,6 +232,8 @@ def cmd_report(args: Any) -> int:
     """``nomad-sim report DIR [DIR ...]``: 0, or 2 for a missing, corrupt or unfinished
     directory. A reader that closes the pipe early (``| head``) ends it quietly, with 0."""
     dirs = getattr(args, "dirs", None) or [args.dir]
+    if args.sorted_csv:
+        _not_a_sweep_file(Path(args.sorted_csv), dirs)
     res = merge_results([load_results(d, partial=args.partial) for d in dirs])
     if not res.rows:
         raise UsageError(f"{res.name}: no runs yet")

@@ -531,6 +531,10 @@ def cmd_safety(args: Any) -> int:
         raise UsageError(f"--kinds: unknown kind {bad[0]!r}; choose from "
                          f"{', '.join(GENERATOR_KINDS)}")
     worlds: list[Path | str] = list(args.worlds)
+    from ..worldfile import load_world
+
+    for w in worlds:  # every given world checked before any generated one is written
+        load_world(w)
     if kinds:
         worlds += make_worlds(args.out / "worlds", kinds, args.count, args.world_seed)
     if args.shipped:

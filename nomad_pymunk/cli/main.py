@@ -11,8 +11,10 @@ import argparse
 import importlib
 import importlib.util
 import json
+import re
 import sys
 from collections.abc import Callable, Sequence
+from pathlib import Path
 from typing import Any
 
 from ..control import registry
@@ -252,9 +254,26 @@ def main(argv: Sequence[str] | None = None) -> int:
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0
     except OSError as e:  # a path the user gave: unwritable --out, a directory for a file...
-        where = f"{e.filename}: " if e.filename else ""
+        where = f"{user_path(e.filename)}: " if e.filename else ""
         print(f"nomad-sim {args.command}: {where}{e.strerror or e}", file=sys.stderr)
         return EXIT_USAGE
+
+
+#: The temporary names the atomic writers use beside a file: ``.NAME.PID.tmp``,
+#: ``.STEM.PID.tmp.EXT`` (videos), ``.NAME.XXXXXXXX.tmp`` (mkstemp) and ``.NAME.tmp``.
+_TMP = (re.compile(r"^\.(?P<name>.+)\.(\d+|[a-z0-9_]{8})\.tmp(?P<ext>\.[^.]+)?$"),
+        re.compile(r"^\.(?P<name>.+)\.tmp(?P<ext>)$"))
+
+
+def user_path(filename: object) -> str:
+    """The path the user gave for an OSError's ``filename``: an atomic writer's temporary
+    file beside it named as the file itself (``/proc/.x.png.26875.tmp`` -> ``/proc/x.png``)."""
+    path = Path(str(filename))
+    for pattern in _TMP:
+        m = pattern.match(path.name)
+        if m:
+            return str(path.with_name(m.group("name") + (m.group("ext") or "")))
+    return str(filename)
 
 
 if __name__ == "__main__":  # python -m nomad_pymunk.cli: run the package's own module, so

@@ -153,6 +153,10 @@ def cmd_render(args: argparse.Namespace) -> int:
     return 0
 
 
+#: Highest ``plot --dpi``: 1200 dpi is a print resolution; 100000 ran out of memory.
+MAX_DPI = 1200
+
+
 def cmd_plot(args: argparse.Namespace) -> int:
     """``nomad-sim plot RUN_DIR|TUNING.csv -o FILE``."""
     from pathlib import Path
@@ -162,6 +166,9 @@ def cmd_plot(args: argparse.Namespace) -> int:
     from ..output.plots import read_tuning, run_figure, save, tuning_figure
     from ..sim import rundir
 
+    if args.dpi > MAX_DPI:
+        raise UsageError(f"--dpi {args.dpi}: at most {MAX_DPI} (a print resolution; the "
+                         "figure is about 10 x 5 inches)")
     src = Path(args.source)
     if src.is_dir():
         try:

@@ -179,8 +179,16 @@ def replay(run: Any, video: str | Path | None = None, frames: str | Path | None 
     spec = spec_of_run(run.summary)
     options = replay_options(spec, run, options, view)
     fps = fps or spec.sim.control_hz / every
+    made = frames is not None and not Path(frames).exists()
     sinks = open_sinks(frames, video, fps, preset)
-    exp = FrameExporter(spec, sinks, every, size, options, progress, total=len(run.records))
+    try:
+        exp = FrameExporter(spec, sinks, every, size, options, progress, total=len(run.records))
+    except ValueError as e:  # the view cannot be drawn (a follow canvas too large)
+        for s in sinks:
+            (s.abort if isinstance(s, VideoWriter) else s.close)()
+        if made and not any(Path(frames).iterdir()):
+            Path(frames).rmdir()
+        raise MediaError(str(e)) from None
     ok = False
     try:
         for rec, evs in zip(run.records, events_by_tick(run.records, run.events), strict=True):

@@ -250,7 +250,7 @@ def run_figure(run: Any, spec: WorldSpec | None = None, echoes: bool = True,
 
 def read_tuning(path: str | Path) -> list[dict[str, Any]]:
     """Rows of a tuning CSV with floats where they parse; ValueError if ``C_OA`` or
-    ``min_clearance_m`` is missing."""
+    ``min_clearance_m`` is missing, or is not a number in a row."""
     with open(path, encoding="utf-8", newline="") as f:
         reader = csv.DictReader(f)
         cols = reader.fieldnames or []
@@ -265,6 +265,10 @@ def read_tuning(path: str | Path) -> list[dict[str, Any]]:
                     out[k] = float(v)
                 except (TypeError, ValueError):
                     out[k] = {"true": True, "false": False}.get(str(v).strip().lower(), v)
+            for c in ("C_OA", "min_clearance_m"):
+                if not isinstance(out[c], float):
+                    raise ValueError(f"{path}: row {reader.line_num}: {c} = {row[c]!r}; "
+                                     "expected a number")
             rows.append(out)
     return rows
 

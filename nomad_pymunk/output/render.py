@@ -211,7 +211,9 @@ class Renderer:
             w = int(math.ceil((xmax - xmin + 2 * pad_x) * scale))
             h = int(math.ceil((ymax - ymin + 2 * pad_y) * scale))
             if w * h > 64e6:
-                raise ValueError(f"follow canvas {w}x{h} px is too large; raise follow_span")
+                raise ValueError(f"follow span {o.follow_span:g} m (--follow) is too small for "
+                                 f"this world at {o.width}x{o.height} px: its canvas would be "
+                                 f"{w}x{h} px (64 M at most); give a larger span")
             self.canvas_cam = Camera(xmin - pad_x, ymax + pad_y, scale, w, h)
         else:
             self.canvas_cam = fit_camera(extent, o.width, o.height)

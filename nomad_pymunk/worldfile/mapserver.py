@@ -182,6 +182,11 @@ def _number(doc: dict[str, Any], key: str, file: Path, default: float | None) ->
     return float(v)
 
 
+#: Largest map resolution accepted, m per cell: 10 m cells are no floor plan (1e300 overflowed
+#: the vectorising).
+MAX_RESOLUTION = 10.0
+
+
 def read_map_yaml(path: str | Path) -> OccupancyGrid:
     """Read a ROS map_server map (YAML + PGM/PNG) with map_server's semantics."""
     file = Path(path)
@@ -201,8 +206,9 @@ def read_map_yaml(path: str | Path) -> OccupancyGrid:
     if not isinstance(doc["image"], str) or not doc["image"]:
         raise MapError(file, "image", f"{doc['image']!r} is not a file name")
     resolution = _number(doc, "resolution", file, None)
-    if resolution <= 0:
-        raise MapError(file, "resolution", f"{resolution} m per cell; must be > 0")
+    if not 0 < resolution <= MAX_RESOLUTION:
+        raise MapError(file, "resolution", f"{resolution} m per cell; must be > 0 and at most "
+                       f"{MAX_RESOLUTION:g} (a floor plan's cells are centimetres)")
     origin = doc.get("origin", [0.0, 0.0, 0.0])
     if (not isinstance(origin, list) or len(origin) != 3
             or any(isinstance(o, bool) or not isinstance(o, int | float) or not math.isfinite(o)
@@ -264,8 +270,9 @@ def read_bitmap(path: str | Path, size: tuple[float, float] | None = None,
                                          f"{sw / w:.4g} x {sh / h:.4g} m; cells must be square, "
                                          f"e.g. size ({sw}, {sw * h / w:.4g})")
     assert resolution is not None
-    if not (resolution > 0 and math.isfinite(resolution)):
-        raise MapError(file, "resolution", f"{resolution} m per pixel; must be > 0")
+    if not (0 < resolution <= MAX_RESOLUTION):
+        raise MapError(file, "resolution", f"{resolution} m per pixel; must be > 0 and at most "
+                       f"{MAX_RESOLUTION:g} (a floor plan's pixels are centimetres)")
     occupied = shade < 0.5
     return _grid(occupied, np.zeros_like(occupied), float(resolution),
                  (float(origin[0]), float(origin[1]), 0.0), str(file), None, "bitmap", str(file))
