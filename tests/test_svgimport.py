@@ -322,3 +322,15 @@ def test_output_file_is_written_whole_or_not_at_all(tmp_path, capsys):
     assert not bad.exists() and not list(tmp_path.glob(".*.tmp"))
     assert cli.main([*args, "-o", str(tmp_path / "nope" / "x.toml")]) == 2
     assert "folder" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("n", ["0", "2", "-5", "100000000"])
+def test_ellipse_segments_outside_3_to_10000_is_an_error(tmp_path, capsys, n):
+    """0, 2 and -5 sides were accepted without a word, 10^8 dropped the ellipse."""
+    svg = tmp_path / "e.svg"
+    svg.write_text('<svg><ellipse cx="5" cy="5" rx="3" ry="1"/></svg>')
+    out = tmp_path / "e.toml"
+    assert cli.main(["import-svg", str(svg), "--scale", "1", "--robot-start=0,0",
+                     "--goal=9,9", "--ellipse-segments", n, "-o", str(out)]) == 2
+    assert f"--ellipse-segments {n}: give 3 to 10000" in capsys.readouterr().err
+    assert not out.exists()

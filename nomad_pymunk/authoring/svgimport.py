@@ -241,6 +241,10 @@ def _pair(text: str, option: str) -> Point:
     return v[0], v[1]
 
 
+#: Most polygon sides ``--ellipse-segments`` asks for (10^8 dropped the ellipse).
+MAX_ELLIPSE_SEGMENTS = 10_000
+
+
 def cmd_import_svg(args: argparse.Namespace) -> int:
     """``nomad-sim import-svg``: the world TOML on stdout or ``-o FILE``, notes on stderr."""
     from .. import worldfile
@@ -249,6 +253,9 @@ def cmd_import_svg(args: argparse.Namespace) -> int:
     from .mapimport import output_path, write_atomic
 
     out = output_path(args.output)
+    if not 3 <= args.ellipse_segments <= MAX_ELLIPSE_SEGMENTS:
+        raise UsageError(f"--ellipse-segments {args.ellipse_segments}: give 3 to "
+                         f"{MAX_ELLIPSE_SEGMENTS} (a polygon has 3 sides at least)")
 
     try:
         text = Path(args.svg).read_text(encoding="utf-8")

@@ -239,6 +239,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     from ..errors import WorldFileError
 
     try:
+        _no_empty_paths(args)
         return int(args.func(args) or 0)
     except WorldFileError as e:
         print(str(e), file=sys.stderr)
@@ -257,6 +258,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         where = f"{user_path(e.filename)}: " if e.filename else ""
         print(f"nomad-sim {args.command}: {where}{e.strerror or e}", file=sys.stderr)
         return EXIT_USAGE
+
+
+#: The options that name a file or folder to write (an empty one wrote into the current
+#: folder, or was ignored).
+PATH_OPTIONS = ("out", "output", "frames", "video", "plot", "sorted_csv")
+
+
+def _no_empty_paths(args: argparse.Namespace) -> None:
+    for name in PATH_OPTIONS:
+        if getattr(args, name, None) is not None and not str(getattr(args, name)).strip():
+            opt = "-o/--output" if name == "output" else "--" + name.replace("_", "-")
+            raise UsageError(f"{opt}: an empty path; give a file or folder name")
 
 
 #: The temporary names the atomic writers use beside a file: ``.NAME.PID.tmp``,

@@ -345,7 +345,8 @@ class SonarSpec(_Spec):
 
     noise: bool = Field(True, description="false: exact nearest echo in the cone, no randomness.")
     count: int = Field(16, ge=1, le=64, description="Number of transducers, evenly spaced.")
-    fov_deg: PositiveM = Field(30.0, description="Full cone angle of one beam, deg.")
+    fov_deg: PositiveM = Field(30.0, le=180.0, description="Full cone angle of one beam, deg "
+                               "(a cone wider than a half plane is no sonar beam).")
     min_range: float = Field(0.15, ge=0.0, description="Blanking range; closer reads this, m.")
     max_range: PositiveM = Field(6.5, description="No echo reads this, m.")
     rays_per_beam: int = Field(5, ge=1, le=64, description="Sub-rays sampling one cone.")
@@ -364,6 +365,14 @@ class SonarSpec(_Spec):
     firing: Literal["simultaneous", "sequential"] = Field(
         "simultaneous", description="All beams every scan, or one after another (real ring)."
     )
+
+    @model_validator(mode="after")
+    def _ranges(self) -> SonarSpec:
+        if self.min_range >= self.max_range:
+            raise ValueError(f"min_range {self.min_range} m must be below max_range "
+                             f"{self.max_range} m (the blanking range is where readings "
+                             "start)")
+        return self
 
 
 class OdometrySpec(_Spec):
