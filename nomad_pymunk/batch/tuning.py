@@ -83,6 +83,9 @@ def plan_tuning(world: str, c_oa: list[float], offsets: list[float], detect: flo
         raise UsageError(f"--offsets {far[0]:g} m: a pole that far off the line never comes "
                          f"within d_OA of a robot passing at C_s; no worst case there (keep "
                          f"|offset| < C_s + d_OA = {reach:g} m)")
+    if detect is not None and detect <= spec.robot.radius:
+        raise UsageError(f"--detect {detect:g} m: inside the {spec.robot.radius:g} m robot; "
+                         "give a distance from its centre beyond its radius")
     if detect is not None and detect - spec.robot.radius > spec.sonar.max_range:
         raise UsageError(f"--detect {detect:g} m: beyond the sonar's reach "
                          f"({spec.sonar.max_range:g} m + the {spec.robot.radius:g} m turret)")
@@ -181,11 +184,21 @@ def write_outputs(out: Path, table: list[dict[str, Any]], rows: list[Row], c_s: 
     return result
 
 
+def _values(option: str, spec: str) -> list[float]:
+    """``grid_values`` of an option's SPEC, its errors naming the option."""
+    try:
+        return grid_values(spec)
+    except (UsageError, ValueError) as e:
+        why = str(e).removeprefix(f"{spec!r}: ").replace("--grid 'v=': ", "")
+        raise UsageError(f"{option} {spec!r}: {why}; give start:stop:step or "
+                         "v1,v2,...") from None
+
+
 def cmd_tune(args: argparse.Namespace) -> int:
     from . import sweep
 
-    c_oa = grid_values(args.c_oa)
-    offsets = grid_values(args.offsets)
+    c_oa = _values("--c-oa", args.c_oa)
+    offsets = _values("--offsets", args.offsets)
     plan = plan_tuning(args.world, c_oa, offsets, args.detect, args.seeds, args.noise, args.set)
     out = Path(args.out)
     address = sweep.resolve_scheduler(args.scheduler)

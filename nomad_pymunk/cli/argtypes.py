@@ -37,6 +37,14 @@ def seed(text: str) -> int:
     return v
 
 
+def count(text: str) -> int:
+    """A count that may be 0: an int >= 0 (worst runs drawn)."""
+    v = int(_number(text, int))
+    if v < 0:
+        raise argparse.ArgumentTypeError(f"must be >= 0, got {v}")
+    return v
+
+
 def positive_float(text: str) -> float:
     """A finite float > 0 (seconds, metres, frames per second)."""
     v = _number(text, float)

@@ -65,7 +65,7 @@ def add_commands(subparsers: Any, lazy: Callable[[str, str], Any]) -> None:
     s.add_argument("--controllers", default="fused,switching")
     s.add_argument("--master-seed", type=argtypes.seed, default=0)
     s.add_argument("--workers", type=argtypes.positive_int, default=2, help="processes (2)")
-    s.add_argument("--worst", type=argtypes.seed, default=3,
+    s.add_argument("--worst", type=argtypes.count, default=3,
                    help="worst runs drawn per controller (3)")
     s.add_argument("--c-oa", type=argtypes.nonnegative_float, default=None, metavar="C",
                    help="C_OA for every run, e.g. the smallest safe weight `nomad-sim tune` "
