@@ -374,7 +374,8 @@ class NavParams:
     # (:meth:`Navigator._carried_lead`); at a sharper corner the point starts at the robot,
     # which slows for the turn; deg, < 0: never. Measured (bench's two sets, scattered of 50;
     # time / (route / v0)): never 45 / 46, tb3-sandbox 2.14; 10 deg 45 / 46; 15 deg 45 / 47;
-    # 20 deg 46 / 48, tb3-sandbox 1.99, every family 4-6% faster; 30 deg 45 / 46. At every
+    # 20 deg 46 / 48, tb3-sandbox 1.99, corridor and office 4-7% faster (scattered not);
+    # 30 deg 45 / 46. At every
     # corner (a previous session): tb3-sandbox 1.97, but an office run touched a door jamb
     carry_turn_deg: float = 20.0
     # share of the steering acceleration the turn toward the reference point is braked with
@@ -1365,17 +1366,21 @@ class Navigator:
             self.leg += 1
             self._leg_started = False
         self._v_prev = v
-        omega = act.omega
-        if self.p.steer_brake > 0.0 and act.ref is not None and not act.s_d >= 0.5:
-            # tracking leads (s_d nan: no fusion); within the tracker's blend (0.1 m) its
-            # heading leans to the path's tangent, not to the point (tracking.py)
-            x, y, th = obs.pose
-            if math.hypot(act.ref[0] - x, act.ref[1] - y) >= 0.1:
-                e_phi = wrap_angle(math.atan2(act.ref[1] - y, act.ref[0] - x) - th)
-                omega = braked_turn(omega, e_phi,
-                                    self.p.steer_brake * self.limits.max_steer_accel)
-        return Action(v, omega, s_d=act.s_d, ref=act.ref, d=act.d, done=done,
-                      events=tuple(events), safety_distance=self._commit_c_s(c_s))
+        return Action(v, self._braked_omega(obs, act), s_d=act.s_d, ref=act.ref, d=act.d,
+                      done=done, events=tuple(events), safety_distance=self._commit_c_s(c_s))
+
+    def _braked_omega(self, obs: Observation, act: Action) -> float:
+        """The leg controller's turn rate, braked (:func:`braked_turn`) while tracking leads
+        (s(d) < 0.5; nan: no fusion) and the reference point is at least the tracker's blend
+        (0.1 m) away: nearer, its heading leans to the path's tangent, not to the point
+        (tracking.py)."""
+        if self.p.steer_brake <= 0.0 or act.ref is None or act.s_d >= 0.5:
+            return act.omega
+        x, y, th = obs.pose
+        if math.hypot(act.ref[0] - x, act.ref[1] - y) < 0.1:
+            return act.omega
+        e_phi = wrap_angle(math.atan2(act.ref[1] - y, act.ref[0] - x) - th)
+        return braked_turn(act.omega, e_phi, self.p.steer_brake * self.limits.max_steer_accel)
 
     def _check_lag(self, obs: Observation) -> list[dict[str, Any]]:
         """Restart the leg from the pose when the reference point has been farther than

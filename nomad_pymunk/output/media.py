@@ -184,8 +184,7 @@ def replay(run: Any, video: str | Path | None = None, frames: str | Path | None 
     try:
         exp = FrameExporter(spec, sinks, every, size, options, progress, total=len(run.records))
     except ValueError as e:  # the view cannot be drawn (a follow canvas too large)
-        for s in sinks:
-            (s.abort if isinstance(s, VideoWriter) else s.close)()
+        _abort(sinks)
         if made and not any(Path(frames).iterdir()):
             Path(frames).rmdir()
         raise MediaError(str(e)) from None
@@ -200,6 +199,11 @@ def replay(run: Any, video: str | Path | None = None, frames: str | Path | None 
         if ok:
             exp.close()
         else:
-            for s in sinks:
-                (s.abort if isinstance(s, VideoWriter) else s.close)()
+            _abort(sinks)
     return exp.frames
+
+
+def _abort(sinks: Sequence[FrameSink]) -> None:
+    """Drop a video's temporary file; close the frame folders (the frames written stay)."""
+    for s in sinks:
+        (s.abort if isinstance(s, VideoWriter) else s.close)()
