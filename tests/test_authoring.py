@@ -228,6 +228,22 @@ def test_generate_honours_a_larger_clearance():
     assert passage.connected(spec, 0.6)
 
 
+def test_a_clearance_the_start_cannot_have_is_refused_without_sampling_grids(monkeypatch):
+    """--clearance 20 in paper-random: every draw's start is nearer than 20 m to an obstacle.
+    The answer comes from the start's clearance, not from a grid per draw (it took 80 s)."""
+    def no_grid(*a, **k):
+        raise AssertionError("a clearance grid was sampled")
+
+    spec = generate.generate("paper-random", 0, 0)
+    monkeypatch.setattr(passage, "clearance_grid", no_grid)
+    c = float(passage.clearance_at(spec, np.array([spec.robot.start[0]]),
+                                   np.array([spec.robot.start[1]]))[0])
+    assert not passage.connected(spec, c + 0.01)
+    with pytest.raises(generate.UsageError, match=r"the start is \d+\.\d\d m from the "
+                       r"nearest surface, less than 20 m"):
+        generate.generate("paper-random", 0, 0, clearance=20.0)
+
+
 def test_commands_are_registered():
     assert cli.main(["new", "--help"]) == 0
     parser = cli.build_parser()

@@ -189,7 +189,16 @@ def search(spec: WorldSpec, radius: float | None = None, h: float = DEFAULT_H,
 
 
 def connected(spec: WorldSpec, radius: float | None = None, h: float = DEFAULT_H) -> bool:
-    """True if a collision-free path for the disc joins start and goal (sound, see above)."""
+    """True if a collision-free path for the disc joins start and goal (sound, see above).
+
+    A start or goal nearer than the radius to an obstacle or wall answers False at once, the
+    answer :func:`search` gives (its entry legs begin there), without sampling the grid: a
+    grid for a large radius takes about 0.4 s (``generate --clearance 20`` spent 80 s on
+    200 draws to say no)."""
+    r = spec.robot.radius if radius is None else radius
+    ends = np.array([spec.robot.start, spec.robot.goal], dtype=float)
+    if bool(np.any(clearance_at(spec, ends[:, 0], ends[:, 1]) < r)):
+        return False
     return search(spec, radius, h).connected
 
 
