@@ -75,3 +75,41 @@ def test_a_moved_shape_does_not_fool_the_hint() -> None:
 def test_an_empty_world_is_inf() -> None:
     w = World(worldfile.from_dict({"name": "e", "robot": {"start": [0, 0], "goal": [1, 1]}}))
     assert w.clearance(0.0, 0.0) == math.inf == w.clearance(0.1, 0.0)
+
+
+def test_the_run_minima_are_every_steps_yet_most_steps_skip_the_query() -> None:
+    """A fused run on `several` (noise on): the run's least clearance and least margin to
+    C_s are the least over every physics step's true clearance (World.clearance at the
+    body's position after each step, recorded here), though ``_physics`` queries only the
+    steps that could lower them (the clearance is 1-Lipschitz: far from everything a step
+    cannot)."""
+    from pathlib import Path
+
+    from nomad_pymunk.sim import Simulation
+
+    world_file = Path(__file__).parents[1] / "worlds" / "several.toml"
+    sim = Simulation(worldfile.load(world_file), 3)
+    world, body = sim.world, sim.robot._cp_body
+    positions: list[tuple[float, float]] = []
+    step, within = world.step, world.clearance_within
+    calls = [0]
+
+    def recorded_step(dt: float) -> None:
+        step(dt)
+        p = lib.cpBodyGetPosition(body)
+        positions.append((p.x, p.y))
+
+    def counted(x: float, y: float, r: float) -> float:
+        calls[0] += 1
+        return within(x, y, r)
+
+    world.step, world.clearance_within = recorded_step, counted
+    while sim.end_reason is None and sim.t < 60.0:
+        sim.tick()
+    assert sim.safety_lowered_s == 0.0  # the world's C_s throughout
+    c_s = sim.spec.controller.safety_distance
+    truth = min(old_clearance(world, x, y, math.inf) for x, y in positions)
+    assert sim.min_clearance == min(truth, old_clearance(world, *sim.spec.robot.start,
+                                                          math.inf))
+    assert sim.min_margin == truth - c_s
+    assert calls[0] < 0.5 * len(positions)

@@ -160,7 +160,7 @@ class Simulation:
         if action.safety_distance < c_s:  # nan compares False: the world's C_s
             self.safety_lowered_s += self.substeps * self.dt
             c_s = action.safety_distance
-        self._physics(c_s)
+        self._physics(c_s, x, y, clearance)
         self.ticks += 1
         self.t = self.ticks * self.substeps * self.dt
         if action.done:
@@ -176,20 +176,31 @@ class Simulation:
             self.events.append(self._no_progress.event(self.t))
         return rec
 
-    def _physics(self, c_s: float) -> None:
+    def _physics(self, c_s: float, x0: float, y0: float, c0: float) -> None:
         """The physics steps of one control period; ``c_s`` is the safety distance in force
-        (m), against which each step's true clearance is judged."""
+        (m), against which each step's true clearance is judged; ``c0`` is the true
+        clearance at (``x0``, ``y0``), where the robot began the period (m, world).
+
+        A step's clearance query is skipped when it cannot lower either minimum: the
+        obstacles are static, so the clearance is 1-Lipschitz in the position and at
+        least ``c0`` less the distance from (x0, y0) (the query within that radius would
+        find nothing). The same minima; the go-to-goal corridor run queries at 1 step in
+        about 5 (tools/bench.py irsim)."""
         robot, odo, world, dt = self.robot, self.odometry, self.world, self.dt
         step, cp_body, drive, odo_update = world.step, robot._cp_body, robot.drive, odo.update
         within, get_position = world.clearance_within, lib.cpBodyGetPosition
         min_clearance, min_margin = self.min_clearance, self.min_margin
+        hypot = math.hypot
         for _ in range(self.substeps):
             drive(dt)
             step(dt)
             odo_update(robot.ds, robot.dth)
             p = get_position(cp_body)
             look = min_margin + c_s  # max(min_clearance, min_margin + c_s), m
-            c = within(p.x, p.y, look if look > min_clearance else min_clearance)
+            look = look if look > min_clearance else min_clearance
+            if c0 - hypot(p.x - x0, p.y - y0) > look + 1e-9:
+                continue  # nothing within look of p (1-Lipschitz, above)
+            c = within(p.x, p.y, look)
             if c < min_clearance:
                 min_clearance = c
             if c - c_s < min_margin:
