@@ -97,7 +97,7 @@ def test_schema_is_json_schema_of_world_files():
     (["replay", "RUN", "--video", "V.mp4", "--frames", "F", "--follow", "0.01"],
      "(--follow) is too small"),
     (["generate", "--count", "1", "--kind", "paper-random", "--clearance", "50", "--out", "G"],
-     "--clearance 50.0: grid capped"),
+     "nearest surface, less than 50 m"),
     (["render", "box", "-o", "/proc/nomad-w.png"], "/proc/nomad-w.png: "),  # not its .tmp
     (["generate", "--seed", "-1", "--out", "G"], "a seed must be >= 0"),
     (["generate", "--count", "1", "--clearance", "100", "--out", "G"], "no acceptable world"),
