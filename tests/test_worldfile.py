@@ -266,6 +266,39 @@ def test_coordinates_beyond_1000_km_are_an_error(tmp_path, capsys):
                for ln in lines)
 
 
+POINT = "a point needs two numbers [x, y] in m, got "
+
+
+@pytest.mark.parametrize(("old", "new", "expected"), [
+    ("goal = [6.0, 0.0]", "goal = [6.0]", f"5: robot.goal: {POINT}[6.0]"),
+    ("start = [0.0, 0.0]", "start = [0.0, 0.0, 1.0]", f"4: robot.start: {POINT}[0.0, 0.0, 1.0]"),
+    ("goal = [6.0, 0.0]", 'goal = "far"', f'5: robot.goal: {POINT}"far"'),
+    ("goal = [6.0, 0.0]", "goal = [[6.0, 0.0]]", f"5: robot.goal: {POINT}[[6.0, 0.0]]"),
+    ("goal = [6.0, 0.0]", 'goal = ["6", "0"]', f'5: robot.goal: {POINT}["6", "0"]'),
+    ("goal = [6.0, 0.0]", "goal = [true, 0]", f"5: robot.goal: {POINT}[true, 0]"),
+    ("goal = [6.0, 0.0]", "goal = [6.0, 0.0]\nwaypoints = [[1.0, 1.0], [2.0]]",
+     f"6: robot.waypoints.1: {POINT}[2.0]"),
+    ("goal = [6.0, 0.0]", "goal = [6.0, 0.0]\nwaypoints = [2.0, 3.0]",
+     "6: robot.waypoints: a list of points [[x, y], ...] in m is needed, got [2.0, 3.0]; "
+     "write it as [[2.0, 3.0]]"),
+    ("[3.5, -0.4], [3.5, 0.6]", "[3.5], [3.5, 0.6]", f"8: obstacle.0.polygon.1: {POINT}[3.5]"),
+    ("center = [5.0, 1.0]", "center = { x = 5.0, y = 1.0 }",
+     f"11: obstacle.1.circle.center: {POINT}{{ x = 5.0, y = 1.0 }}"),
+    ("[[obstacle]]\npolygon", "[bounds]\nmin = [-1.0]\nmax = [9.0, 9.0]\n\n[[obstacle]]\n"
+     "polygon", f"8: bounds.min: {POINT}[-1.0]"),
+], ids=["one", "three", "string", "nested", "strings", "bool", "waypoint", "flat-waypoints",
+        "vertex", "table", "bounds"])
+def test_a_malformed_point_says_what_a_point_is(tmp_path, capsys, old, new, expected):
+    """Every point-valued key, one message: ``goal = [6.0]`` read ``robot.goal.1: required
+    key is missing`` (pydantic's per-item wording), three numbers ``Tuple should have at
+    most 2 items``, and ``["6", "0"]`` or ``[true, 0]`` were taken as numbers."""
+    assert old in GOOD
+    code, lines, _ = validate(tmp_path, GOOD.replace(old, new, 1), capsys)
+    assert code == 2
+    assert expected in lines, lines
+    assert not any("required key is missing" in ln or "Tuple" in ln for ln in lines), lines
+
+
 # --------------------------------------------------------------------------- geometry (shapely)
 
 

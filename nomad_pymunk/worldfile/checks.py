@@ -18,7 +18,8 @@ from pydantic import BaseModel, ValidationError
 from .. import geometry
 from ..errors import Problem
 from ..geometry import obstacle_signed_distance
-from .schema import BoundsSpec, ObstacleSpec, RobotSpec, Vec2, WorldSpec
+from .schema import BoundsSpec, ObstacleSpec, RobotSpec, Vec2, WorldSpec, is_point
+from .writer import toml_value
 
 _M = TypeVar("_M", bound=BaseModel)
 
@@ -73,6 +74,11 @@ def _pydantic_problems(err: ValidationError) -> list[Problem]:
             out.append(Problem(path, "required key is missing"))
         elif e["type"] == "finite_number":
             out.append(Problem(path, "must be a finite number (no nan or inf)"))
+        elif e["type"] == "point":
+            out.append(Problem(path, f"{e['msg']}, got {_shown(e.get('input'))}"))
+        elif e["type"] == "points":
+            out.append(Problem(path, f"{e['msg']}, got {_shown(e.get('input'))}"
+                               f"{_paired(e.get('input'))}"))
         elif e["type"] == "list_type" and loc == ("obstacle",):
             out.append(Problem(path, "must be an array of tables: write [[obstacle]] "
                                "(double brackets), once per obstacle"))
@@ -82,6 +88,24 @@ def _pydantic_problems(err: ValidationError) -> list[Problem]:
             got = got if len(got) <= 80 else got[:77] + "..."
             out.append(Problem(path, f"{msg} (got {got})"))
     return out
+
+
+def _shown(v: Any) -> str:
+    """A value as the world file writes it (TOML: ``[6.0]``, ``"far"``), cut at 80
+    characters; repr for what TOML cannot hold (a Python caller's None)."""
+    try:
+        text = toml_value(v)
+    except TypeError:
+        text = repr(v)
+    return text if len(text) <= 80 else text[:77] + "..."
+
+
+def _paired(v: Any) -> str:
+    """For a flat list of an even number of numbers: the list of points it may mean."""
+    if not isinstance(v, list | tuple) or len(v) % 2:
+        return ""
+    pairs = [list(v[i:i + 2]) for i in range(0, len(v), 2)]
+    return f"; write it as {_shown(pairs)}"
 
 
 def geometry_problems(spec: WorldSpec) -> list[Problem]:
@@ -128,9 +152,7 @@ def raw_polygons(data: Mapping[str, Any]) -> list[tuple[int, list[Vec2]]]:
     for i, ob in enumerate(obs if isinstance(obs, list) else []):
         poly = ob.get("polygon") if isinstance(ob, dict) else None
         if isinstance(poly, list) and all(
-            isinstance(v, list) and len(v) == 2
-            and all(isinstance(c, int | float) and math.isfinite(c) for c in v)
-            for v in poly
+            is_point(v) and all(math.isfinite(c) for c in v) for v in poly
         ):
             out.append((i, [(float(v[0]), float(v[1])) for v in poly]))
     return out

@@ -28,7 +28,7 @@ from .checks import (
     polygon_problems,
     raw_polygons,
 )
-from .schema import MapSpec, WorldSpec
+from .schema import MapSpec, WorldSpec, is_point
 
 
 def parse_toml(text: str, file: str = "<string>") -> dict[str, Any]:
@@ -78,8 +78,7 @@ def _with_map(data: Mapping[str, Any], file: str) -> tuple[Mapping[str, Any], in
     path = (base / section.file).resolve()
     robot = data.get("robot") if isinstance(data.get("robot"), Mapping) else {}
     start = robot.get("start")
-    start = (tuple(float(c) for c in start) if isinstance(start, list) and len(start) == 2
-             and all(isinstance(c, int | float) for c in start) else None)
+    start = tuple(float(c) for c in start) if is_point(start) else None
     try:
         polygons = map_polygons(str(path), section.tolerance, section.unknown_occupied,
                                 section.fill_unreachable, start)

@@ -7,10 +7,12 @@ controller. Field descriptions are what ``nomad-sim schema`` and ``nomad-sim new
 
 from __future__ import annotations
 
+import numbers
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     PrivateAttr,
@@ -18,11 +20,46 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic_core import PydanticCustomError
 
 #: World coordinates, m: bounded so that every distance stays finite in float arithmetic
 #: (pymunk's clearance overflows beyond about 1e154 m); 1000 km is room enough.
 Coord = Annotated[float, Field(ge=-1e6, le=1e6)]
-Vec2 = tuple[Coord, Coord]
+
+
+def is_point(v: Any) -> bool:
+    """Whether ``v`` has a point's shape: a list or tuple of exactly two numbers (an int or
+    a float; not a bool, not a string such as "1.5", which pydantic's lax mode converts)."""
+    return isinstance(v, list | tuple) and len(v) == 2 and all(
+        isinstance(c, numbers.Real) and not isinstance(c, bool) for c in v)
+
+
+def _point(v: Any) -> Any:
+    """Every point-valued key's shape check, before pydantic's own: a point with one
+    coordinate read ``robot.goal.1: required key is missing`` (pydantic's per-item
+    wording), three ``Tuple should have at most 2 items``, and ``[true, 1]`` or
+    ``["0", "1"]`` were taken as numbers. One error for the whole point instead, formatted
+    by :func:`.checks._pydantic_problems`. Range and finiteness stay per coordinate
+    (``robot.goal.0: must be a finite number``)."""
+    if not is_point(v):
+        raise PydanticCustomError("point", "a point needs two numbers [x, y] in m")
+    return v
+
+
+def _points(v: Any) -> Any:
+    """A list of points written as a flat list of numbers (``polygon = [0, 0, 1, 0, 1,
+    1]``, ``waypoints = [2.0, 3.0]``): one error for the list, not one per number."""
+    if (isinstance(v, list | tuple) and v
+            and all(isinstance(c, numbers.Real) and not isinstance(c, bool) for c in v)):
+        raise PydanticCustomError("points", "a list of points [[x, y], ...] in m is needed")
+    return v
+
+
+#: A point, m: every point-valued key (start, goal, waypoints, bounds, polygon vertices,
+#: circle centres) is one, so that a wrong shape reads the same everywhere.
+Vec2 = Annotated[tuple[Coord, Coord], BeforeValidator(_point)]
+#: A list of points (polygon vertices, waypoints).
+Vec2List = Annotated[list[Vec2], BeforeValidator(_points)]
 _M = TypeVar("_M", bound=BaseModel)
 PositiveM = Annotated[float, Field(gt=0.0)]
 
@@ -42,7 +79,7 @@ class RobotSpec(_Spec):
         0.5, description="`arrived` needs the TRUE final position this close to the goal, m "
         "(the robot itself stops at goal_tolerance of its own estimate)."
     )
-    waypoints: list[Vec2] = Field(
+    waypoints: Vec2List = Field(
         default_factory=list, description="Optional intermediate goals [[x, y], ...], world "
         "frame, m, visited in order before the goal (for worlds without a map)."
     )
@@ -473,7 +510,7 @@ class CircleSpec(_Spec):
 class ObstacleSpec(_Spec):
     """A static obstacle: exactly one of ``polygon`` or ``circle``."""
 
-    polygon: list[Vec2] | None = Field(
+    polygon: Vec2List | None = Field(
         None, description="Vertices [[x, y], ...], m; simple, convex or concave."
     )
     circle: CircleSpec | None = Field(
