@@ -362,3 +362,53 @@ def test_a_resolution_no_floor_plan_has_is_an_error(tmp_path, capsys, res):
     code, _, err = import_map(capsys, str(tmp_path / "plan.yaml"), "--robot-start", START,
                               "--goal", GOAL, "-o", str(out))
     assert code == 2 and "resolution" in err and not out.exists()
+
+
+GOOD_YAML = "image: m.pgm\nresolution: 0.05\norigin: [0.0, 0.0, 0.0]\n"
+#: A broken map YAML -> (where, what in plain words). PyYAML's own message spans several
+#: lines, quotes the text with a caret and calls the file "<unicode string>".
+BROKEN_YAML = {
+    "indentation": ("image: m.pgm\n  resolution: 0.05\n", "m.yaml:2:13:",
+                    "a key indented deeper than the key above it"),
+    "tab": ("image: m.pgm\n\tresolution: 0.05\n", "m.yaml:2:1:", "a tab character"),
+    "unclosed quote": ('image: "m.pgm\nresolution: 0.05\n', "m.yaml:1:8:",
+                       "a quoted value that is never closed"),
+    "unclosed list": ("image: m.pgm\nresolution: 0.05\norigin: [0, 0\n", "m.yaml:3:9:",
+                      "a '[' list not closed with ']'"),
+    "a list": ("- image: m.pgm\n- resolution: 0.05\n", "m.yaml:1:", "holds a list"),
+    "empty": ("", "m.yaml:", "holds nothing"),
+    "no resolution": ("image: m.pgm\nresoltion: 0.05\n", "m.yaml: resolution:",
+                      "missing ('resoltion' is there: a typo?)"),
+    "resolution a word": ("image: m.pgm\nresolution: fine\n", "m.yaml:2: resolution:",
+                          "'fine' is not a number; give the cell size in m per cell"),
+    "origin a string": (GOOD_YAML.replace("[0.0, 0.0, 0.0]", '"0,0,0"'), "m.yaml:3: origin:",
+                        "expected [x, y, yaw]"),
+    "image a list": ("image: [a.pgm, b.pgm]\nresolution: 0.05\n", "m.yaml:1: image:",
+                     "is not a file name"),
+}
+
+
+@pytest.mark.parametrize("case", list(BROKEN_YAML))
+def test_a_broken_map_yaml_is_one_paragraph_naming_line_and_keys(case, tmp_path, capsys):
+    """import-map and a world's ``[map] file`` both say where (FILE:LINE:COLUMN when the
+    parser knows), what is wrong in plain words and, for a file that is no map YAML at all,
+    what one holds; never PyYAML's multi-line message."""
+    text, where, words = BROKEN_YAML[case]
+    write_map(tmp_path, room_image())
+    (tmp_path / "m.yaml").write_text(text)
+    code, out, err = import_map(capsys, str(tmp_path / "m.yaml"), f"--robot-start={START}",
+                                f"--goal={GOAL}")
+    assert code == 2 and out == ""
+    assert err.count("\n") == 1 and err.startswith(f"nomad-sim import-map: {tmp_path}/{where}")
+    assert words in err, err
+    for junk in ("<unicode string>", "^", "Traceback", "\n "):
+        assert junk not in err
+    if ": " not in where or "missing" in words:  # no map YAML at all, or a key missing
+        assert "image: map.pgm" in err and "resolution: 0.05 (m per cell)" in err
+    world = tmp_path / "w.toml"
+    world.write_text(f'name = "w"\n[map]\nfile = "m.yaml"\n[robot]\nstart = [{START}]\n'
+                     f"goal = [{GOAL}]\n")
+    assert cli.main(["validate", str(world)]) == 2
+    err = capsys.readouterr().err
+    assert f"{world}:3: map.file: cannot use the map: {tmp_path}/{where}" in err
+    assert words in err and "<unicode string>" not in err and err.count("\n") == 2

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import numpy as np
@@ -280,7 +281,8 @@ def test_bad_yaml_names_file_and_key(tmp_path: Path, key: str, text: str) -> Non
     with pytest.raises(MapError) as e:
         read_map_yaml(path)
     assert e.value.file == str(path) and e.value.key == key
-    assert str(e.value).startswith(f"{path}: {key}: ") and len(e.value.message) > 10
+    assert re.match(rf"{re.escape(str(path))}(:\d+){{0,2}}: {key}: ", str(e.value))  # :LINE:COL
+    assert len(e.value.message) > 10 and "\n" not in str(e.value)
 
 
 def test_missing_yaml_and_bad_starts(tmp_path: Path) -> None:

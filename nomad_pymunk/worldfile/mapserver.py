@@ -28,6 +28,7 @@ Pillow reads PGM/PNG; PyYAML reads the YAML (``safe_load``).
 
 from __future__ import annotations
 
+import difflib
 import math
 from dataclasses import dataclass
 from pathlib import Path
@@ -48,16 +49,31 @@ DEFAULT_FREE_THRESH = 0.25
 
 
 class MapError(Exception):
-    """A map that cannot be read or used: ``str()`` is ``"FILE: key: message"``."""
+    """A map that cannot be read or used: ``str()`` is ``"FILE: key: message"``, or
+    ``"FILE:LINE: key: message"`` (``FILE:LINE:COLUMN:`` for a YAML syntax error) where the
+    YAML file shows where."""
 
-    def __init__(self, file: str | Path, key: str, message: str) -> None:
+    def __init__(self, file: str | Path, key: str, message: str, line: int | None = None,
+                 column: int | None = None) -> None:
         self.file = str(file)
         self.key = key
         self.message = message
-        super().__init__(f"{self.file}: {key}: {message}")
+        self.line = line
+        self.column = column
+        super().__init__(str(self))
 
     def __str__(self) -> str:
-        return f"{self.file}: {self.key}: {self.message}"
+        where = self.file
+        if self.line is not None:
+            where += f":{self.line}" + (f":{self.column}" if self.column is not None else "")
+        return f"{where}: {self.key}: {self.message}"
+
+
+#: What a map_server YAML holds, ending the messages about one that is not readable as such.
+MAP_YAML = ("A ROS map_server YAML holds one 'key: value' per line: image: map.pgm (the PGM or "
+            "PNG, relative to the YAML's folder), resolution: 0.05 (m per cell), origin: [x, y, "
+            "yaw] (m, m, rad; default [0, 0, 0]), and optionally negate: 0, occupied_thresh: "
+            "0.65, free_thresh: 0.25, mode: trinary")
 
 
 @dataclass(frozen=True, eq=False)
@@ -171,15 +187,117 @@ def _read_image(path: Path, file: str | Path, key: str, levels: bool = False
     return shade, (rgba[..., 3] if has_alpha else None)
 
 
-def _number(doc: dict[str, Any], key: str, file: Path, default: float | None) -> float:
+#: The numeric keys: what each one is, with an example line.
+_NUMBERS = {"resolution": "the cell size in m per cell, e.g. resolution: 0.05",
+            "occupied_thresh": "a probability in [0, 1], e.g. occupied_thresh: 0.65",
+            "free_thresh": "a probability in [0, 1], e.g. free_thresh: 0.25"}
+
+
+def _number(doc: dict[str, Any], key: str, file: Path, default: float | None,
+            lines: dict[str, int]) -> float:
     if key not in doc:
         if default is None:
-            raise MapError(file, key, f"missing; a map_server YAML needs {key}")
+            raise MapError(file, key, f"missing{_typo(doc, key)}; give {_NUMBERS[key]}. "
+                           + MAP_YAML)
         return default
     v = doc[key]
     if isinstance(v, bool) or not isinstance(v, int | float) or not math.isfinite(v):
-        raise MapError(file, key, f"{v!r} is not a number")
+        raise MapError(file, key, f"{v!r} is not a number; give {_NUMBERS[key]}",
+                       lines.get(key))
     return float(v)
+
+
+def _typo(doc: dict[str, Any], key: str) -> str:
+    """`` ('resolutoin' is there: a typo?)`` when a key of the file is close to ``key``."""
+    close = difflib.get_close_matches(key, [k for k in doc if isinstance(k, str)], n=1,
+                                      cutoff=0.75)
+    return f" ({close[0]!r} is there: a typo?)" if close else ""
+
+
+def _yaml_words(e: yaml.YAMLError, text: str) -> tuple[str, int | None, int | None]:
+    """A YAML syntax error in plain words, with its line and column (1-based) when the
+    parser gives them: PyYAML's own message spans several lines and quotes the text."""
+    if isinstance(e, yaml.reader.ReaderError):
+        line = text.count("\n", 0, e.position) + 1
+        column = e.position - (text.rfind("\n", 0, e.position) + 1) + 1
+        return (f"a control character (code {e.character!r}) YAML does not allow", line,
+                column)
+    if not isinstance(e, yaml.MarkedYAMLError):
+        return " ".join(str(e).split()), None, None
+    context, problem = e.context or "", e.problem or ""
+    mark = e.problem_mark
+    if e.context_mark is not None and ("end of stream" in problem or "<stream end>" in problem
+                                       or "could not find expected ':'" in problem):
+        mark = e.context_mark  # where the unclosed thing opened, not the end of the file
+    if "'\\t'" in problem:  # "found character '\\t' that cannot start any token"
+        words = "a tab character; YAML indents with spaces only"
+    elif "found character" in problem:
+        words = (f"{problem.split('found character ')[1].split(' that')[0]} cannot start a "
+                 "value; quote the value")
+    elif "mapping values are not allowed" in problem:
+        words = ("a ':' where no key can start: a key indented deeper than the key above it, "
+                 "or a value holding ': ' (quote such a value)")
+    elif "quoted scalar" in context:
+        words = "a quoted value that is never closed"
+    elif "flow sequence" in context:
+        words = "a '[' list not closed with ']' (or its items not separated by ',')"
+    elif "flow mapping" in context:
+        words = "a '{' mapping not closed with '}' (or its items not separated by ',')"
+    elif "simple key" in context:
+        words = "a line that is not 'key: value' (no ':' after the key)"
+    elif "block mapping" in context:
+        found = problem.split("but found ")[-1]
+        found = {"'<block sequence start>'": "a '- ' list item", "'-'": "a '- ' list item",
+                 "'<block mapping start>'": "an indented key"}.get(found, found)
+        words = (f"{found} out of place: the indentation does not line up with the keys "
+                 "above (every key starts in the first column; a list is written [a, b, c])")
+    elif "undefined alias" in problem:
+        words = ("a '*' value, which YAML reads as a reference to an anchor that is not "
+                 "defined; quote the value")
+    elif "constructor for the tag" in problem:
+        words = "a '!!' tag, which a map YAML has no use for (plain values only)"
+    elif "single document" in context:
+        words = "more than one YAML document ('---'); a map YAML is one"
+    else:
+        words = " ".join(f"{context} {problem}".split())
+    if mark is None:
+        return words, None, None
+    return words, mark.line + 1, mark.column + 1
+
+
+def _load_yaml(file: Path) -> tuple[Any, dict[str, int]]:
+    """The YAML's document (``yaml.safe_load``) and the line of each top-level key."""
+    try:
+        text = file.read_text(encoding="utf-8")
+    except OSError as e:
+        raise MapError(file, "yaml", f"cannot read the file: {e.strerror or e}") from None
+    except UnicodeDecodeError as e:
+        raise MapError(file, "yaml", f"not UTF-8 text (byte {e.object[e.start]:#04x} at "
+                       f"offset {e.start}), so no YAML: is it the map's image rather than its "
+                       f"YAML? {MAP_YAML}") from None
+    try:
+        loader = yaml.SafeLoader(text)  # (a control character is refused here already)
+        try:
+            node = loader.get_single_node()
+            doc = loader.construct_document(node) if node is not None else None
+        finally:
+            loader.dispose()
+    except yaml.YAMLError as e:
+        words, line, column = _yaml_words(e, text)
+        raise MapError(file, "yaml", f"not valid YAML: {words}. {MAP_YAML}", line,
+                       column) from None
+    lines = {}
+    if isinstance(node, yaml.MappingNode):
+        for k, v in node.value:
+            if isinstance(k, yaml.ScalarNode):
+                lines[k.value] = v.start_mark.line + 1
+    if not isinstance(doc, dict):
+        what = {list: "a list ('- ' items)", str: "a single string", int: "a single number",
+                float: "a single number", type(None): "nothing (it is empty)"
+                }.get(type(doc), type(doc).__name__)
+        raise MapError(file, "yaml", f"holds {what}, not a mapping of keys. {MAP_YAML}",
+                       node.start_mark.line + 1 if node is not None else None)
+    return doc, lines
 
 
 #: Largest map resolution accepted, m per cell: 10 m cells are no floor plan (1e300 overflowed
@@ -190,49 +308,48 @@ MAX_RESOLUTION = 10.0
 def read_map_yaml(path: str | Path) -> OccupancyGrid:
     """Read a ROS map_server map (YAML + PGM/PNG) with map_server's semantics."""
     file = Path(path)
-    try:
-        doc = yaml.safe_load(file.read_text(encoding="utf-8"))
-    except OSError as e:
-        raise MapError(file, "yaml", f"cannot read the file: {e.strerror or e}") from None
-    except (yaml.YAMLError, UnicodeDecodeError) as e:
-        raise MapError(file, "yaml", f"not valid YAML ({e}); expected map_server keys "
-                                     "image, resolution, origin, ...") from None
-    if not isinstance(doc, dict):
-        raise MapError(file, "yaml", "expected a mapping of map_server keys (image: FILE, "
-                                     f"resolution: M_PER_CELL, ...), got {type(doc).__name__}")
+    doc, lines = _load_yaml(file)
     if "image" not in doc:
-        raise MapError(file, "image", "missing; give the image file (PGM or PNG), e.g. "
-                                      "image: map.pgm")
+        raise MapError(file, "image", f"missing{_typo(doc, 'image')}; give the image file "
+                       f"(PGM or PNG), e.g. image: map.pgm. {MAP_YAML}")
     if not isinstance(doc["image"], str) or not doc["image"]:
-        raise MapError(file, "image", f"{doc['image']!r} is not a file name")
-    resolution = _number(doc, "resolution", file, None)
+        raise MapError(file, "image", f"{doc['image']!r} is not a file name; give the image "
+                       "file (PGM or PNG), e.g. image: map.pgm", lines.get("image"))
+    resolution = _number(doc, "resolution", file, None, lines)
     if not 0 < resolution <= MAX_RESOLUTION:
         raise MapError(file, "resolution", f"{resolution} m per cell; must be > 0 and at most "
-                       f"{MAX_RESOLUTION:g} (a floor plan's cells are centimetres)")
+                       f"{MAX_RESOLUTION:g} (a floor plan's cells are centimetres)",
+                       lines.get("resolution"))
     origin = doc.get("origin", [0.0, 0.0, 0.0])
     if (not isinstance(origin, list) or len(origin) != 3
             or any(isinstance(o, bool) or not isinstance(o, int | float) or not math.isfinite(o)
                    for o in origin)):
         raise MapError(file, "origin", f"{origin!r}; expected [x, y, yaw] (m, m, rad), "
-                                       "e.g. [-10.0, -10.0, 0.0]")
+                                       "e.g. [-10.0, -10.0, 0.0]", lines.get("origin"))
     negate = doc.get("negate", 0)
     if negate not in (0, 1) and not isinstance(negate, bool):
-        raise MapError(file, "negate", f"{negate!r}; expected 0 or 1")
-    occ = _number(doc, "occupied_thresh", file, DEFAULT_OCCUPIED_THRESH)
-    free = _number(doc, "free_thresh", file, DEFAULT_FREE_THRESH)
+        raise MapError(file, "negate", f"{negate!r}; expected 0 or 1", lines.get("negate"))
+    occ = _number(doc, "occupied_thresh", file, DEFAULT_OCCUPIED_THRESH, lines)
+    free = _number(doc, "free_thresh", file, DEFAULT_FREE_THRESH, lines)
     for key, v in (("occupied_thresh", occ), ("free_thresh", free)):
         if not 0.0 <= v <= 1.0:
-            raise MapError(file, key, f"{v}; a probability in [0, 1] is expected")
+            raise MapError(file, key, f"{v}; a probability in [0, 1] is expected",
+                           lines.get(key))
     if free >= occ:
         raise MapError(file, "free_thresh", f"{free} is not below occupied_thresh {occ}; "
-                                            "expected free_thresh < occupied_thresh")
+                                            "expected free_thresh < occupied_thresh",
+                       lines.get("free_thresh"))
     mode = doc.get("mode", "trinary")
     if mode not in MODES:
-        raise MapError(file, "mode", f"{mode!r}; expected one of {', '.join(MODES)}")
+        raise MapError(file, "mode", f"{mode!r}; expected one of {', '.join(MODES)}",
+                       lines.get("mode"))
     image = Path(doc["image"])
     if not image.is_absolute():
         image = file.parent / image
-    shade, alpha = _read_image(image, file, "image", levels=True)
+    try:
+        shade, alpha = _read_image(image, file, "image", levels=True)
+    except MapError as e:
+        raise MapError(file, "image", e.message, lines.get("image")) from None
     if shade.dtype == np.uint8:  # 256 levels: each one's value once, the same expression
         lut = cell_values(np.arange(256, dtype=np.float64) / 255.0, None, mode, bool(negate),
                           occ, free)
