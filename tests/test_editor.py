@@ -286,3 +286,14 @@ def test_save_deletes_a_table_and_edits_a_circle_in_place(screen, tmp_path):
     key(pygame.K_s, CTRL)
     ed.pump()
     assert path.read_text() == COMMENTED
+
+
+def test_edit_refuses_a_missing_folder_and_makes_none(tmp_path, capsys):
+    """The one output whose missing folder is not made (README): WORLD is first the file to
+    open, so a missing folder is most likely a mistyped path. The message says what to do."""
+    from nomad_pymunk.cli.main import main
+
+    assert main(["edit", str(tmp_path / "wrlds" / "box.toml")]) == 2
+    err = capsys.readouterr().err
+    assert f"folder {tmp_path / 'wrlds'} does not exist" in err and "mkdir it first" in err
+    assert not (tmp_path / "wrlds").exists()

@@ -412,3 +412,40 @@ def test_a_broken_map_yaml_is_one_paragraph_naming_line_and_keys(case, tmp_path,
     err = capsys.readouterr().err
     assert f"{world}:3: map.file: cannot use the map: {tmp_path}/{where}" in err
     assert words in err and "<unicode string>" not in err and err.count("\n") == 2
+
+
+def test_o_in_missing_folders_makes_them_and_a_failed_import_leaves_none(tmp_path, capsys,
+                                                                        monkeypatch):
+    """``-o a/b/w.toml`` made its folders nowhere here (``-o: folder a/b does not exist``)
+    while ``run --out``, ``plot -o``, ``replay --video`` ... made theirs: now every output
+    does (README). The folders are made at the write, after every check, so a refused
+    import leaves none; a write that fails takes back the folders it made; a file in the
+    way is named before any work."""
+    yaml_path = str(write_map(tmp_path, room_image()))
+    out = tmp_path / "new" / "sub" / "w.toml"
+    code, _, err = import_map(capsys, yaml_path, f"--robot-start={START}", f"--goal={GOAL}",
+                              "-o", str(out))
+    assert code == 0, err
+    assert worldfile.load(out).name == "m" and list(out.parent.iterdir()) == [out]
+    ref = tmp_path / "refs" / "w.toml"
+    assert import_map(capsys, yaml_path, f"--robot-start={START}", f"--goal={GOAL}",
+                      "--reference", "-o", str(ref))[0] == 0
+    assert 'file = "../m.yaml"' in ref.read_text() and cli.main(["validate", str(ref)]) == 0
+    capsys.readouterr()
+    bad = tmp_path / "bad" / "sub" / "w.toml"
+    code, _, err = import_map(capsys, yaml_path, "--robot-start=9,9", f"--goal={GOAL}",
+                              "-o", str(bad))
+    assert code == 2 and "outside the map" in err and not (tmp_path / "bad").exists()
+
+    def full(*a, **k):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr("os.replace", full)
+    code, _, err = import_map(capsys, yaml_path, f"--robot-start={START}", f"--goal={GOAL}",
+                              "-o", str(bad))
+    assert code == 2 and "No space left" in err and not (tmp_path / "bad").exists()
+    monkeypatch.undo()
+    (tmp_path / "plain").write_text("x")
+    code, _, err = import_map(capsys, yaml_path, f"--robot-start={START}", f"--goal={GOAL}",
+                              "-o", str(tmp_path / "plain" / "w.toml"))
+    assert code == 2 and "plain is a file, not a folder" in err

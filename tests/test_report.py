@@ -121,6 +121,28 @@ def test_report_prints_plots_and_writes_sorted_csv(results: Path, tmp_path: Path
     assert len(data) == 2 and data[0]["n"] == 4
 
 
+def test_plot_and_sorted_csv_make_missing_folders(results: Path, tmp_path: Path,
+                                                  capsys) -> None:
+    """``--plot a/b.png`` and ``--sorted-csv c/d.csv`` in missing folders exited 2 (``No such
+    file or directory``) after printing the table, where ``plot -o`` makes them: now they
+    are made (README). A figure format matplotlib has not (``--plot r.foo``) was a
+    ValueError traceback after the table; now exit 2 before anything is printed or made,
+    and so is a folder given for a file."""
+    png, srt = tmp_path / "a" / "b" / "r.png", tmp_path / "c" / "d" / "s.csv"
+    assert main(["report", str(results), "--plot", str(png), "--sorted-csv", str(srt)]) == 0
+    assert png.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert len(srt.read_text().splitlines()) == 9
+    capsys.readouterr()
+    assert main(["report", str(results), "--plot", str(tmp_path / "x" / "r.foo")]) == 2
+    out, err = capsys.readouterr()
+    assert out == "" and "unknown figure format '.foo'" in err and "Traceback" not in err
+    assert not (tmp_path / "x").exists()
+    for opt in ("--plot", "--sorted-csv"):
+        assert main(["report", str(results), opt, str(tmp_path / "a")]) == 2
+        out, err = capsys.readouterr()
+        assert out == "" and f"{opt} {tmp_path / 'a'}: is a folder" in err
+
+
 def test_bad_directories_exit_2(results: Path, tmp_path: Path, capsys) -> None:
     assert main(["report", str(tmp_path / "nope")]) == 2
     assert "no such directory" in capsys.readouterr().err

@@ -304,7 +304,7 @@ def test_bad_sizes_and_malformed_paths_are_reported():
 def test_output_file_is_written_whole_or_not_at_all(tmp_path, capsys):
     """``-o FILE`` writes the same world as stdout, atomically; an import that fails (no
     start and goal, a bowtie polygon) leaves no file, where the README's ``> d.toml`` left
-    an empty one; a missing folder is named before any work."""
+    an empty one; missing folders are made, but not for an import that fails."""
     svg = tmp_path / "d.svg"
     svg.write_text('<svg viewBox="0 0 100 50"><rect x="10" y="10" width="20" height="10"/></svg>')
     args = ["import-svg", str(svg), "--scale", "0.1", "--robot-start=0.5,0.5", "--goal=9,4"]
@@ -320,8 +320,12 @@ def test_output_file_is_written_whole_or_not_at_all(tmp_path, capsys):
     assert cli.main(["import-svg", str(bow), "--scale", "1", "--robot-start=-5,-5",
                      "--goal=20,20", "-o", str(bad)]) == 2
     assert not bad.exists() and not list(tmp_path.glob(".*.tmp"))
-    assert cli.main([*args, "-o", str(tmp_path / "nope" / "x.toml")]) == 2
-    assert "folder" in capsys.readouterr().err
+    assert cli.main(["import-svg", str(bow), "--scale", "1", "--robot-start=-5,-5",
+                     "--goal=20,20", "-o", str(tmp_path / "nope" / "x.toml")]) == 2
+    assert not (tmp_path / "nope").exists()
+    capsys.readouterr()
+    assert cli.main([*args, "-o", str(tmp_path / "new" / "x.toml")]) == 0
+    assert (tmp_path / "new" / "x.toml").read_text() == stdout_world
 
 
 @pytest.mark.parametrize("n", ["0", "2", "-5", "100000000"])

@@ -476,8 +476,14 @@ def run(path: str | Path, size: tuple[int, int] = (1000, 700), grid: float = 0.1
     """Open the editor window on ``path`` and loop until the user quits."""
     from ..errors import UsageError
 
+    # The one output whose missing folder is refused rather than made (README: "missing
+    # folders are made"): WORLD is first the file to open, and a missing folder most often
+    # means a mistyped path to an existing world; making it would open a blank template
+    # instead and, on saving, leave the world in a stray folder tree.
     if not Path(path).resolve().parent.is_dir():
-        raise UsageError(f"{path}: its folder does not exist, the world could not be saved")
+        raise UsageError(f"{path}: folder {Path(path).parent} does not exist; give the path "
+                         "of an existing world, or of a new one in an existing folder (mkdir "
+                         "it first)")
     editor = Editor(path, size, grid)
     pygame.display.init()
     if pygame.display.get_driver() in ("offscreen", "dummy"):

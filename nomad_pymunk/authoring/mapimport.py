@@ -23,7 +23,8 @@ so ``--reference`` needs a map YAML.
 
 The world is validated (``worldfile.from_dict``, the same code ``nomad-sim validate`` runs)
 before a byte is written; ``-o FILE`` is written atomically (a temporary file in the same
-folder, then ``os.replace``), so a failure leaves no file behind. Units: m, m^2.
+folder, then ``os.replace``; missing folders are made then), so a failure leaves no file
+(and no folder) behind. Units: m, m^2.
 """
 
 from __future__ import annotations
@@ -219,19 +220,34 @@ def summary_lines(source: str, world: MapWorld, fill: bool, where: str) -> list[
 
 def output_path(arg: str | None) -> Path | None:
     """The ``-o FILE`` of an import command, checked before any work (None: stdout): not a
-    folder, and in a folder that exists."""
+    folder, and no file where one of its folders should be. A missing folder is no error:
+    :func:`write_atomic` makes it, as every command's output does (README), once the world
+    is built and valid, so an import that fails leaves no folder behind."""
     out = Path(arg) if arg else None
     if out is not None and out.is_dir():
         raise UsageError(f"{out}: -o: is a folder; give a file name such as {out / 'world.toml'}")
-    if out is not None and not out.parent.resolve().is_dir():
-        raise UsageError(f"{out}: -o: folder {out.parent} does not exist")
+    there = next((p for p in (out.parents if out is not None else ()) if p.exists()), None)
+    if there is not None and not there.is_dir():
+        raise UsageError(f"{out}: -o: {there} is a file, not a folder; give a file name in a "
+                         "folder")
     return out
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder."""
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent or ".")
+    """Write ``text`` to ``path`` through a temporary file in the same folder, making the
+    missing folders of its path first (``mkdir -p``); should the write fail, neither the
+    temporary file nor a folder made for it is left."""
+    made = []  # the missing folders, outermost first
+    for folder in path.parents:
+        if folder.exists():
+            break
+        made.insert(0, folder)
+    tmp = None
     try:
+        for folder in made:
+            folder.mkdir(exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
+                                   dir=path.parent or ".")
         with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
             f.write(text)
         umask = os.umask(0o022)
@@ -239,7 +255,13 @@ def write_atomic(path: Path, text: str) -> None:
         os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; give it an ordinary file's mode
         os.replace(tmp, path)
     except BaseException:
-        Path(tmp).unlink(missing_ok=True)
+        if tmp is not None:
+            Path(tmp).unlink(missing_ok=True)
+        for folder in reversed(made):
+            try:
+                folder.rmdir()  # only if still empty
+            except OSError:
+                break
         raise
 
 

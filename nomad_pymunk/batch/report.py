@@ -194,8 +194,12 @@ def plot(stats: list[GroupStats], res: Results, path: str | Path) -> None:
     title = " + ".join(s.name for s in res.sources) if res.sources else res.dir.name
     fig.suptitle(f"{title}: {len(res.rows)} runs", fontsize=11)
     fig.tight_layout()
-    fig.savefig(path, dpi=110)
-    plt.close(fig)
+    from ..output.plots import save
+
+    try:
+        save(fig, path, dpi=110)  # atomic, missing folders made, as `nomad-sim plot -o`
+    finally:
+        plt.close(fig)
 
 
 def _not_a_sweep_file(out: Path, dirs: list[str]) -> None:
@@ -209,15 +213,20 @@ def _not_a_sweep_file(out: Path, dirs: list[str]) -> None:
 
 
 def write_sorted_csv(res: Results, path: str | Path) -> None:
-    """runs.csv in index order without the nondeterministic columns (for diffs)."""
+    """runs.csv in index order without the nondeterministic columns (for diffs), written
+    atomically; missing folders are made."""
     import csv
+    import io
+
+    from ..authoring.mapimport import write_atomic
 
     cols = [c for c in res.manifest["columns"] if c not in NONDETERMINISTIC]
-    with open(path, "w", encoding="utf-8", newline="") as f:
-        w = csv.writer(f, lineterminator="\n")
-        w.writerow(cols)
-        for row in res.rows:
-            w.writerow([row.get(c, "") for c in cols])
+    buf = io.StringIO()
+    w = csv.writer(buf, lineterminator="\n")
+    w.writerow(cols)
+    for row in res.rows:
+        w.writerow([row.get(c, "") for c in cols])
+    write_atomic(Path(path), buf.getvalue())
 
 
 def _quiet_broken_pipe() -> None:
@@ -232,8 +241,17 @@ def cmd_report(args: Any) -> int:
     """``nomad-sim report DIR [DIR ...]``: 0, or 2 for a missing, corrupt or unfinished
     directory. A reader that closes the pipe early (``| head``) ends it quietly, with 0."""
     dirs = getattr(args, "dirs", None) or [args.dir]
+    for opt, out, name in (("--sorted-csv", args.sorted_csv, "runs-sorted.csv"),
+                           ("--plot", args.plot, "report.png")):
+        if out and Path(out).is_dir():
+            raise UsageError(f"{opt} {out}: is a folder; give a file name such as "
+                             f"{Path(out) / name}")
     if args.sorted_csv:
         _not_a_sweep_file(Path(args.sorted_csv), dirs)
+    if args.plot:
+        from ..output.plots import figure_format
+
+        figure_format(args.plot)  # before anything is printed or written
     res = merge_results([load_results(d, partial=args.partial) for d in dirs])
     if not res.rows:
         raise UsageError(f"{res.name}: no runs yet")

@@ -305,19 +305,29 @@ def tuning_figure(rows: Sequence[dict[str, Any]], safety_distance: float | None 
     return fig
 
 
-def save(fig: Any, path: str | Path, dpi: int = 150) -> None:
-    """Write a figure; the suffix picks the format. Fixed metadata, so equal figures give
-    equal PNG bytes."""
-    import os
+def figure_format(path: str | Path) -> str:
+    """The format a figure file's suffix picks (``png``); UsageError naming the ones there
+    are otherwise. Cheap (no figure needed): a command checks its output name before work."""
+    from matplotlib.backend_bases import FigureCanvasBase
 
     from ..errors import UsageError
 
     path = Path(path)
     fmt = path.suffix.lower().lstrip(".")
-    supported = fig.canvas.get_supported_filetypes()
+    supported = FigureCanvasBase.get_supported_filetypes()
     if fmt not in supported:
         raise UsageError(f"{path}: unknown figure format {path.suffix!r}; use one of "
                          f"{', '.join('.' + k for k in sorted(supported))}")
+    return fmt
+
+
+def save(fig: Any, path: str | Path, dpi: int = 150) -> None:
+    """Write a figure; the suffix picks the format; missing folders are made. Fixed
+    metadata, so equal figures give equal PNG bytes."""
+    import os
+
+    path = Path(path)
+    fmt = figure_format(path)
     path.parent.mkdir(parents=True, exist_ok=True)
     meta = {"Software": None} if fmt == "png" else None
     tmp = path.with_name(f".{path.stem}.{os.getpid()}.tmp{path.suffix}")  # never a half file
