@@ -299,6 +299,27 @@ def test_a_malformed_point_says_what_a_point_is(tmp_path, capsys, old, new, expe
     assert not any("required key is missing" in ln or "Tuple" in ln for ln in lines), lines
 
 
+@pytest.mark.parametrize("table, line, expected", [
+    ("robot", 'radius = "0.3"', 'robot.radius: a number is needed (without quotes), got "0.3"'),
+    ("controller", "C_OA = true", "controller.C_OA: a number is needed (without quotes), "
+     "got true"),
+    ("controller", 'cluster_link = "1"', 'controller.cluster_link: a number is needed '
+     '(without quotes), got "1"'),  # a key that may also be left out (float | None)
+    ("sonar", 'count = "16"', 'sonar.count: an integer is needed (without quotes), got "16"'),
+])
+def test_a_number_key_takes_a_number_only(tmp_path, capsys, table, line, expected):
+    """Pydantic's lax mode took a quoted number or a boolean as the number (radius "0.3"
+    ran as 0.3, C_OA = true as 1.0). Every number-valued key now refuses both; an integer
+    is a float (v0 = 1) and the JSON schema is unchanged."""
+    text = GOOD + f"\n[{table}]\n{line}\n" if table != "robot" else GOOD.replace(
+        "goal = [6.0, 0.0]\n", f"goal = [6.0, 0.0]\n{line}\n")
+    code, lines, _ = validate(tmp_path, text, capsys)
+    assert code == 2
+    assert [ln.split(": ", 1)[1] for ln in lines] == [expected]  # after the line number
+    ok = GOOD + "\n[controller]\nv0 = 1\n"
+    assert validate(tmp_path, ok, capsys)[0] == 0
+
+
 # --------------------------------------------------------------------------- geometry (shapely)
 
 

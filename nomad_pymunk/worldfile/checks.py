@@ -74,7 +74,7 @@ def _pydantic_problems(err: ValidationError) -> list[Problem]:
             out.append(Problem(path, "required key is missing"))
         elif e["type"] == "finite_number":
             out.append(Problem(path, "must be a finite number (no nan or inf)"))
-        elif e["type"] == "point":
+        elif e["type"] in ("point", "number"):
             out.append(Problem(path, f"{e['msg']}, got {_shown(e.get('input'))}"))
         elif e["type"] == "points":
             out.append(Problem(path, f"{e['msg']}, got {_shown(e.get('input'))}"
