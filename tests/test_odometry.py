@@ -92,3 +92,28 @@ def test_noise_block_is_read_row_by_row_as_drawn():
         odo.update(0.01, 0.0)
         x += 0.01 + 0.01 * math.sqrt(0.01) * float(rows[i, 0])
     assert odo.x == x
+
+
+@pytest.mark.parametrize("compiled", [True, False])
+def test_update_many_is_update_step_by_step(compiled: bool) -> None:
+    """A control period's increments in one call (the compiled integrate_steps, or its
+    Python loop) give the pose, distance and turn of the calls one by one, to the bit:
+    9000 noisy increments (a seventh of them zero: no draw), across two blocks of normals."""
+    from nomad_pymunk.sim import odometry
+
+    if compiled and odometry._compiled() is None:
+        pytest.skip("numba (the 'fast' extra) is not installed")
+    spec = OdometrySpec(noise=True, scale_error=0.02, heading_bias_deg_per_m=0.7)
+    g = np.random.default_rng(5)
+    ds, dth = g.uniform(-0.004, 0.005, 9000), g.uniform(-0.01, 0.01, 9000)
+    ds[::7] = dth[::7] = 0.0
+    one = Odometry(spec, (0.1, 0.2, 0.3), np.random.default_rng(1))
+    for a, b in zip(ds.tolist(), dth.tolist(), strict=True):
+        one.update(a, b)
+    many = Odometry(spec, (0.1, 0.2, 0.3), np.random.default_rng(1))
+    if not compiled:
+        many.kernel = None
+    for j in range(0, 9000, 10):
+        many.update_many(ds[j:j + 10], dth[j:j + 10], 10)
+    assert (many.x, many.y, many.theta, many.distance, many.turned) == (
+        one.x, one.y, one.theta, one.distance, one.turned)

@@ -76,6 +76,7 @@ class Simulation:
                 controller.reset()
         self.dt = 1.0 / spec.sim.physics_hz
         self.substeps = max(1, round(spec.sim.physics_hz / spec.sim.control_hz))
+        self._ds, self._dth = np.empty(self.substeps), np.empty(self.substeps)  # encoders'
         self.t = 0.0
         self.ticks = 0
         self.collisions = 0
@@ -191,10 +192,17 @@ class Simulation:
         within, get_position = world.clearance_within, lib.cpBodyGetPosition
         min_clearance, min_margin = self.min_clearance, self.min_margin
         hypot = math.hypot
-        for _ in range(self.substeps):
+        # the encoder increments, integrated after the steps in one compiled call when the
+        # kernels are on (nothing reads the odometry within a control period)
+        batch = odo.kernel is not None
+        ds, dth = self._ds, self._dth
+        for k in range(self.substeps):
             drive(dt)
             step(dt)
-            odo_update(robot.ds, robot.dth)
+            if batch:
+                ds[k], dth[k] = robot.ds, robot.dth
+            else:
+                odo_update(robot.ds, robot.dth)
             p = get_position(cp_body)
             look = min_margin + c_s  # max(min_clearance, min_margin + c_s), m
             look = look if look > min_clearance else min_clearance
@@ -205,6 +213,8 @@ class Simulation:
                 min_clearance = c
             if c - c_s < min_margin:
                 min_margin = c - c_s
+        if batch:
+            odo.update_many(ds, dth, self.substeps)
         self.min_clearance, self.min_margin = min_clearance, min_margin
         p = get_position(cp_body)
         self.path_length.add(p.x, p.y)

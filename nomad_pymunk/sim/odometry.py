@@ -18,13 +18,55 @@ error per 10 m travelled at 1% scale error). :func:`drift_bound` states the boun
 
 from __future__ import annotations
 
+import functools
 import math
+from collections.abc import Callable
 
 import numpy as np
 
 from ..worldfile import OdometrySpec
 
 _BLOCK = 4096  # normals drawn at a time (keeps the physics step free of RNG calls)
+
+
+def integrate_steps(ds: np.ndarray, dth: np.ndarray, n: int, st: np.ndarray,
+                    rows: np.ndarray, i: int, noise: bool, scale: float, s_d: float,
+                    bias: float, s_h: float, s_hm: float) -> int:
+    """:meth:`Odometry.update` for the increments ``ds[:n]`` (m), ``dth[:n]`` (rad) in
+    turn, on the state ``st`` = (x, y, theta, lagged theta, distance, turned), updated in
+    place, with the noise rows ``rows[i:]`` (n1, n2, n3); returns the next row. The same
+    arithmetic in the same order, so the same doubles; compiled (:func:`_compiled`), one
+    call a control period instead of ten Python calls."""
+    x, y, th, lag, dist, turned = st[0], st[1], st[2], st[3], st[4], st[5]
+    for k in range(n):
+        a, b = ds[k], dth[k]
+        a_ds, a_th = abs(a), abs(b)
+        dist += a_ds
+        turned += a_th
+        if noise and (a != 0.0 or b != 0.0):
+            n1, n2, n3 = rows[i, 0], rows[i, 1], rows[i, 2]
+            i += 1
+            a, b = (a * scale + s_d * math.sqrt(a_ds) * n1,
+                    b + bias * a_ds + s_h * math.sqrt(a_th) * n2 + s_hm * math.sqrt(a_ds) * n3)
+        x += a * math.cos(lag)
+        y += a * math.sin(lag)
+        lag = th
+        th += b
+    st[0], st[1], st[2], st[3], st[4], st[5] = x, y, th, lag, dist, turned
+    return i
+
+
+@functools.cache
+def _compiled() -> Callable[..., int] | None:
+    """:func:`integrate_steps` compiled (numba), or None when the controller's kernels are
+    off (:func:`..control.jit.kernels`: numba not installed, or ``NOMAD_PYMUNK_JIT=0``)."""
+    from ..control import jit
+
+    if jit.kernels() is None:
+        return None
+    import numba
+
+    return numba.njit(cache=True, nogil=True)(integrate_steps)  # type: ignore[no-any-return]
 
 
 class Odometry:
@@ -54,7 +96,38 @@ class Odometry:
         self._n1: list[float] = []
         self._n2: list[float] = []
         self._n3: list[float] = []
+        self._rows = np.empty((0, 3))  # the same block as rows, for integrate_steps
         self._i = 0
+        self._state = np.empty(6)
+        #: the compiled :func:`integrate_steps`, or None (then :meth:`update_many` loops)
+        self.kernel = _compiled()
+
+    def _draw(self, keep: int) -> None:
+        """A new block of normals after the last ``keep`` rows of this one (the stream is
+        the odometry's own: when a block is drawn does not change its numbers)."""
+        rows = self.rng.standard_normal((_BLOCK, 3))
+        if keep:
+            rows = np.concatenate([self._rows[len(self._rows) - keep:], rows])
+        self._rows = rows
+        self._n1, self._n2, self._n3 = rows.T.tolist()
+        self._i = 0
+
+    def update_many(self, ds: np.ndarray, dth: np.ndarray, n: int) -> None:
+        """:meth:`update` for ``ds[k]``, ``dth[k]`` (m, rad), k < n, in turn: the same
+        pose to the bit, in one compiled call when the kernels are on."""
+        kern = self.kernel
+        if kern is None:
+            for k in range(n):
+                self.update(float(ds[k]), float(dth[k]))
+            return
+        if self._noise and len(self._rows) - self._i < n:
+            self._draw(len(self._rows) - self._i)
+        st = self._state
+        st[0], st[1], st[2], st[3], st[4], st[5] = (self.x, self.y, self.theta,
+                                                    self._theta_lag, self.distance, self.turned)
+        self._i = kern(ds, dth, n, st, self._rows, self._i, self._noise, self._scale,
+                       self._s_d, self._bias, self._s_h, self._s_hm)
+        self.x, self.y, self.theta, self._theta_lag, self.distance, self.turned = st.tolist()
 
     def update(self, ds: float, dth: float) -> None:
         """Integrate one encoder increment: ds m along the heading, dth rad of steering.
@@ -68,8 +141,7 @@ class Odometry:
         if self._noise and (ds or dth):
             i = self._i
             if i >= len(self._n1):
-                # row i is (n1, n2, n3), as drawn; floats, not views
-                self._n1, self._n2, self._n3 = self.rng.standard_normal((_BLOCK, 3)).T.tolist()
+                self._draw(0)  # row i is (n1, n2, n3), as drawn; floats, not views
                 i = 0
             n1, n2, n3 = self._n1[i], self._n2[i], self._n3[i]
             self._i = i + 1
