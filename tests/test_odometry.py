@@ -117,3 +117,11 @@ def test_update_many_is_update_step_by_step(compiled: bool) -> None:
         many.update_many(ds[j:j + 10], dth[j:j + 10], 10)
     assert (many.x, many.y, many.theta, many.distance, many.turned) == (
         one.x, one.y, one.theta, one.distance, one.turned)
+    # one period longer than a block of normals (physics_hz 5000, control_hz 1: 5000
+    # steps); the compiled kernel checks no bounds, so its rows must all be there
+    once = Odometry(spec, (0.1, 0.2, 0.3), np.random.default_rng(1))
+    if not compiled:
+        once.kernel = None
+    once.update_many(ds, dth, 9000)
+    assert (once.x, once.y, once.theta, once.distance, once.turned) == (
+        one.x, one.y, one.theta, one.distance, one.turned)

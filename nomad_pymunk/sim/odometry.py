@@ -102,10 +102,11 @@ class Odometry:
         #: the compiled :func:`integrate_steps`, or None (then :meth:`update_many` loops)
         self.kernel = _compiled()
 
-    def _draw(self, keep: int) -> None:
-        """A new block of normals after the last ``keep`` rows of this one (the stream is
-        the odometry's own: when a block is drawn does not change its numbers)."""
-        rows = self.rng.standard_normal((_BLOCK, 3))
+    def _draw(self, keep: int, need: int = 0) -> None:
+        """A new block of normals after the last ``keep`` rows of this one, ``need`` rows in
+        all at least (the stream is the odometry's own, and the generator's normals run on
+        across calls: when and in what sizes the rows are drawn does not change them)."""
+        rows = self.rng.standard_normal((max(_BLOCK, need - keep), 3))
         if keep:
             rows = np.concatenate([self._rows[len(self._rows) - keep:], rows])
         self._rows = rows
@@ -120,8 +121,8 @@ class Odometry:
             for k in range(n):
                 self.update(float(ds[k]), float(dth[k]))
             return
-        if self._noise and len(self._rows) - self._i < n:
-            self._draw(len(self._rows) - self._i)
+        if self._noise and len(self._rows) - self._i < n:  # numba checks no bounds
+            self._draw(len(self._rows) - self._i, n)
         st = self._state
         st[0], st[1], st[2], st[3], st[4], st[5] = (self.x, self.y, self.theta,
                                                     self._theta_lag, self.distance, self.turned)
