@@ -6,6 +6,7 @@ from __future__ import annotations
 import subprocess
 import sys
 import textwrap
+import tomllib
 from pathlib import Path
 
 import numpy as np
@@ -422,3 +423,29 @@ def test_to_toml_keeps_a_key_the_world_sets_at_its_default():
     kept = poses(spec)
     assert poses(again) == kept
     assert poses(worldfile.loads(base)) != kept
+
+
+def test_an_override_takes_the_numbers_python_writes() -> None:
+    """``--set robot.radius=.5`` (no digit before the point: no TOML number) was a string,
+    and is refused since number keys take numbers only; it is the number 0.5, as ``5.`` is
+    5.0. A word stays a word, for the schema to refuse where a number is needed."""
+    from nomad_pymunk.worldfile.loading import parse_override
+
+    assert parse_override("robot.radius=.5") == ("robot.radius", 0.5)
+    assert parse_override("sim.time_limit=5.") == ("sim.time_limit", 5.0)
+    assert parse_override("controller.kind=fused") == ("controller.kind", "fused")
+    spec = worldfile.from_dict(tomllib.loads(GOOD), "t")
+    raw = worldfile.apply_overrides(spec.model_dump(mode="json", exclude_unset=True),
+                                    dict([parse_override("robot.radius=.3")]))
+    assert worldfile.from_dict(raw, "t").robot.radius == 0.3
+
+
+def test_a_python_caller_may_give_points_as_numpy_arrays() -> None:
+    """The Python API took ``start=np.array([1.0, 1.0])`` before the points' shape check;
+    it still does, and a polygon as an (n, 2) array too."""
+    spec = worldfile.from_dict({"name": "a", "robot": {"start": np.array([1.0, 1.0]),
+                                                       "goal": [3.0, 3.0]},
+                                "obstacle": [{"polygon": np.array([[5.0, 5.0], [5.5, 5.0],
+                                                                   [5.5, 5.5]])}]}, "a")
+    assert spec.robot.start == (1.0, 1.0)
+    assert spec.obstacle[0].polygon == [(5.0, 5.0), (5.5, 5.0), (5.5, 5.5)]

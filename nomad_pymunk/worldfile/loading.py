@@ -7,6 +7,7 @@ Errors are collected, not raised one by one, and each names its key path and lin
 
 from __future__ import annotations
 
+import contextlib
 import difflib
 import functools
 import re
@@ -223,7 +224,8 @@ def _deepcopy(x: Any) -> Any:
 
 def parse_override(text: str) -> tuple[str, Any]:
     """``"controller.C_OA=0.5"`` -> ``("controller.C_OA", 0.5)``; values are TOML literals,
-    and a bare word that is no TOML value is taken as a string."""
+    a number TOML does not write but Python does (``.5``, ``5.``) is that number, and a
+    bare word that is no TOML value is taken as a string."""
     if "=" not in text:
         raise ValueError(f"override {text!r} must look like key.path=value")
     key, _, raw = text.partition("=")
@@ -234,6 +236,9 @@ def parse_override(text: str) -> tuple[str, Any]:
         value = tomllib.loads(f"v = {raw}")["v"]
     except tomllib.TOMLDecodeError:
         value = raw
+        with contextlib.suppress(ValueError):
+            value = float(raw) if raw.lower() not in ("nan", "inf", "+inf", "-inf",
+                                                       "infinity") else raw
     return key, value
 
 

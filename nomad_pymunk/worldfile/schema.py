@@ -12,6 +12,7 @@ import types
 import typing
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
+import numpy as np
 from pydantic import (
     BaseModel,
     BeforeValidator,
@@ -37,6 +38,11 @@ def is_point(v: Any) -> bool:
         isinstance(c, numbers.Real) and not isinstance(c, bool) for c in v)
 
 
+def _as_list(v: Any) -> Any:
+    """A numpy array (a Python caller's point or points) as nested lists, else ``v``."""
+    return v.tolist() if isinstance(v, np.ndarray) else v
+
+
 def _point(v: Any) -> Any:
     """Every point-valued key's shape check, before pydantic's own: a point with one
     coordinate read ``robot.goal.1: required key is missing`` (pydantic's per-item
@@ -44,6 +50,7 @@ def _point(v: Any) -> Any:
     ``["0", "1"]`` were taken as numbers. One error for the whole point instead, formatted
     by :func:`.checks._pydantic_problems`. Range and finiteness stay per coordinate
     (``robot.goal.0: must be a finite number``)."""
+    v = _as_list(v)
     if not is_point(v):
         raise PydanticCustomError("point", "a point needs two numbers [x, y] in m")
     return v
@@ -52,6 +59,7 @@ def _point(v: Any) -> Any:
 def _points(v: Any) -> Any:
     """A list of points written as a flat list of numbers (``polygon = [0, 0, 1, 0, 1,
     1]``, ``waypoints = [2.0, 3.0]``): one error for the list, not one per number."""
+    v = _as_list(v)
     if (isinstance(v, list | tuple) and v
             and all(isinstance(c, numbers.Real) and not isinstance(c, bool) for c in v)):
         raise PydanticCustomError("points", "a list of points [[x, y], ...] in m is needed")
@@ -86,9 +94,11 @@ class _Spec(BaseModel):
         """A number-valued key takes a TOML number only: pydantic's lax mode took
         ``radius = "0.3"`` and ``C_OA = true`` (as 0.3 and 1.0), so a quoted value or a
         boolean ran as a number nobody wrote. An int is a float (``v0 = 1``)."""
+        if not isinstance(v, bool | str):
+            return v
         field = cls.model_fields.get(info.field_name or "")
         kinds = _number_kinds(field.annotation) if field is not None else ()
-        if kinds and (isinstance(v, bool) or isinstance(v, str)):
+        if kinds:
             what = "an integer" if kinds == (int,) else "a number"
             raise PydanticCustomError("number", f"{what} is needed (without quotes)")
         return v
