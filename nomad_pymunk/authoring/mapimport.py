@@ -33,13 +33,13 @@ import argparse
 import math
 import os
 import sys
-import tempfile
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
+from ..atomicfile import write_text
 from ..errors import UsageError
 from ..worldfile import mapserver, occupancy
 from ..worldfile.mapserver import MapError, OccupancyGrid
@@ -234,35 +234,9 @@ def output_path(arg: str | None) -> Path | None:
 
 
 def write_atomic(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` through a temporary file in the same folder, making the
-    missing folders of its path first (``mkdir -p``); should the write fail, neither the
-    temporary file nor a folder made for it is left."""
-    made = []  # the missing folders, outermost first
-    for folder in path.parents:
-        if folder.exists():
-            break
-        made.insert(0, folder)
-    tmp = None
-    try:
-        for folder in made:
-            folder.mkdir(exist_ok=True)
-        fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp",
-                                   dir=path.parent or ".")
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        umask = os.umask(0o022)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp makes it 0600; give it an ordinary file's mode
-        os.replace(tmp, path)
-    except BaseException:
-        if tmp is not None:
-            Path(tmp).unlink(missing_ok=True)
-        for folder in reversed(made):
-            try:
-                folder.rmdir()  # only if still empty
-            except OSError:
-                break
-        raise
+    """An import's ``-o FILE``, written whole or not at all, its missing folders made
+    (:func:`..atomicfile.write_text`)."""
+    write_text(path, text, make_folders=True)
 
 
 def cmd_import_map(args: argparse.Namespace) -> int:

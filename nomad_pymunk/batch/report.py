@@ -218,7 +218,7 @@ def write_sorted_csv(res: Results, path: str | Path) -> None:
     import csv
     import io
 
-    from ..authoring.mapimport import write_atomic
+    from ..atomicfile import write_text
 
     cols = [c for c in res.manifest["columns"] if c not in NONDETERMINISTIC]
     buf = io.StringIO()
@@ -226,7 +226,7 @@ def write_sorted_csv(res: Results, path: str | Path) -> None:
     w.writerow(cols)
     for row in res.rows:
         w.writerow([row.get(c, "") for c in cols])
-    write_atomic(Path(path), buf.getvalue())
+    write_text(Path(path), buf.getvalue(), make_folders=True)
 
 
 def _quiet_broken_pipe() -> None:

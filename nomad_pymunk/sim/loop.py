@@ -192,6 +192,8 @@ class Simulation:
         within, get_position = world.clearance_within, lib.cpBodyGetPosition
         min_clearance, min_margin = self.min_clearance, self.min_margin
         hypot = math.hypot
+        # the rounding of positions and distances grows with the coordinates (m)
+        slack = 1e-9 * (1.0 + abs(x0) + abs(y0))
         # the encoder increments, integrated after the steps in one compiled call when the
         # kernels are on (nothing reads the odometry within a control period)
         batch = odo.kernel is not None
@@ -206,7 +208,7 @@ class Simulation:
             p = get_position(cp_body)
             look = min_margin + c_s  # max(min_clearance, min_margin + c_s), m
             look = look if look > min_clearance else min_clearance
-            if c0 - hypot(p.x - x0, p.y - y0) > look + 1e-9:
+            if c0 - hypot(p.x - x0, p.y - y0) > look + slack:
                 continue  # nothing within look of p (1-Lipschitz, above)
             c = within(p.x, p.y, look)
             if c < min_clearance:

@@ -18,6 +18,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+from ..atomicfile import write_text
 from .records import TickRecord, csv_header, format_row, parse_row
 
 SUMMARY = "summary.json"
@@ -26,22 +27,12 @@ EVENTS = "events.jsonl"
 FLUSH_EVERY = 256  # ticks buffered before a write
 
 
+#: the run writers' name for :func:`..atomicfile.write_text` (the one atomic writer)
+atomic_write_text = write_text
+
+
 class RunDirError(Exception):
     """A run directory that is missing, partial or corrupt; the message says which."""
-
-
-def atomic_write_text(path: Path, text: str) -> None:
-    """Write ``text`` to ``path`` via a temp file in the same folder and a rename."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        with open(tmp, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def json_clean(x: Any) -> Any:
