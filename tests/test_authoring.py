@@ -239,7 +239,7 @@ def test_a_clearance_the_start_cannot_have_is_refused_without_sampling_grids(mon
     c = float(passage.clearance_at(spec, np.array([spec.robot.start[0]]),
                                    np.array([spec.robot.start[1]]))[0])
     assert not passage.connected(spec, c + 0.01)
-    with pytest.raises(generate.UsageError, match=r"the start is \d+\.\d\d m from the "
+    with pytest.raises(generate.UsageError, match=r"the start is \d+\.\d{3} m from the "
                        r"nearest surface, less than 20 m"):
         generate.generate("paper-random", 0, 0, clearance=20.0)
 

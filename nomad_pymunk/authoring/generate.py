@@ -279,7 +279,7 @@ def accept(spec: WorldSpec, clearance: float | None = None) -> str | None:
     for what, (x, y) in (("start", spec.robot.start), ("goal", spec.robot.goal)):
         c = float(passage.clearance_at(spec, np.array([x]), np.array([y]))[0])
         if c < r:
-            return f"the {what} is {c:.2f} m from the nearest surface, less than {r:g} m"
+            return f"the {what} is {c:.3f} m from the nearest surface, less than {r:g} m"
     if not passage.connected(spec, clearance):
         return "no collision-free passage"
     warnings = lint.lint(spec)
