@@ -23,7 +23,7 @@ PACKAGE = Path(nomad_pymunk.__file__).parent
 #: subpackage at the same rank.
 LAYERS: dict[str, int] = {
     "errors": 0, "geometry": 0, "pyhypot": 0, "raster": 0, "arraycache": 0, "pages": 0,
-    "atomicfile": 0,
+    "atomicfile": 0, "strictmodel": 0,
     "__init__": 0,
     "worlds": 0,
     "control": 1, "localization": 2,

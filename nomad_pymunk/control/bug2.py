@@ -48,9 +48,10 @@ import math
 from typing import Any, Literal
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from ..geometry import wrap_angle
+from ..strictmodel import StrictNumbers
 from .avoidance import forward_gap, guard_speed
 from .base import Action, Controller, ControllerContext, Limits, Observation, saturate
 from .tracking import heading_rate
@@ -61,7 +62,7 @@ AT_GOAL = "at_goal"
 NO_ROUTE = "no_route"
 
 
-class Params(BaseModel):
+class Params(StrictNumbers):
     """Bug2 parameters; all chosen for this body (the paper has none, module docstring)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")

@@ -73,14 +73,15 @@ from __future__ import annotations
 import math
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from ..geometry import wrap_angle
+from ..strictmodel import StrictNumbers
 from .base import Action, Controller, ControllerContext, Limits, Observation, saturate
 from .tracking import heading_rate
 
 
-class Params(BaseModel):
+class Params(StrictNumbers):
     """Potential-field parameters (all chosen for this robot, module docstring)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")

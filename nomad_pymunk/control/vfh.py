@@ -58,15 +58,16 @@ import math
 from typing import Any
 
 import numpy as np
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import ConfigDict, Field
 
 from ..geometry import wrap_angle
+from ..strictmodel import StrictNumbers
 from .avoidance import forward_gap, guard_speed
 from .base import Action, Controller, ControllerContext, Limits, Observation, saturate
 from .tracking import heading_rate
 
 
-class Params(BaseModel):
+class Params(StrictNumbers):
     """VFH+ parameters (module docstring says which are the paper's)."""
 
     model_config = ConfigDict(frozen=True, extra="forbid")

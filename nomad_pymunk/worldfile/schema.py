@@ -8,8 +8,6 @@ controller. Field descriptions are what ``nomad-sim schema`` and ``nomad-sim new
 from __future__ import annotations
 
 import numbers
-import types
-import typing
 from typing import Annotated, Any, ClassVar, Literal, TypeVar
 
 import numpy as np
@@ -20,11 +18,12 @@ from pydantic import (
     Field,
     PrivateAttr,
     StrictBool,
-    ValidationInfo,
     field_validator,
     model_validator,
 )
 from pydantic_core import PydanticCustomError
+
+from ..strictmodel import StrictNumbers
 
 #: World coordinates, m: bounded so that every distance stays finite in float arithmetic
 #: (pymunk's clearance overflows beyond about 1e154 m); 1000 km is room enough.
@@ -75,33 +74,8 @@ _M = TypeVar("_M", bound=BaseModel)
 PositiveM = Annotated[float, Field(gt=0.0)]
 
 
-def _number_kinds(annotation: Any) -> tuple[type, ...]:
-    """The number types (float, int) a field's annotation admits, directly or in a union
-    (``float | None``); () for any other field."""
-    args = typing.get_args(annotation) if typing.get_origin(annotation) in (
-        typing.Union, types.UnionType) else (annotation,)
-    args = tuple(typing.get_args(a)[0] if typing.get_origin(a) is Annotated else a
-                 for a in args)
-    return tuple(a for a in args if a in (float, int))
-
-
-class _Spec(BaseModel):
+class _Spec(StrictNumbers):
     model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
-
-    @field_validator("*", mode="before")
-    @classmethod
-    def _numbers_are_numbers(cls, v: Any, info: ValidationInfo) -> Any:
-        """A number-valued key takes a TOML number only: pydantic's lax mode took
-        ``radius = "0.3"`` and ``C_OA = true`` (as 0.3 and 1.0), so a quoted value or a
-        boolean ran as a number nobody wrote. An int is a float (``v0 = 1``)."""
-        if not isinstance(v, bool | str):
-            return v
-        field = cls.model_fields.get(info.field_name or "")
-        kinds = _number_kinds(field.annotation) if field is not None else ()
-        if kinds:
-            what = "an integer" if kinds == (int,) else "a number"
-            raise PydanticCustomError("number", f"{what} is needed (without quotes)")
-        return v
 
 
 class RobotSpec(_Spec):
