@@ -54,8 +54,8 @@ import pygame  # noqa: E402
 from pydantic import ValidationError  # noqa: E402
 
 from .. import geometry, worldfile  # noqa: E402
+from ..atomicfile import write_text  # noqa: E402
 from ..output.camera import Camera, fit_camera, pan_camera, resize_camera, zoom_camera  # noqa: E402
-from ..sim.rundir import atomic_write_text  # noqa: E402
 from .editdraw import BG, STATUS_H, EditorPainter, bad_obstacles, screen_px  # noqa: E402
 from .tomledit import edited_text, obstacle_count  # noqa: E402
 
@@ -202,7 +202,7 @@ class Editor:
         if not kept:
             note += " (comments could not be kept: written in canonical form)"
         self.backed_up = True
-        atomic_write_text(self.path, text)
+        write_text(self.path, text)
         self.dirty = False
         self.say(f"saved {self.path}{note}")
         return True

@@ -275,12 +275,11 @@ def _rounded(x: Any) -> Any:
 
 def accept(spec: WorldSpec, clearance: float | None = None) -> str | None:
     """None if the world passes every check, else why not."""
-    r = spec.robot.radius if clearance is None else clearance
-    for what, (x, y) in (("start", spec.robot.start), ("goal", spec.robot.goal)):
-        c = float(passage.clearance_at(spec, np.array([x]), np.array([y]))[0])
-        if c < r:
-            return f"the {what} is {c:.3f} m from the nearest surface, less than {r:g} m"
-    if not passage.connected(spec, clearance):
+    end = passage.blocked_end(spec, clearance)
+    if end is not None:
+        r = spec.robot.radius if clearance is None else clearance
+        return f"the {end[0]} is {end[1]:.3f} m from the nearest surface, less than {r:g} m"
+    if not passage.search(spec, clearance).connected:
         return "no collision-free passage"
     warnings = lint.lint(spec)
     return warnings[0].format("candidate") if warnings else None

@@ -221,8 +221,8 @@ def summary_lines(source: str, world: MapWorld, fill: bool, where: str) -> list[
 def output_path(arg: str | None) -> Path | None:
     """The ``-o FILE`` of an import command, checked before any work (None: stdout): not a
     folder, and no file where one of its folders should be. A missing folder is no error:
-    :func:`write_atomic` makes it, as every command's output does (README), once the world
-    is built and valid, so an import that fails leaves no folder behind."""
+    :func:`..atomicfile.write_text` makes it, as every command's output does (README), once
+    the world is built and valid, so an import that fails leaves no folder behind."""
     out = Path(arg) if arg else None
     if out is not None and out.is_dir():
         raise UsageError(f"{out}: -o: is a folder; give a file name such as {out / 'world.toml'}")
@@ -231,12 +231,6 @@ def output_path(arg: str | None) -> Path | None:
         raise UsageError(f"{out}: -o: {there} is a file, not a folder; give a file name in a "
                          "folder")
     return out
-
-
-def write_atomic(path: Path, text: str) -> None:
-    """An import's ``-o FILE``, written whole or not at all, its missing folders made
-    (:func:`..atomicfile.write_text`)."""
-    write_text(path, text, make_folders=True)
 
 
 def cmd_import_map(args: argparse.Namespace) -> int:
@@ -277,7 +271,7 @@ def cmd_import_map(args: argparse.Namespace) -> int:
     if out is None:
         sys.stdout.write(world.text)
     else:
-        write_atomic(out, world.text)
+        write_text(out, world.text, make_folders=True)
     for line in summary_lines(source, world, not args.no_fill,
                               str(out) if out is not None else "stdout"):
         print(line, file=sys.stderr)

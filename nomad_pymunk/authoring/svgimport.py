@@ -248,9 +248,10 @@ MAX_ELLIPSE_SEGMENTS = 10_000
 def cmd_import_svg(args: argparse.Namespace) -> int:
     """``nomad-sim import-svg``: the world TOML on stdout or ``-o FILE``, notes on stderr."""
     from .. import worldfile
+    from ..atomicfile import write_text
     from ..errors import UsageError
     from ..worldfile import load_world
-    from .mapimport import output_path, write_atomic
+    from .mapimport import output_path
 
     out = output_path(args.output)
     if not 3 <= args.ellipse_segments <= MAX_ELLIPSE_SEGMENTS:
@@ -300,7 +301,7 @@ def cmd_import_svg(args: argparse.Namespace) -> int:
     if out is None:
         print(worldfile.to_toml(spec), end="")
     else:
-        write_atomic(out, worldfile.to_toml(spec))
+        write_text(out, worldfile.to_toml(spec), make_folders=True)
     print(f"{args.svg}: {len(imp.obstacles)} obstacle(s) imported"
           + (f", world written to {out}" if out is not None else ""), file=sys.stderr)
     return 0

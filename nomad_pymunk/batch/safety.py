@@ -470,7 +470,7 @@ def check_controllers(text: str) -> list[str]:
 def write_report(rows: Sequence[RunRow], out: Path, args_text: str,
                  pictures: dict[int, Path | None], worst: int = 3) -> Path:
     """OUT/safety_report.md."""
-    from ..sim.rundir import atomic_write_text
+    from ..atomicfile import write_text
 
     controllers = list(dict.fromkeys(r.controller for r in rows))  # in the order given
     lines = ["# Safety study", "", f"Command: `{args_text}`", "",
@@ -512,7 +512,7 @@ def write_report(rows: Sequence[RunRow], out: Path, args_text: str,
                 lines.append("  (no picture: nomad_pymunk.plots unavailable)")
         lines.append("")
     path = out / "safety_report.md"
-    atomic_write_text(path, "\n".join(lines) + "\n")
+    write_text(path, "\n".join(lines) + "\n")
     return path
 
 

@@ -167,20 +167,21 @@ def format_table(rows: list[Row], c_s: float) -> str:
 
 def write_outputs(out: Path, table: list[dict[str, Any]], rows: list[Row], c_s: float,
                   detect: float | None) -> dict[str, Any]:
-    from ..sim.rundir import atomic_write_text, dumps
+    from ..atomicfile import write_text
+    from ..sim.rundir import dumps
 
     cols = ["C_OA", "offset", "seed", "min_clearance_m", "curvature_cost", "reached_goal",
             "arrived", "collisions"]
     lines = [",".join(cols)] + [",".join(
         ("true" if t[c] else "false") if isinstance(t[c], bool) else repr(t[c]) for c in cols)
         for t in sorted(table, key=lambda t: (t["C_OA"], t["offset"], t["seed"]))]
-    atomic_write_text(out / TABLE, "\n".join(lines) + "\n")
+    write_text(out / TABLE, "\n".join(lines) + "\n")
     smallest, smoothest = choose(rows, c_s)
     result = {"safety_distance_m": c_s, "detection_distance_m": detect,
               "smallest_safe_C_OA": smallest.C_OA if smallest else None,
               "lowest_curvature_safe_C_OA": smoothest.C_OA if smoothest else None,
               "rows": [r.__dict__ for r in rows]}
-    atomic_write_text(out / SUMMARY, dumps(result) + "\n")
+    write_text(out / SUMMARY, dumps(result) + "\n")
     return result
 
 

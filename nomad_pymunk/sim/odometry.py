@@ -56,14 +56,18 @@ def integrate_steps(ds: np.ndarray, dth: np.ndarray, n: int, st: np.ndarray,
     return i
 
 
-@functools.cache
 def _compiled() -> Callable[..., int] | None:
     """:func:`integrate_steps` compiled (numba), or None when the controller's kernels are
-    off (:func:`..control.jit.kernels`: numba not installed, or ``NOMAD_PYMUNK_JIT=0``)."""
+    off (:func:`..control.jit.kernels`, the one switch, asked at each call as the sonar
+    asks it: numba not installed, or ``NOMAD_PYMUNK_JIT=0``)."""
     from ..control import jit
 
-    if jit.kernels() is None:
-        return None
+    return None if jit.kernels() is None else _njit()
+
+
+@functools.cache
+def _njit() -> Callable[..., int]:
+    """:func:`integrate_steps` through numba, compiled (or read from its cache) once."""
     import numba
 
     return numba.njit(cache=True, nogil=True)(integrate_steps)  # type: ignore[no-any-return]

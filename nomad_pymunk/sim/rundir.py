@@ -27,10 +27,6 @@ EVENTS = "events.jsonl"
 FLUSH_EVERY = 256  # ticks buffered before a write
 
 
-#: the run writers' name for :func:`..atomicfile.write_text` (the one atomic writer)
-atomic_write_text = write_text
-
-
 class RunDirError(Exception):
     """A run directory that is missing, partial or corrupt; the message says which."""
 
@@ -92,7 +88,7 @@ class RunWriter:
             f.close()
         os.replace(self._traj_path, self.dir / TRAJECTORY)
         os.replace(self._events_path, self.dir / EVENTS)
-        atomic_write_text(self.dir / SUMMARY, json.dumps(json_clean(summary), indent=2,
+        write_text(self.dir / SUMMARY, json.dumps(json_clean(summary), indent=2,
                                                          sort_keys=True) + "\n")
 
 

@@ -195,11 +195,22 @@ def connected(spec: WorldSpec, radius: float | None = None, h: float = DEFAULT_H
     answer :func:`search` gives (its entry legs begin there), without sampling the grid: a
     grid for a large radius takes about 0.4 s (``generate --clearance 20`` spent 80 s on
     200 draws to say no)."""
-    r = spec.robot.radius if radius is None else radius
-    ends = np.array([spec.robot.start, spec.robot.goal], dtype=float)
-    if bool(np.any(clearance_at(spec, ends[:, 0], ends[:, 1]) < r)):
+    if blocked_end(spec, radius) is not None:
         return False
     return search(spec, radius, h).connected
+
+
+def blocked_end(spec: WorldSpec, radius: float | None = None) -> tuple[str, float] | None:
+    """("start" or "goal", its clearance m) for the first end nearer than ``radius`` (the
+    robot's by default) to an obstacle or wall, where no disc of that radius fits; None
+    when both ends have room."""
+    r = spec.robot.radius if radius is None else radius
+    ends = np.array([spec.robot.start, spec.robot.goal], dtype=float)
+    c = clearance_at(spec, ends[:, 0], ends[:, 1])
+    for what, ci in zip(("start", "goal"), c.tolist(), strict=True):
+        if ci < r:
+            return what, ci
+    return None
 
 
 def find_path(spec: WorldSpec, radius: float | None = None, h: float = DEFAULT_H

@@ -30,11 +30,16 @@ from ..strictmodel import StrictNumbers
 Coord = Annotated[float, Field(ge=-1e6, le=1e6)]
 
 
-def is_point(v: Any) -> bool:
-    """Whether ``v`` has a point's shape: a list or tuple of exactly two numbers (an int or
-    a float; not a bool, not a string such as "1.5", which pydantic's lax mode converts)."""
-    return isinstance(v, list | tuple) and len(v) == 2 and all(
+def _numbers(v: Any) -> bool:
+    """Whether ``v`` is a list or tuple of numbers only (ints or floats; not a bool, not a
+    string such as "1.5", which pydantic's lax mode converts)."""
+    return isinstance(v, list | tuple) and all(
         isinstance(c, numbers.Real) and not isinstance(c, bool) for c in v)
+
+
+def is_point(v: Any) -> bool:
+    """Whether ``v`` has a point's shape: exactly two numbers (:func:`_numbers`)."""
+    return _numbers(v) and len(v) == 2
 
 
 def _as_list(v: Any) -> Any:
@@ -59,8 +64,7 @@ def _points(v: Any) -> Any:
     """A list of points written as a flat list of numbers (``polygon = [0, 0, 1, 0, 1,
     1]``, ``waypoints = [2.0, 3.0]``): one error for the list, not one per number."""
     v = _as_list(v)
-    if (isinstance(v, list | tuple) and v
-            and all(isinstance(c, numbers.Real) and not isinstance(c, bool) for c in v)):
+    if v and _numbers(v):
         raise PydanticCustomError("points", "a list of points [[x, y], ...] in m is needed")
     return v
 

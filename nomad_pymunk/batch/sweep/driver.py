@@ -64,7 +64,7 @@ def _locked(out: Path) -> Iterator[None]:
 
 def prepare_dir(plan: SweepPlan, out: Path, force_new: bool = False) -> None:
     """Write the manifest of a new sweep, or check that ``out`` holds this same sweep."""
-    from ...sim.rundir import atomic_write_text
+    from ...atomicfile import write_text
 
     out.mkdir(parents=True, exist_ok=True)
     man_path, runs = out / MANIFEST, out / RUNS_CSV
@@ -95,7 +95,7 @@ def prepare_dir(plan: SweepPlan, out: Path, force_new: bool = False) -> None:
     elif runs.exists():
         raise SweepError(f"{out}: has {RUNS_CSV} but no {MANIFEST}; not a sweep directory of "
                          "this program. Use another --out, or --force-new")
-    atomic_write_text(man_path, json.dumps(new, indent=2) + "\n")
+    write_text(man_path, json.dumps(new, indent=2) + "\n")
 
 
 def run_sweep(
