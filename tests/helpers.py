@@ -7,6 +7,13 @@ from typing import Any
 from nomad_pymunk import worldfile
 from nomad_pymunk.control.base import Action, Observation
 
+#: How long a test waits for a fresh ``nomad-sim`` process to start streaming, s. Only a
+#: failure detector (each wait ends as soon as the rows appear, in 1-2 s with a warm cache):
+#: a fresh process's first run compiles the numba kernels (the ``fast`` extra) when their
+#: cache is cold, about 20 s of CPU, and CI saw the first rows only after 57 s, past the
+#: 30 s this used to be.
+FIRST_ROWS_S = 240.0
+
 
 def world(obstacles: list[dict[str, Any]] | None = None, noise: bool = False,
           **sections: Any) -> worldfile.WorldSpec:

@@ -29,6 +29,7 @@ from pathlib import Path
 from typing import Any
 
 import pytest
+from helpers import FIRST_ROWS_S
 from hypothesis import given, note, settings
 from hypothesis import strategies as st
 
@@ -72,7 +73,7 @@ def in_process(*args: str) -> tuple[int, str, str]:
     return code, out.getvalue(), err.getvalue()
 
 
-def wait_for_rows(path: Path, timeout: float = 30.0) -> None:
+def wait_for_rows(path: Path, timeout: float = FIRST_ROWS_S) -> None:
     """Until ``path`` has streamed some rows (a flush happened), or fail."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:

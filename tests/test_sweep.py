@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from helpers import FIRST_ROWS_S
 
 from nomad_pymunk.batch import sweep
 from nomad_pymunk.cli.main import main
@@ -235,7 +236,7 @@ def test_kill_9_half_way_then_resume_equals_uninterrupted(world: Path, tmp_path:
                              "--out", str(out)], start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + FIRST_ROWS_S
         while time.monotonic() < deadline and proc.poll() is None:
             p = out / "runs.csv"
             if p.exists() and p.read_bytes().count(b"\n") >= 1 + 4:
@@ -266,7 +267,7 @@ def test_ctrl_c_finishes_runs_in_flight_and_exits_130(world: Path, tmp_path: Pat
                              "--out", str(out)], start_new_session=True,
                             stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
     try:
-        deadline = time.monotonic() + 60
+        deadline = time.monotonic() + FIRST_ROWS_S
         while time.monotonic() < deadline and proc.poll() is None:
             p = out / "runs.csv"
             if p.exists() and p.read_bytes().count(b"\n") >= 1 + 2:
