@@ -257,7 +257,7 @@ def test_a_bad_controller_is_exit_2_with_a_message(user: Path, tmp_path: Path, k
 @pytest.mark.parametrize("command", ["run", "sweep"])
 @pytest.mark.parametrize(("setting", "key", "why"), [
     ("controller.params.speed=-1", "controller.params.speed", "greater than 0"),
-    ("controller.params.bogus=1", "controller.params.bogus", "Extra inputs"),
+    ("controller.params.bogus=1", "controller.params.bogus", "unknown key"),
     ('controller.params.k_heading="fast"', "controller.params.k_heading", "valid number"),
 ])
 def test_bad_params_are_exit_2_naming_the_key(user: Path, tmp_path: Path, command: str,

@@ -449,3 +449,29 @@ def test_a_python_caller_may_give_points_as_numpy_arrays() -> None:
                                                                    [5.5, 5.5]])}]}, "a")
     assert spec.robot.start == (1.0, 1.0)
     assert spec.obstacle[0].polygon == [(5.0, 5.0), (5.5, 5.0), (5.5, 5.5)]
+
+
+def test_validate_checks_the_controllers_own_params_with_their_lines(tmp_path, capsys):
+    """A baseline's ``[controller.params]`` is checked by its own Params model at load:
+    ``validate`` said OK to ``cell_size = "0.1"`` and an unknown key, and only ``run``
+    stopped on them."""
+    text = GOOD + ('\n[controller]\nkind = "vfh+"\n\n[controller.params]\ncell_size = "0.1"\n'
+                   'cell_sise = 0.2\n')
+    code, lines, _ = validate(tmp_path, text, capsys)
+    assert code == 2
+    assert lines[0] == ('17: controller.params.cell_size: a number is needed (without quotes), '
+                        'got "0.1"')
+    assert lines[1].startswith("18: controller.params.cell_sise: unknown key; did you mean "
+                               "'cell_size'? (allowed: cell_size, ")
+    good = text.replace('cell_size = "0.1"\ncell_sise = 0.2\n', "cell_size = 0.2\n")
+    assert validate(tmp_path, good, capsys)[:2] == (0, [])
+
+
+def test_a_params_table_the_paper_controller_never_reads_is_a_warning(tmp_path, capsys):
+    text = GOOD + '\n[controller]\nkind = "fused"\n\n[controller.params]\nC_OA = 0.5\n'
+    code, lines, _ = validate(tmp_path, text, capsys)
+    assert code == 0
+    assert lines == ["16: controller.params: warning: the fused controller reads no "
+                     "[controller.params] (its parameters are keys of [controller] itself, "
+                     "e.g. controller.C_OA); the table is used only by a controller given "
+                     "with --controller"]

@@ -24,8 +24,9 @@ from .writer import toml_value
 _M = TypeVar("_M", bound=BaseModel)
 
 
-def _model_at(path: tuple[Any, ...]) -> type[BaseModel] | None:
-    model: type[BaseModel] | None = WorldSpec
+def _model_at(path: tuple[Any, ...], root: type[BaseModel] = WorldSpec
+              ) -> type[BaseModel] | None:
+    model: type[BaseModel] | None = root
     for part in path:
         if model is None:
             return None
@@ -58,13 +59,16 @@ def key_path(loc: tuple[Any, ...]) -> str:
     return ".".join(parts)
 
 
-def _pydantic_problems(err: ValidationError) -> list[Problem]:
+def _pydantic_problems(err: ValidationError, root: type[BaseModel] = WorldSpec,
+                       prefix: tuple[str, ...] = ()) -> list[Problem]:
+    """One problem per error of ``err`` (a validation of ``root``, whose table sits at the
+    key path ``prefix`` of the world file)."""
     out = []
     for e in err.errors():
         loc = tuple(e["loc"])
-        path = key_path(loc)
+        path = key_path(prefix + loc)
         if e["type"] == "extra_forbidden":
-            parent = _model_at(loc[:-1])
+            parent = _model_at(loc[:-1], root)
             names = list(parent.model_fields) if parent else []
             close = difflib.get_close_matches(str(loc[-1]), names, n=1, cutoff=0.5)
             hint = f"; did you mean '{close[0]}'?" if close else ""
@@ -117,6 +121,26 @@ def geometry_problems(spec: WorldSpec) -> list[Problem]:
     bad = {int(p.path.split(".")[1]) for p in out}
     good = [(i, ob) for i, ob in enumerate(spec.obstacle) if i not in bad]
     return out + _placement(spec.robot, good, spec.bounds)
+
+
+def params_problems(spec: WorldSpec) -> list[Problem]:
+    """The ``[controller.params]`` table checked by the ``controller.kind``'s own ``Params``
+    model (the baselines', a custom controller's), as the run would check it: found at load,
+    so ``validate`` reports it with its line (``cell_size = "0.1"`` used to pass validate
+    and stop the run). A kind with no ``Params`` model takes the table as it is."""
+    from ..control import registry
+
+    try:
+        model = registry.params_model(registry.resolve(spec.controller.kind))
+    except registry.ControllerLookupError:
+        return []  # controller.kind's own check has said why
+    if model is None:
+        return []
+    try:
+        model.model_validate(spec.controller.params)
+    except ValidationError as e:
+        return _pydantic_problems(e, model, ("controller", "params"))
+    return []
 
 
 def _partial_problems(data: Mapping[str, Any]) -> list[Problem]:

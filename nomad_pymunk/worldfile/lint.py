@@ -125,7 +125,20 @@ def parameter_warnings(spec: WorldSpec) -> list[Finding]:
         out.append(Finding("parameters", Problem(
             "sonar.max_range", f"{spec.sonar.max_range} m is below activation_distance "
             f"{c.activation_distance} m: avoidance cannot see that far")))
+    if c.params and _reads_no_params(c.kind):
+        out.append(Finding("parameters", Problem(
+            "controller.params", f"the {c.kind} controller reads no [controller.params] "
+            "(its parameters are keys of [controller] itself, e.g. controller.C_OA); the "
+            "table is used only by a controller given with --controller")))
     return out
+
+
+def _reads_no_params(kind: str) -> bool:
+    """Whether ``kind`` is a built-in controller without a ``Params`` model (the paper's
+    controllers and go-to-goal): a custom controller may read its table as a dict."""
+    from ..control import registry
+
+    return kind in registry.BUILTIN and registry.params_model(registry.resolve(kind)) is None
 
 
 # --------------------------------------------------------------------------- reachability

@@ -26,6 +26,7 @@ from .checks import (
     _pydantic_problems,
     geometry_problems,
     key_path,
+    params_problems,
     polygon_problems,
     raw_polygons,
 )
@@ -60,7 +61,7 @@ def from_dict(data: Mapping[str, Any], file: str = "<dict>") -> WorldSpec:
             _pydantic_problems(e) + polygon_problems(raw_polygons(data)) + _partial_problems(data)
         )
         raise WorldFileError(file, sorted(problems, key=lambda p: p.path)) from None
-    problems = geometry_problems(spec)
+    problems = geometry_problems(spec) + params_problems(spec)
     if problems:
         raise WorldFileError(file, problems)
     spec._from_map = n_map
