@@ -367,6 +367,14 @@ def test_a_gap_between_furniture_wider_than_2_c_s_is_driven_through():
 # this room): carving with the beams the map explains too, no re-route while the gap is
 # more than 1.2 m away, the legs' planner ruling out sides into the map, leg_map_range 1.0
 # to 1.8 m (every change moves which 2-5 scattered runs fail; none reaches 95%).
+# Also tried (2026-12-25, scattered worlds/seeds 0/0, 10/5, 20/10, 30/15; 46, 49, 48 and 50
+# of 50 arrive without it): a probe, the leg's straight line driven under the avoidance with
+# the planner's plans held, where a passage judged from echoes looks closed (no feasible
+# side, a plan into the map, the leg blocked), with the passages re-judged at every block
+# check. This room: 6 of 6 at 1.0 m (noise off and on, seeds 0-2), 6 of 6 at 1.2 m, 0 of 6
+# at 0.85 m. Scattered: 47, 46, 48, 50, and 30% more CPU. Far echoes make gaps that are not
+# there: world 12 got a 0.89 m passage on its first straight route at t = 12 s and ran out
+# of time on both seeds 8 and 9. The probe alone: the same 46, 49, 48, 50; this room 0 of 6.
 # Strict: a fix makes these XPASS and the marker must go.
 @pytest.mark.xfail(strict=True, reason="a 1 m gap between unknown furniture is not driven")
 @pytest.mark.parametrize("noise", [False, True])
