@@ -475,3 +475,35 @@ def test_a_params_table_the_paper_controller_never_reads_is_a_warning(tmp_path, 
                      "[controller.params] (its parameters are keys of [controller] itself, "
                      "e.g. controller.C_OA); the table is used only by a controller given "
                      "with --controller"]
+
+
+def test_a_custom_params_model_that_raises_is_reported_not_a_traceback(tmp_path, capsys,
+                                                                       monkeypatch):
+    """A custom controller's Params whose own validator fails with something other than a
+    ValueError (a TypeError here) is a problem naming the key, exit 2."""
+    (tmp_path / "rawctl.py").write_text(textwrap.dedent('''
+        from pydantic import BaseModel, field_validator
+
+        class Ctl:
+            name = "raw"
+
+            class Params(BaseModel):
+                gain: float = 1.0
+
+                @field_validator("gain")
+                @classmethod
+                def _broken(cls, v):
+                    raise TypeError("no gains today")
+
+            def __init__(self, ctx):
+                pass
+
+            def act(self, obs):
+                raise AssertionError("never run")
+        '''), encoding="utf-8")
+    monkeypatch.syspath_prepend(str(tmp_path))
+    text = GOOD + '\n[controller]\nkind = "rawctl:Ctl"\n\n[controller.params]\ngain = 2.0\n'
+    code, lines, _ = validate(tmp_path, text, capsys)
+    assert code == 2
+    assert lines == ["16: controller.params: Ctl.Params cannot check the table: TypeError: no "
+                     "gains today"]

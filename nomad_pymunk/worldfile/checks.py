@@ -140,6 +140,9 @@ def params_problems(spec: WorldSpec) -> list[Problem]:
         model.model_validate(spec.controller.params)
     except ValidationError as e:
         return _pydantic_problems(e, model, ("controller", "params"))
+    except Exception as e:  # a custom model's own validator failing otherwise
+        return [Problem("controller.params", f"{model.__qualname__} cannot check the table: "
+                        f"{type(e).__name__}: {e}")]
     return []
 
 
