@@ -88,8 +88,8 @@ class RunWriter:
             f.close()
         os.replace(self._traj_path, self.dir / TRAJECTORY)
         os.replace(self._events_path, self.dir / EVENTS)
-        write_text(self.dir / SUMMARY, json.dumps(json_clean(summary), indent=2,
-                                                         sort_keys=True) + "\n")
+        write_text(self.dir / SUMMARY,
+                   json.dumps(json_clean(summary), indent=2, sort_keys=True) + "\n")
 
 
 @dataclass(frozen=True)
